@@ -1,0 +1,217 @@
+//! Integrals of the deterministic scheme (MODEL.md §6): the blocks K_ij, the luminaire
+//! term B_lum,i and the detector gather G_dj.
+//!
+//!   K_ij = (1/A_i) ∫_{P_i} ∫_{P_j} T(r, r') dA' dA
+//!   G_dj = ∫_{P_j} R(φ(r_d, r')) k(r_d, r') dA'
+//!
+//! The kernel is singular where patches touch (a plain 8 × 8 Gauss rule is 30% off for two
+//! unit squares at a right angle), so both integrals are adaptive: the source region is
+//! split in four until each piece is far from the receiving point compared with its size,
+//! and the receiving region is split likewise near the source. The Gauss order grows as
+//! the distance/size ratio falls. The error of each rule is about (size/distance)^(2n);
+//! the thresholds below keep it near 1e-6 per piece (measured against ORACLES.md in the
+//! tests: C-14 touching squares to ~1e-5).
+
+use crate::geometry::Geometry;
+use crate::material::Material;
+use crate::shapes::Region;
+use crate::stokes::Mueller;
+use crate::transport::{detector_transfer, link, surface_transfer, SurfacePoint};
+use glam::DVec3;
+
+/// The source side of an integral: a patch or a luminaire.
+#[derive(Clone, Copy, Debug)]
+pub struct Source<'a> {
+    pub region: Region,
+    pub normal: DVec3,
+    pub tangent: DVec3,
+    /// Parts the source lies on (empty for luminaires, which block nothing).
+    pub on: &'a [usize],
+}
+
+/// What receives: a surface point of a material (T = ρ R k) or a detector (R k).
+#[derive(Clone, Copy, Debug)]
+pub enum Response<'a> {
+    Surface(&'a Material),
+    Detector,
+}
+
+/// Accuracy knobs of the adaptive rules.
+#[derive(Clone, Copy, Debug)]
+pub struct Accuracy {
+    /// Largest depth of the source-side splitting.
+    pub max_inner_depth: u32,
+    /// Largest depth of the receiver-side splitting.
+    pub max_outer_depth: u32,
+    /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
+    /// last one a region is split.
+    pub thresholds: [f64; 4],
+}
+
+impl Default for Accuracy {
+    fn default() -> Self {
+        Accuracy {
+            max_inner_depth: 10,
+            max_outer_depth: 3,
+            thresholds: [3.0, 1.5, 0.75, 0.4],
+        }
+    }
+}
+
+/// Gauss order for a region at distance/size `ratio` from the point it is seen from,
+/// or None when it should be split.
+#[inline]
+fn order_for(ratio: f64, t: &[f64; 4]) -> Option<usize> {
+    if ratio > t[0] {
+        Some(2)
+    } else if ratio > t[1] {
+        Some(3)
+    } else if ratio > t[2] {
+        Some(4)
+    } else if ratio > t[3] {
+        Some(6)
+    } else {
+        None
+    }
+}
+
+/// Lower bound on the distance from `p` to a region with centroid `c` and diameter `d`.
+#[inline]
+fn gap(p: DVec3, c: DVec3, d: f64) -> f64 {
+    (p - c).length() - 0.5 * d
+}
+
+/// ∫_{source} block(recv ← r') dA' over the source region, adaptively.
+///
+/// `check_visibility` false means Θ is known to be 1 for this pair of parts.
+#[allow(clippy::too_many_arguments)]
+pub fn point_from_source(
+    recv: &SurfacePoint,
+    response: Response,
+    scalar: bool,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+) -> Mueller {
+    let mut sum = Mueller::zeros();
+    inner(recv, response, scalar, src, &src.region, geometry, check_visibility, acc, 0, &mut sum);
+    sum
+}
+
+#[allow(clippy::too_many_arguments)]
+fn inner(
+    recv: &SurfacePoint,
+    response: Response,
+    scalar: bool,
+    src: &Source,
+    region: &Region,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    depth: u32,
+    sum: &mut Mueller,
+) {
+    let c = region.centroid();
+    let d = region.diameter();
+    let ratio = if region.too_wide() { 0.0 } else { gap(recv.position, c, d) / d };
+    let order = match order_for(ratio, &acc.thresholds) {
+        Some(n) => n,
+        None if depth >= acc.max_inner_depth => 6,
+        None => {
+            for sub in region.split4() {
+                inner(recv, response, scalar, src, &sub, geometry, check_visibility, acc, depth + 1, sum);
+            }
+            return;
+        }
+    };
+    region.for_each_gauss(order, |p, w| {
+        let sp = SurfacePoint {
+            position: p,
+            normal: src.normal,
+            tangent: src.tangent,
+            on: src.on,
+        };
+        let Some(l) = link(recv, &sp) else { return };
+        if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
+            return;
+        }
+        let block = match response {
+            Response::Surface(m) => surface_transfer(m, scalar, &l),
+            Response::Detector => detector_transfer(scalar, &l),
+        };
+        *sum += block * w;
+    });
+}
+
+/// The receiving side of a patch integral.
+#[derive(Clone, Copy, Debug)]
+pub struct Receiver<'a> {
+    pub region: Region,
+    pub normal: DVec3,
+    pub tangent: DVec3,
+    pub on: &'a [usize],
+    pub material: &'a Material,
+}
+
+/// (1/A_recv) ∫_{recv} ∫_{src} T dA' dA: the block K_ij (or B_lum,i per unit exitance).
+pub fn region_from_source(
+    recv: &Receiver,
+    scalar: bool,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+) -> Mueller {
+    // Quick rejection: the source wholly behind the receiver's plane or vice versa.
+    let (_, hi) = src.region.plane_extent(recv.region.anchor(), recv.normal);
+    let (_, hi2) = recv.region.plane_extent(src.region.anchor(), src.normal);
+    let scale = recv.region.diameter().max(src.region.diameter());
+    if hi <= 1e-12 * scale || hi2 <= 1e-12 * scale {
+        return Mueller::zeros();
+    }
+    let mut sum = Mueller::zeros();
+    let src_c = src.region.centroid();
+    let src_d = src.region.diameter();
+    outer(recv, &recv.region, scalar, src, src_c, src_d, geometry, check_visibility, acc, 0, &mut sum);
+    sum / recv.region.area()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn outer(
+    recv: &Receiver,
+    region: &Region,
+    scalar: bool,
+    src: &Source,
+    src_c: DVec3,
+    src_d: f64,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    depth: u32,
+    sum: &mut Mueller,
+) {
+    let c = region.centroid();
+    let d = region.diameter();
+    let ratio = if region.too_wide() { 0.0 } else { gap(c, src_c, src_d + d) / d };
+    let order = match order_for(ratio, &acc.thresholds) {
+        Some(n) => n,
+        None if depth >= acc.max_outer_depth => 4,
+        None => {
+            for sub in region.split4() {
+                outer(recv, &sub, scalar, src, src_c, src_d, geometry, check_visibility, acc, depth + 1, sum);
+            }
+            return;
+        }
+    };
+    region.for_each_gauss(order, |p, w| {
+        let rp = SurfacePoint {
+            position: p,
+            normal: recv.normal,
+            tangent: recv.tangent,
+            on: recv.on,
+        };
+        let block = point_from_source(&rp, Response::Surface(recv.material), scalar, src, geometry, check_visibility, acc);
+        *sum += block * w;
+    });
+}

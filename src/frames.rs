@@ -1,0 +1,75 @@
+//! Meridian reference frames and the rotations between them (MODEL.md §2).
+
+use crate::stokes::Rotator;
+use glam::DVec3;
+
+/// Below this |N × d| the meridian plane is undefined and the surface tangent is used.
+pub const DEGENERATE_CROSS: f64 = 1e-9;
+
+/// The x-axis s of the meridian frame of unit direction `d` at a surface with unit
+/// normal `n`: s = normalize(N × d); y = p = d × s.
+///
+/// The same rule serves incoming rays (d points into the surface) and outgoing rays
+/// (d points away). When |N × d| < 1e-9 (d along the normal) the surface's tangent `t`,
+/// projected onto the plane ⊥ d, is used instead; both sides of an interaction call this
+/// same function, so they use the same fallback.
+#[inline]
+pub fn meridian_s(n: DVec3, d: DVec3, t: DVec3) -> DVec3 {
+    let s = n.cross(d);
+    let len2 = s.length_squared();
+    if len2 >= DEGENERATE_CROSS * DEGENERATE_CROSS {
+        s / len2.sqrt()
+    } else {
+        (t - d * t.dot(d)).normalize()
+    }
+}
+
+/// The rotation R(φ) that maps a Stokes vector in the frame with x-axis `x1` to the frame
+/// with x-axis `x2`, both unit and ⊥ `d`: φ = atan2((x1 × x2)·d, x1·x2).
+///
+/// cos 2φ = c² − s² and sin 2φ = 2cs with c = x1·x2, s = (x1 × x2)·d: no trigonometry.
+#[inline]
+pub fn rotation_between(x1: DVec3, x2: DVec3, d: DVec3) -> Rotator {
+    let c = x1.dot(x2);
+    let s = x1.cross(x2).dot(d);
+    // Renormalise so that rounding in x1, x2 cannot make the rotation non-orthogonal.
+    let n2 = c * c + s * s;
+    Rotator {
+        cos2: (c * c - s * s) / n2,
+        sin2: 2.0 * c * s / n2,
+    }
+}
+
+/// Any unit vector perpendicular to `n` (used as a default tangent).
+pub fn any_perpendicular(n: DVec3) -> DVec3 {
+    let a = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    n.cross(a).normalize()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn rotation_matches_atan2_definition() {
+        let d = DVec3::new(0.3, -0.4, 0.866).normalize();
+        let x1 = any_perpendicular(d);
+        let y1 = d.cross(x1);
+        for &phi in &[0.0, 0.3, 1.2, 2.9, -2.0] {
+            let x2 = x1 * f64::cos(phi) + y1 * f64::sin(phi);
+            let r = rotation_between(x1, x2, d);
+            let e = Rotator::from_angle(phi);
+            assert_relative_eq!(r.cos2, e.cos2, epsilon = 1e-12);
+            assert_relative_eq!(r.sin2, e.sin2, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn fallback_uses_projected_tangent() {
+        let n = DVec3::Z;
+        let s = meridian_s(n, -DVec3::Z, DVec3::new(1.0, 0.0, 0.5));
+        assert_relative_eq!(s.x, 1.0, epsilon = 1e-15);
+        assert!(s.y.abs() < 1e-15 && s.z.abs() < 1e-15);
+    }
+}

@@ -1,0 +1,239 @@
+//! Geometry queries over the scene's planar parts: closest hit along a ray and
+//! visibility between two points, with an obvhs BVH (f32 boxes) and exact f64
+//! intersection tests against the parts themselves.
+//!
+//! A point never is shadowed by the part it lies on: callers pass, for each end of a
+//! query, the parts that end lies on, and those are skipped.
+
+use crate::scene::Part;
+use crate::shapes::Region;
+use glam::{DVec3, Vec3A};
+use obvhs::aabb::Aabb;
+use obvhs::bvh2::Bvh2;
+use obvhs::ray::Ray;
+use obvhs::{Boundable, BvhBuildParams};
+use std::time::Duration;
+
+/// Relative length at both ends of a visibility segment within which hits are ignored.
+pub const SEGMENT_EPS: f64 = 1e-9;
+
+pub struct Geometry {
+    bvh: Bvh2,
+    /// Parts in BVH order, with their original index.
+    prims: Vec<(Region, usize)>,
+    /// Parts in their own order (normal, region).
+    parts: Vec<(DVec3, Region)>,
+    /// clear[a·n + b]: no third part can block a segment between a point in front of
+    /// part a on a and a point in front of it on b (only for scenes of few parts).
+    clear: Vec<bool>,
+}
+
+/// Up to this many parts the part-pair table of [`Geometry::parts_clear`] is built.
+pub const CLEAR_TABLE_MAX_PARTS: usize = 128;
+
+/// Tolerance, relative to the scene size, of the plane-side tests.
+const SIDE_EPS: f64 = 1e-9;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance along the (unit) ray direction.
+    pub t: f64,
+    /// The hit point, recomputed in f64 from the part.
+    pub point: DVec3,
+    /// Index of the part that was hit.
+    pub part: usize,
+}
+
+impl std::fmt::Debug for Geometry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Geometry({} parts)", self.prims.len())
+    }
+}
+
+struct PaddedBox(Aabb);
+
+impl Boundable for PaddedBox {
+    fn aabb(&self) -> Aabb {
+        self.0
+    }
+}
+
+fn f32v(v: DVec3) -> Vec3A {
+    Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+impl Geometry {
+    pub fn build(parts: &[Part]) -> Geometry {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        let bounds: Vec<(DVec3, DVec3)> = parts.iter().map(|p| p.region.bounds()).collect();
+        for (a, b) in &bounds {
+            lo = lo.min(*a);
+            hi = hi.max(*b);
+        }
+        // Pad the f32 boxes well beyond f32 rounding so that no f64 hit is ever culled.
+        let mag = if parts.is_empty() { 1.0 } else { lo.abs().max(hi.abs()).max_element().max((hi - lo).max_element()) };
+        let pad = 1e-5 * mag;
+        let boxes: Vec<PaddedBox> = bounds
+            .iter()
+            .map(|(a, b)| PaddedBox(Aabb::new(f32v(*a - pad), f32v(*b + pad))))
+            .collect();
+        let bvh = if boxes.is_empty() {
+            Bvh2::default()
+        } else {
+            obvhs::bvh2::builder::build_bvh2(&boxes, BvhBuildParams::medium_build(), &mut Duration::default())
+        };
+        // Reorder the parts into BVH order so that leaves index them directly.
+        let prims = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| (parts[i as usize].region, i as usize))
+            .collect();
+        let plain: Vec<(DVec3, Region)> = parts.iter().map(|p| (p.normal, p.region)).collect();
+        let mut g = Geometry {
+            bvh,
+            prims,
+            parts: plain,
+            clear: Vec::new(),
+        };
+        let n = parts.len();
+        if n <= CLEAR_TABLE_MAX_PARTS {
+            let eps = SIDE_EPS * mag;
+            g.clear = (0..n * n)
+                .map(|ab| {
+                    let (a, b) = (ab / n, ab % n);
+                    (0..n).all(|c| c == a || c == b || g.cannot_block(c, &[&g.parts[a].1, &g.parts[b].1], &[a, b], eps))
+                })
+                .collect();
+        }
+        g
+    }
+
+    fn scale(&self) -> f64 {
+        let mut m: f64 = 1e-300;
+        for (_, r) in &self.parts {
+            let (lo, hi) = r.bounds();
+            m = m.max(lo.abs().max_element()).max(hi.abs().max_element()).max((hi - lo).max_element());
+        }
+        m
+    }
+
+    /// Whether part c can block no segment that joins two of the given sets and leaves
+    /// each set's own part (`ends`) towards its front: either all the sets lie on one
+    /// side of c's plane, or c lies behind the plane of one end.
+    fn cannot_block(&self, c: usize, sets: &[&Region], ends: &[usize], eps: f64) -> bool {
+        let (nc, rc) = &self.parts[c];
+        let oc = rc.anchor();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for r in sets {
+            let (a, b) = r.plane_extent(oc, *nc);
+            lo = lo.min(a);
+            hi = hi.max(b);
+        }
+        if lo >= -eps || hi <= eps {
+            return true;
+        }
+        ends.iter().any(|&e| {
+            let (ne, re) = &self.parts[e];
+            rc.plane_extent(re.anchor(), *ne).1 <= eps
+        })
+    }
+
+    /// Θ = 1 for every pair of mutually facing points on parts a and b (see `clear`).
+    #[inline]
+    pub fn parts_clear(&self, a: usize, b: usize) -> bool {
+        let n = self.parts.len();
+        !self.clear.is_empty() && self.clear[a * n + b]
+    }
+
+    /// Θ = 1 between every point of `set` (normal `n`, lying on the parts `on`; a
+    /// luminaire, or a detector as a zero-size triangle) and every point of part b in
+    /// front of it. Checked against every part: meant for set-up work.
+    pub fn set_part_clear(&self, set: &Region, n: DVec3, on: &[usize], b: usize) -> bool {
+        if self.parts.len() > 4 * CLEAR_TABLE_MAX_PARTS {
+            return false;
+        }
+        let eps = SIDE_EPS * self.scale();
+        let (nb, rb) = &self.parts[b];
+        let anchor = set.anchor();
+        (0..self.parts.len()).all(|c| {
+            if c == b || on.contains(&c) {
+                return true;
+            }
+            let (nc, rc) = &self.parts[c];
+            let oc = rc.anchor();
+            let (lo1, hi1) = set.plane_extent(oc, *nc);
+            let (lo2, hi2) = rb.plane_extent(oc, *nc);
+            let (lo, hi) = (lo1.min(lo2), hi1.max(hi2));
+            if lo >= -eps || hi <= eps {
+                return true;
+            }
+            rc.plane_extent(anchor, n).1 <= eps || rc.plane_extent(rb.anchor(), *nb).1 <= eps
+        })
+    }
+
+    /// [`Geometry::set_part_clear`] for a single point.
+    pub fn point_part_clear(&self, p: DVec3, n: DVec3, on: &[usize], b: usize) -> bool {
+        let point = Region::Triangle { v0: p, e1: DVec3::ZERO, e2: DVec3::ZERO };
+        self.set_part_clear(&point, n, on, b)
+    }
+
+    /// The closest part hit by the ray origin + t·dir (dir unit), t > `t_min`, skipping
+    /// the parts in `skip`.
+    pub fn closest_hit(&self, origin: DVec3, dir: DVec3, skip: &[usize]) -> Option<Hit> {
+        if self.prims.is_empty() {
+            return None;
+        }
+        let ray = Ray::new(f32v(origin), f32v(dir), 0.0, f32::INFINITY);
+        let mut best = f64::INFINITY;
+        let mut best_part = usize::MAX;
+        let mut hit = obvhs::ray::RayHit::none();
+        self.bvh.ray_traverse(ray, &mut hit, |_, id| {
+            let (region, part) = &self.prims[id];
+            if skip.contains(part) {
+                return f32::INFINITY;
+            }
+            match region.intersect(origin, dir) {
+                Some(t) if t > 0.0 && t < best => {
+                    best = t;
+                    best_part = *part;
+                    t as f32
+                }
+                _ => f32::INFINITY,
+            }
+        });
+        if best_part == usize::MAX {
+            return None;
+        }
+        Some(Hit {
+            t: best,
+            point: origin + dir * best,
+            part: best_part,
+        })
+    }
+
+    /// Θ: whether nothing lies between `p` and `q` (parts in `p_on`/`q_on` are skipped).
+    pub fn visible(&self, p: DVec3, p_on: &[usize], q: DVec3, q_on: &[usize]) -> bool {
+        if self.prims.is_empty() {
+            return true;
+        }
+        let d = q - p;
+        let len = d.length();
+        if len == 0.0 {
+            return true;
+        }
+        let dir = d / len;
+        let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
+        let ray = Ray::new(f32v(p), f32v(dir), 0.0, (len * (1.0 + 1e-5)) as f32);
+        self.bvh.ray_traverse_miss(ray, |_, id| {
+            let (region, part) = &self.prims[id];
+            if p_on.contains(part) || q_on.contains(part) {
+                return f32::INFINITY;
+            }
+            match region.intersect(p, dir) {
+                Some(t) if t > t0 && t < t1 => 0.0,
+                _ => f32::INFINITY,
+            }
+        })
+    }
+}

@@ -1,0 +1,236 @@
+//! The `polarad` command line: a thin layer over the library.
+//!
+//! Exit codes: 0 success, 2 bad input (scene or arguments), 1 any other failure.
+
+use clap::{Args, Parser, Subcommand};
+use polarad::error::{Error, Result};
+use polarad::material::Material;
+use polarad::output;
+use polarad::radiosity;
+use polarad::scene::Scene;
+use polarad::solvers::SolverKind;
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(
+    name = "polarad",
+    version,
+    about = "Polarized radiosity: Stokes-vector light transport between diffuse/Fresnel surfaces",
+    long_about = "polarad computes how light bounces around a scene while keeping track of its \
+polarization (Stokes vectors I, Q, U, V). It solves the same model two independent ways: a \
+deterministic 4x4-block patch system (`solve`) and Monte Carlo local estimates (`mc`).\n\n\
+Exit codes: 0 success, 2 bad input (scene file or arguments), 1 any other failure.",
+    after_help = "Examples:\n  polarad check scenes/paper_room.toml\n  polarad solve scenes/paper_room.toml --set materials.wall.fresnel_fraction=0.3\n  polarad mueller --eta 1.5 --cos 1,0.8,0.5"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a scene file and print a summary (surfaces, patches, area, flux, detectors).
+    Check(SceneArgs),
+    /// Print the Fresnel (or material) Mueller matrix at given incidence cosines, as CSV.
+    Mueller(MuellerArgs),
+    /// Deterministic solve: writes detectors.csv, patches.csv and summary.json.
+    Solve(SolveArgs),
+}
+
+#[derive(Args, Clone)]
+struct SceneArgs {
+    /// The scene file (TOML; see README.md for the format).
+    scene: PathBuf,
+    /// Override a value of the scene file, e.g. --set materials.wall.fresnel_fraction=0.3
+    /// (array entries by index: --set surfaces.0.divisions=4). Repeatable.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<String>,
+}
+
+#[derive(Args)]
+struct MuellerArgs {
+    /// Real part n of the complex index η = n + ik (n > 0).
+    #[arg(long, allow_hyphen_values = true)]
+    eta: f64,
+    /// Imaginary part k of η (k >= 0; the sign is irrelevant to the matrix).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    k: f64,
+    /// Comma-separated incidence cosines in [0, 1], e.g. 1,0.8,0.5.
+    #[arg(long, value_delimiter = ',', required = true, allow_hyphen_values = true)]
+    cos: Vec<f64>,
+    /// Fresnel fraction a in [0, 1]: print the material matrix a·M_F + (1 − a)·ρ_d·E11.
+    #[arg(long, requires = "lambert", allow_hyphen_values = true)]
+    fresnel_fraction: Option<f64>,
+    /// Lambertian reflectance ρ_d in [0, 1] (with --fresnel-fraction).
+    #[arg(long, requires = "fresnel_fraction", allow_hyphen_values = true)]
+    lambert: Option<f64>,
+}
+
+#[derive(Args)]
+struct SolveArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Output directory (default: results/<scene file stem>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Linear solver: lu (dense LU), jacobi (Neumann series), gauss-seidel (block), bicgstab (Krylov).
+    #[arg(long, default_value = "gauss-seidel")]
+    solver: String,
+    /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.
+    #[arg(long, default_value_t = 1e-10)]
+    tol: f64,
+    /// Polarization-blind transport: only ρ11 (Q = U = V = 0).
+    #[arg(long)]
+    scalar: bool,
+}
+
+fn main() {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            std::process::exit(code);
+        }
+    };
+    let res = match cli.command {
+        Command::Check(a) => cmd_check(&a),
+        Command::Mueller(a) => cmd_mueller(&a),
+        Command::Solve(a) => cmd_solve(&a),
+    };
+    if let Err(e) = res {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}
+
+fn load(a: &SceneArgs) -> Result<Scene> {
+    Scene::load(&a.scene, &a.set)
+}
+
+fn cmd_check(a: &SceneArgs) -> Result<()> {
+    let scene = load(a)?;
+    print!("{}", scene.summary());
+    println!("ok");
+    Ok(())
+}
+
+fn cmd_mueller(a: &MuellerArgs) -> Result<()> {
+    if !(a.eta.is_finite() && a.eta > 0.0) {
+        return Err(Error::input(format!("--eta must be > 0, got {}", a.eta)));
+    }
+    if !(a.k.is_finite() && a.k >= 0.0) {
+        return Err(Error::input(format!("--k must be >= 0, got {}", a.k)));
+    }
+    for &c in &a.cos {
+        if !(0.0..=1.0).contains(&c) {
+            return Err(Error::input(format!("--cos values must lie in [0, 1], got {c}")));
+        }
+    }
+    let material = match (a.fresnel_fraction, a.lambert) {
+        (Some(f), Some(l)) => {
+            if !(0.0..=1.0).contains(&f) {
+                return Err(Error::input(format!("--fresnel-fraction must lie in [0, 1], got {f}")));
+            }
+            if !(0.0..=1.0).contains(&l) {
+                return Err(Error::input(format!("--lambert must lie in [0, 1], got {l}")));
+            }
+            Some(Material::new("cli", l, f, a.eta, a.k))
+        }
+        _ => None,
+    };
+    let mut out = String::from("cos");
+    for r in 0..4 {
+        for c in 0..4 {
+            out.push_str(&format!(",m{r}{c}"));
+        }
+    }
+    out.push('\n');
+    for &c in &a.cos {
+        let m = match &material {
+            Some(mat) => mat.reflection_matrix(c),
+            None => polarad::fresnel::mueller(c, a.eta, a.k),
+        };
+        out.push_str(&output::num(c));
+        for r in 0..4 {
+            for col in 0..4 {
+                out.push(',');
+                out.push_str(&format!("{:.9}", m[(r, col)] + 0.0));
+            }
+        }
+        out.push('\n');
+    }
+    print!("{out}");
+    Ok(())
+}
+
+fn default_out(scene: &Path) -> PathBuf {
+    let stem = scene.file_stem().and_then(|s| s.to_str()).unwrap_or("scene");
+    PathBuf::from("results").join(stem)
+}
+
+fn check_tol(tol: f64) -> Result<()> {
+    if !(tol.is_finite() && tol > 0.0 && tol < 1.0) {
+        return Err(Error::input(format!("--tol must lie in (0, 1), got {tol}")));
+    }
+    Ok(())
+}
+
+fn cmd_solve(a: &SolveArgs) -> Result<()> {
+    let solver = SolverKind::parse(&a.solver)?;
+    check_tol(a.tol)?;
+    let scene = load(&a.scene)?;
+    let out = a.out.clone().unwrap_or_else(|| default_out(&a.scene.scene));
+    let opts = radiosity::Options {
+        solver,
+        tol: a.tol,
+        scalar: a.scalar,
+        ..Default::default()
+    };
+    let sol = radiosity::solve(&scene, &opts)?;
+    let summary = serde_json::json!({
+        "scene": scene.source.display().to_string(),
+        "overrides": a.scene.set,
+        "mode": if a.scalar { "scalar" } else { "polarized" },
+        "surfaces": scene.surfaces.len(),
+        "patches": scene.patches.len(),
+        "unknowns": 4 * scene.patches.len(),
+        "detectors": scene.detectors.len(),
+        "solver": solver.name(),
+        "tol": a.tol,
+        "iterations": sol.report.iterations,
+        "residual": sol.report.residual,
+        "assembly_seconds": sol.assembly_seconds,
+        "solve_seconds": sol.report.seconds,
+        "gather_seconds": sol.gather_seconds,
+        "matrix_bytes": sol.matrix_bytes,
+        "peak_memory_bytes": output::peak_memory_bytes(),
+        "detector_sets": output::detector_set_stats(&scene, &sol.detectors),
+    });
+    output::write_atomic(&out.join("detectors.csv"), &output::detectors_csv(&scene, &sol.detectors, None)?)?;
+    output::write_atomic(&out.join("patches.csv"), &output::patches_csv(&scene, &sol.radiosity)?)?;
+    output::write_atomic(&out.join("summary.json"), &output::json_bytes(&summary)?)?;
+    println!(
+        "{} patches ({} unknowns), solver {}: {} iterations, residual {:.2e}; assembly {:.2} s, solve {:.2} s, gather {:.2} s",
+        scene.patches.len(),
+        4 * scene.patches.len(),
+        solver.name(),
+        sol.report.iterations,
+        sol.report.residual,
+        sol.assembly_seconds,
+        sol.report.seconds,
+        sol.gather_seconds
+    );
+    print!("{}", output::detector_table(&scene, &sol.detectors, None, 24));
+    for (name, s) in output::detector_set_stats(&scene, &sol.detectors).as_object().into_iter().flatten() {
+        println!(
+            "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",
+            s["Emin"].as_f64().unwrap_or(0.0),
+            s["Eavg"].as_f64().unwrap_or(0.0),
+            s["Emax"].as_f64().unwrap_or(0.0),
+            s["uniformity"].as_f64().unwrap_or(0.0)
+        );
+    }
+    println!("wrote {}/{{detectors.csv, patches.csv, summary.json}}", out.display());
+    Ok(())
+}

@@ -1,0 +1,175 @@
+//! Result files: detectors.csv, patches.csv, summary.json. Each is written to a
+//! temporary file in the same directory and renamed, so it is whole or absent.
+
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use crate::stokes::{degree_of_polarization, Stokes};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Writes `bytes` to `path` atomically (temporary file + rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| Error::failure(format!("cannot create directory {}: {e}", dir.display())))?;
+    let tmp: PathBuf = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name().and_then(|s| s.to_str()).unwrap_or("out"),
+        std::process::id()
+    ));
+    let res = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::failure(format!("cannot write {}: {e}", path.display())));
+    }
+    Ok(())
+}
+
+fn csv_bytes(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header).map_err(|e| Error::failure(e.to_string()))?;
+    for r in rows {
+        w.write_record(&r).map_err(|e| Error::failure(e.to_string()))?;
+    }
+    w.into_inner().map_err(|e| Error::failure(e.to_string()))
+}
+
+/// Shortest round-trip representation of an f64.
+pub fn num(x: f64) -> String {
+    format!("{x:e}")
+        .parse::<f64>()
+        .map(|v| if v == x { format!("{x}") } else { format!("{x:e}") })
+        .unwrap_or_else(|_| format!("{x}"))
+}
+
+pub const DETECTOR_COLUMNS: [&str; 9] = ["detector", "name", "x", "y", "z", "I", "Q", "U", "V"];
+
+/// detectors.csv: one row per detector point, in file order; with standard errors when
+/// `se` is given (columns I_se, Q_se, U_se, V_se).
+pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Result<Vec<u8>> {
+    let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
+    if se.is_some() {
+        header.extend(["I_se", "Q_se", "U_se", "V_se"]);
+    }
+    let rows = scene.detectors.iter().enumerate().map(|(i, d)| {
+        let mut r = vec![
+            i.to_string(),
+            scene.detector_sets[d.set].name.clone(),
+            num(d.position.x),
+            num(d.position.y),
+            num(d.position.z),
+        ];
+        r.extend(e[i].iter().map(|x| num(*x)));
+        if let Some(se) = se {
+            r.extend(se[i].iter().map(|x| num(*x)));
+        }
+        r
+    });
+    csv_bytes(&header, rows)
+}
+
+/// patches.csv: geometry and Stokes radiosity of every patch.
+pub fn patches_csv(scene: &Scene, b: &[Stokes]) -> Result<Vec<u8>> {
+    let header = [
+        "patch", "surface", "part", "cx", "cy", "cz", "nx", "ny", "nz", "area", "B_I", "B_Q", "B_U", "B_V", "dop",
+    ];
+    let rows = scene.patches.iter().enumerate().map(|(i, p)| {
+        let mut r = vec![
+            i.to_string(),
+            scene.surfaces[p.surface].name.clone(),
+            scene.parts[p.part].name.clone(),
+            num(p.centroid.x),
+            num(p.centroid.y),
+            num(p.centroid.z),
+            num(p.normal.x),
+            num(p.normal.y),
+            num(p.normal.z),
+            num(p.area),
+        ];
+        r.extend(b[i].iter().map(|x| num(*x)));
+        r.push(num(degree_of_polarization(&b[i])));
+        r
+    });
+    csv_bytes(&header, rows)
+}
+
+/// Emin, Eavg, Emax and uniformity Emin/Eavg of the illuminance of each detector set.
+pub fn detector_set_stats(scene: &Scene, e: &[Stokes]) -> serde_json::Value {
+    let mut out = serde_json::Map::new();
+    for s in &scene.detector_sets {
+        let v: Vec<f64> = s.range.clone().map(|i| e[i][0]).collect();
+        let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
+        let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let avg = v.iter().sum::<f64>() / v.len() as f64;
+        out.insert(
+            s.name.clone(),
+            serde_json::json!({
+                "points": v.len(),
+                "Emin": min, "Eavg": avg, "Emax": max,
+                "uniformity": if avg != 0.0 { min / avg } else { 0.0 },
+            }),
+        );
+    }
+    serde_json::Value::Object(out)
+}
+
+pub fn json_bytes(v: &serde_json::Value) -> Result<Vec<u8>> {
+    let mut s = serde_json::to_vec_pretty(v).map_err(|e| Error::failure(e.to_string()))?;
+    s.push(b'\n');
+    Ok(s)
+}
+
+/// Peak resident memory of this process (VmHWM), in bytes.
+pub fn peak_memory_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// A small fixed-width table of the detectors' Stokes irradiance.
+pub fn detector_table(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>, max_rows: usize) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:>5} {:<12} {:>7} {:>7} {:>7} {:>12} {:>12} {:>12} {:>12}{}",
+        "det",
+        "set",
+        "x",
+        "y",
+        "z",
+        "I",
+        "Q",
+        "U",
+        "V",
+        if se.is_some() { "         I_se" } else { "" }
+    );
+    for (i, d) in scene.detectors.iter().enumerate().take(max_rows) {
+        let _ = write!(
+            s,
+            "{:>5} {:<12} {:>7.3} {:>7.3} {:>7.3} {:>12.6e} {:>12.4e} {:>12.4e} {:>12.4e}",
+            i,
+            scene.detector_sets[d.set].name,
+            d.position.x,
+            d.position.y,
+            d.position.z,
+            e[i][0],
+            e[i][1],
+            e[i][2],
+            e[i][3]
+        );
+        if let Some(se) = se {
+            let _ = write!(s, " {:>12.4e}", se[i][0]);
+        }
+        s.push('\n');
+    }
+    if scene.detectors.len() > max_rows {
+        let _ = writeln!(s, "  … {} more rows in detectors.csv", scene.detectors.len() - max_rows);
+    }
+    s
+}

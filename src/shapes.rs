@@ -1,0 +1,545 @@
+//! Planar pieces of surfaces: parallelograms, triangles and disk sectors.
+//!
+//! Every surface of a scene is made of [`Region`]s (a box of six parallelograms, a mesh
+//! of triangles, a disk of one sector). A region knows its area, normal, how to map the
+//! unit square onto itself with a constant Jacobian (for Gauss rules and for uniform
+//! sampling), how to split itself in four, and how to intersect a ray in f64.
+
+use crate::quadrature::gauss_legendre;
+use glam::DVec3;
+use std::f64::consts::PI;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Region {
+    /// origin + s·e1 + t·e2, s, t ∈ [0, 1]; normal = normalize(e1 × e2).
+    Parallelogram { origin: DVec3, e1: DVec3, e2: DVec3 },
+    /// v0 + u·e1 + v·e2, u, v ≥ 0, u + v ≤ 1; normal = normalize(e1 × e2).
+    Triangle { v0: DVec3, e1: DVec3, e2: DVec3 },
+    /// The part of the disk (centre, in-plane orthonormal axes u, v, normal u × v) with
+    /// r0 ≤ r ≤ r1 and th0 ≤ θ ≤ th1.
+    Sector {
+        center: DVec3,
+        u: DVec3,
+        v: DVec3,
+        r0: f64,
+        r1: f64,
+        th0: f64,
+        th1: f64,
+    },
+}
+
+impl Region {
+    pub fn area(&self) -> f64 {
+        match *self {
+            Region::Parallelogram { e1, e2, .. } => e1.cross(e2).length(),
+            Region::Triangle { e1, e2, .. } => 0.5 * e1.cross(e2).length(),
+            Region::Sector {
+                r0, r1, th0, th1, ..
+            } => 0.5 * (r1 * r1 - r0 * r0) * (th1 - th0),
+        }
+    }
+
+    /// Unit normal (right-hand rule on the edges; u × v for sectors).
+    pub fn normal(&self) -> DVec3 {
+        match *self {
+            Region::Parallelogram { e1, e2, .. } | Region::Triangle { e1, e2, .. } => {
+                e1.cross(e2).normalize()
+            }
+            Region::Sector { u, v, .. } => u.cross(v).normalize(),
+        }
+    }
+
+    /// A unit tangent (the first edge, or the disk's u axis): the meridian-frame fallback.
+    pub fn tangent(&self) -> DVec3 {
+        match *self {
+            Region::Parallelogram { e1, .. } | Region::Triangle { e1, .. } => e1.normalize(),
+            Region::Sector { u, .. } => u,
+        }
+    }
+
+    /// Maps (s, t) ∈ [0, 1]² onto the region so that the area element is constant
+    /// (= area): uniform (s, t) gives points uniform by area, and a Gauss rule in (s, t)
+    /// with weights × area integrates over the region.
+    #[inline]
+    pub fn point(&self, s: f64, t: f64) -> DVec3 {
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => origin + e1 * s + e2 * t,
+            Region::Triangle { v0, e1, e2 } => {
+                // Square-root map: uniform by area.
+                let a = s.sqrt();
+                v0 + e1 * (a * (1.0 - t)) + e2 * (a * t)
+            }
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                let r = (r0 * r0 + s * (r1 * r1 - r0 * r0)).sqrt();
+                let th = th0 + t * (th1 - th0);
+                let (sn, cs) = th.sin_cos();
+                center + (u * cs + v * sn) * r
+            }
+        }
+    }
+
+    pub fn centroid(&self) -> DVec3 {
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => origin + (e1 + e2) * 0.5,
+            Region::Triangle { v0, e1, e2 } => v0 + (e1 + e2) / 3.0,
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                if th1 - th0 >= 2.0 * PI - 1e-12 && r0 == 0.0 {
+                    return center;
+                }
+                // Centroid of an annular sector: r̄ = (2/3)(r1³ − r0³)/(r1² − r0²) · sinc.
+                let half = 0.5 * (th1 - th0);
+                let mid = th0 + half;
+                let rbar = (2.0 / 3.0) * (r1.powi(3) - r0.powi(3)) / (r1 * r1 - r0 * r0)
+                    * (half.sin() / half);
+                let (sn, cs) = mid.sin_cos();
+                center + (u * cs + v * sn) * rbar
+            }
+        }
+    }
+
+    /// The largest distance between two points of the region (or a close upper bound).
+    pub fn diameter(&self) -> f64 {
+        match *self {
+            Region::Parallelogram { e1, e2, .. } => (e1 + e2).length().max((e1 - e2).length()),
+            Region::Triangle { e1, e2, .. } => e1.length().max(e2.length()).max((e1 - e2).length()),
+            Region::Sector { .. } => {
+                let c = self.centroid();
+                let mut r: f64 = 0.0;
+                for &(s, t) in &[(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0), (1.0, 0.5), (0.0, 0.5)] {
+                    r = r.max((self.point(s, t) - c).length());
+                }
+                2.0 * r
+            }
+        }
+    }
+
+    /// Splits into four regions of equal area (parallelogram and sector: 2 × 2 in (s, t);
+    /// triangle: the midpoint subdivision).
+    pub fn split4(&self) -> [Region; 4] {
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => {
+                let (h1, h2) = (e1 * 0.5, e2 * 0.5);
+                [
+                    Region::Parallelogram { origin, e1: h1, e2: h2 },
+                    Region::Parallelogram { origin: origin + h1, e1: h1, e2: h2 },
+                    Region::Parallelogram { origin: origin + h2, e1: h1, e2: h2 },
+                    Region::Parallelogram { origin: origin + h1 + h2, e1: h1, e2: h2 },
+                ]
+            }
+            Region::Triangle { v0, e1, e2 } => {
+                let (h1, h2) = (e1 * 0.5, e2 * 0.5);
+                [
+                    Region::Triangle { v0, e1: h1, e2: h2 },
+                    Region::Triangle { v0: v0 + h1, e1: h1, e2: h2 },
+                    Region::Triangle { v0: v0 + h2, e1: h1, e2: h2 },
+                    // The middle triangle, reversed twice so that the normal is kept.
+                    Region::Triangle { v0: v0 + h1 + h2, e1: -h1, e2: -h2 },
+                ]
+            }
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                let rm = (0.5 * (r0 * r0 + r1 * r1)).sqrt();
+                let tm = 0.5 * (th0 + th1);
+                let mk = |a: f64, b: f64, c: f64, d: f64| Region::Sector {
+                    center,
+                    u,
+                    v,
+                    r0: a,
+                    r1: b,
+                    th0: c,
+                    th1: d,
+                };
+                [mk(r0, rm, th0, tm), mk(rm, r1, th0, tm), mk(r0, rm, tm, th1), mk(rm, r1, tm, th1)]
+            }
+        }
+    }
+
+    /// Cuts into n1 × n2 pieces of equal area (for triangles n1 is used: n1² pieces;
+    /// for sectors n1 rings × n2 sectors).
+    pub fn grid(&self, n1: usize, n2: usize) -> Vec<Region> {
+        let (n1, n2) = (n1.max(1), n2.max(1));
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => {
+                let (h1, h2) = (e1 / n1 as f64, e2 / n2 as f64);
+                let mut out = Vec::with_capacity(n1 * n2);
+                for j in 0..n2 {
+                    for i in 0..n1 {
+                        out.push(Region::Parallelogram {
+                            origin: origin + h1 * i as f64 + h2 * j as f64,
+                            e1: h1,
+                            e2: h2,
+                        });
+                    }
+                }
+                out
+            }
+            Region::Triangle { v0, e1, e2 } => {
+                let n = n1;
+                let (h1, h2) = (e1 / n as f64, e2 / n as f64);
+                let mut out = Vec::with_capacity(n * n);
+                for j in 0..n {
+                    for i in 0..(n - j) {
+                        let p = v0 + h1 * i as f64 + h2 * j as f64;
+                        out.push(Region::Triangle { v0: p, e1: h1, e2: h2 });
+                        if i + j + 1 < n {
+                            out.push(Region::Triangle { v0: p + h1 + h2, e1: -h1, e2: -h2 });
+                        }
+                    }
+                }
+                out
+            }
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                let mut out = Vec::with_capacity(n1 * n2);
+                let a0 = r0 * r0;
+                let da = (r1 * r1 - a0) / n1 as f64;
+                let dt = (th1 - th0) / n2 as f64;
+                for i in 0..n1 {
+                    let ra = (a0 + da * i as f64).sqrt();
+                    let rb = if i + 1 == n1 { r1 } else { (a0 + da * (i + 1) as f64).sqrt() };
+                    for j in 0..n2 {
+                        let tb = if j + 1 == n2 { th1 } else { th0 + dt * (j + 1) as f64 };
+                        out.push(Region::Sector {
+                            center,
+                            u,
+                            v,
+                            r0: ra,
+                            r1: rb,
+                            th0: th0 + dt * j as f64,
+                            th1: tb,
+                        });
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// An n × n Gauss product rule: points and weights (weights sum to the area).
+    /// Triangles use the collapsed square (u, v) = (s(1 − t), s t), dA = 2·area·s ds dt,
+    /// which is exact for polynomials on the triangle, unlike the square-root map.
+    pub fn gauss_rule(&self, n: usize) -> Vec<(DVec3, f64)> {
+        let mut out = Vec::with_capacity(n * n);
+        self.for_each_gauss(n, |p, w| out.push((p, w)));
+        out
+    }
+
+    /// The plane through the region: (point on it, unit normal).
+    fn plane(&self) -> (DVec3, DVec3) {
+        match *self {
+            Region::Parallelogram { origin, .. } => (origin, self.normal()),
+            Region::Triangle { v0, .. } => (v0, self.normal()),
+            Region::Sector { center, .. } => (center, self.normal()),
+        }
+    }
+
+    /// Whether a point of the plane lies inside the region (edges included, with a
+    /// relative tolerance `tol` in parameter space).
+    pub fn contains_planar(&self, p: DVec3, tol: f64) -> bool {
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => {
+                let (s, t) = plane_coords(p - origin, e1, e2);
+                s >= -tol && s <= 1.0 + tol && t >= -tol && t <= 1.0 + tol
+            }
+            Region::Triangle { v0, e1, e2 } => {
+                let (s, t) = plane_coords(p - v0, e1, e2);
+                s >= -tol && t >= -tol && s + t <= 1.0 + tol
+            }
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                let q = p - center;
+                let (x, y) = (q.dot(u), q.dot(v));
+                let r = (x * x + y * y).sqrt();
+                let scale = r1.max(1e-300);
+                if r < r0 - tol * scale || r > r1 + tol * scale {
+                    return false;
+                }
+                if th1 - th0 >= 2.0 * PI - 1e-12 || r <= tol * scale {
+                    return true;
+                }
+                let mut th = y.atan2(x);
+                while th < th0 - tol {
+                    th += 2.0 * PI;
+                }
+                th <= th1 + tol
+            }
+        }
+    }
+
+    /// Signed distance of `p` from the region's plane (positive in front).
+    pub fn plane_distance(&self, p: DVec3) -> f64 {
+        let (o, n) = self.plane();
+        (p - o).dot(n)
+    }
+
+    /// Ray parameter t > 0 where origin + t·dir meets the region, in f64.
+    #[inline]
+    pub fn intersect(&self, origin: DVec3, dir: DVec3) -> Option<f64> {
+        match *self {
+            Region::Parallelogram { origin: o, e1, e2 } | Region::Triangle { v0: o, e1, e2 } => {
+                // Möller–Trumbore on the (s, t) parametrisation.
+                let pvec = dir.cross(e2);
+                let det = e1.dot(pvec);
+                if det.abs() < 1e-300 {
+                    return None;
+                }
+                let inv = 1.0 / det;
+                let tvec = origin - o;
+                let s = tvec.dot(pvec) * inv;
+                if !(0.0..=1.0).contains(&s) {
+                    return None;
+                }
+                let qvec = tvec.cross(e1);
+                let t = dir.dot(qvec) * inv;
+                let inside = match self {
+                    Region::Parallelogram { .. } => (0.0..=1.0).contains(&t),
+                    _ => t >= 0.0 && s + t <= 1.0,
+                };
+                if !inside {
+                    return None;
+                }
+                Some(e2.dot(qvec) * inv)
+            }
+            Region::Sector { center, .. } => {
+                let n = self.normal();
+                let denom = dir.dot(n);
+                if denom.abs() < 1e-300 {
+                    return None;
+                }
+                let t = (center - origin).dot(n) / denom;
+                let p = origin + dir * t;
+                if self.contains_planar(p, 0.0) {
+                    Some(t)
+                } else {
+                    None
+                }
+            }
+        }
+    }
+
+    /// (min, max) of the signed distance (p − o)·n over the region's points.
+    pub fn plane_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {
+        let pts: Vec<DVec3> = match *self {
+            Region::Parallelogram { origin, e1, e2 } => vec![origin, origin + e1, origin + e2, origin + e1 + e2],
+            Region::Triangle { v0, e1, e2 } => vec![v0, v0 + e1, v0 + e2],
+            Region::Sector { center, u, v, r1, .. } => {
+                let m = u.cross(v);
+                let reach = (n - m * n.dot(m)).length() * r1;
+                let c = (center - o).dot(n);
+                return (c - reach, c + reach);
+            }
+        };
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for p in pts {
+            let x = (p - o).dot(n);
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+        (lo, hi)
+    }
+
+    /// Calls `f(point, weight)` for each point of the n × n Gauss rule, without allocating.
+    #[inline]
+    pub fn for_each_gauss(&self, n: usize, mut f: impl FnMut(DVec3, f64)) {
+        let g = gauss_legendre(n);
+        let area = self.area();
+        match *self {
+            Region::Triangle { v0, e1, e2 } => {
+                for &(s, ws) in g {
+                    for &(t, wt) in g {
+                        f(v0 + e1 * (s * (1.0 - t)) + e2 * (s * t), 2.0 * area * s * ws * wt);
+                    }
+                }
+            }
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                // Polar Gauss rule with dA = r dr dθ: smooth at the centre, unlike the
+                // area-uniform square-root map.
+                for &(s, ws) in g {
+                    let r = r0 + s * (r1 - r0);
+                    for &(t, wt) in g {
+                        let (sn, cs) = (th0 + t * (th1 - th0)).sin_cos();
+                        f(center + (u * cs + v * sn) * r, r * (r1 - r0) * (th1 - th0) * ws * wt);
+                    }
+                }
+            }
+            Region::Parallelogram { .. } => {
+                for &(s, ws) in g {
+                    for &(t, wt) in g {
+                        f(self.point(s, t), area * ws * wt);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether a Gauss rule of modest order cannot resolve the region whatever the
+    /// distance (a sector wider than a right angle).
+    #[inline]
+    pub fn too_wide(&self) -> bool {
+        matches!(*self, Region::Sector { th0, th1, .. } if th1 - th0 > 0.5 * PI + 1e-12)
+    }
+
+    /// A point on the plane of the region.
+    pub fn anchor(&self) -> DVec3 {
+        self.plane().0
+    }
+
+    /// Axis-aligned bounds (min, max).
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        let pts: Vec<DVec3> = match *self {
+            Region::Parallelogram { origin, e1, e2 } => vec![origin, origin + e1, origin + e2, origin + e1 + e2],
+            Region::Triangle { v0, e1, e2 } => vec![v0, v0 + e1, v0 + e2],
+            Region::Sector { center, u, v, r1, .. } => {
+                // The whole disk's box (a slight over-estimate for a sector).
+                let n = u.cross(v);
+                let ext = DVec3::new(
+                    (1.0 - n.x * n.x).max(0.0).sqrt(),
+                    (1.0 - n.y * n.y).max(0.0).sqrt(),
+                    (1.0 - n.z * n.z).max(0.0).sqrt(),
+                ) * r1;
+                vec![center - ext, center + ext]
+            }
+        };
+        let mut lo = pts[0];
+        let mut hi = pts[0];
+        for p in &pts[1..] {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        (lo, hi)
+    }
+}
+
+/// Coordinates (s, t) of an in-plane vector q = s·e1 + t·e2.
+fn plane_coords(q: DVec3, e1: DVec3, e2: DVec3) -> (f64, f64) {
+    let (a, b, c) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let (d, e) = (q.dot(e1), q.dot(e2));
+    let det = a * c - b * b;
+    ((c * d - b * e) / det, (a * e - b * d) / det)
+}
+
+/// A full disk as a sector.
+pub fn disk(center: DVec3, normal: DVec3, radius: f64, tangent: DVec3) -> Region {
+    let n = normal.normalize();
+    let u = (tangent - n * tangent.dot(n)).normalize();
+    let v = n.cross(u);
+    Region::Sector {
+        center,
+        u,
+        v,
+        r0: 0.0,
+        r1: radius,
+        th0: 0.0,
+        th1: 2.0 * PI,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shapes() -> Vec<Region> {
+        vec![
+            Region::Parallelogram {
+                origin: DVec3::new(0.1, 0.2, 0.3),
+                e1: DVec3::new(1.0, 0.2, 0.0),
+                e2: DVec3::new(0.3, 0.0, 0.7),
+            },
+            Region::Triangle {
+                v0: DVec3::new(0.0, 0.0, 1.0),
+                e1: DVec3::new(2.0, 0.0, 0.0),
+                e2: DVec3::new(0.5, 1.5, 0.2),
+            },
+            disk(DVec3::new(0.5, 0.5, 1.0), -DVec3::Z, 0.3, DVec3::X),
+        ]
+    }
+
+    #[test]
+    fn grid_and_split_preserve_area_and_normal() {
+        for r in shapes() {
+            let a = r.area();
+            for (n1, n2) in [(1, 1), (3, 5), (7, 2)] {
+                let parts = r.grid(n1, n2);
+                let sum: f64 = parts.iter().map(|p| p.area()).sum();
+                assert!((sum - a).abs() <= 1e-12 * a, "{r:?}: {sum} vs {a}");
+                for p in &parts {
+                    assert!(p.normal().dot(r.normal()) > 1.0 - 1e-12);
+                }
+            }
+            let sum: f64 = r.split4().iter().map(|p| p.area()).sum();
+            assert!((sum - a).abs() <= 1e-12 * a);
+        }
+    }
+
+    #[test]
+    fn gauss_rule_gives_area_and_centroid() {
+        for r in shapes() {
+            let rule = r.gauss_rule(4);
+            let w: f64 = rule.iter().map(|x| x.1).sum();
+            assert!((w - r.area()).abs() < 1e-12 * r.area());
+            let c = rule.iter().fold(DVec3::ZERO, |acc, (p, w)| acc + *p * *w) / w;
+            assert!((c - r.centroid()).length() < 1e-9, "{r:?}: {c} vs {}", r.centroid());
+        }
+    }
+
+    #[test]
+    fn rays_hit_inside_and_miss_outside() {
+        let sq = Region::Parallelogram {
+            origin: DVec3::ZERO,
+            e1: DVec3::X,
+            e2: DVec3::Y,
+        };
+        let t = sq.intersect(DVec3::new(0.3, 0.4, 2.0), -DVec3::Z).unwrap();
+        assert!((t - 2.0).abs() < 1e-15);
+        assert!(sq.intersect(DVec3::new(1.3, 0.4, 2.0), -DVec3::Z).is_none());
+        let d = disk(DVec3::ZERO, DVec3::Z, 1.0, DVec3::X);
+        assert!(d.intersect(DVec3::new(0.7, 0.7, 1.0), -DVec3::Z).is_some());
+        assert!(d.intersect(DVec3::new(0.75, 0.75, 1.0), -DVec3::Z).is_none());
+    }
+}

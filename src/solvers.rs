@@ -1,0 +1,229 @@
+//! Linear solvers for the 4×4-block system (I − K) B = b, behind one interface.
+//!
+//! The matrix A = I − K is stored dense, column-major (faer's layout), 4N × 4N.
+
+use crate::error::{Error, Result};
+use faer::linalg::solvers::Solve;
+use faer::{Mat, MatRef, Par};
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverKind {
+    /// Dense LU with partial pivoting (faer).
+    Lu,
+    /// Jacobi: x ← x + (b − A x), i.e. B ← b + K B, the bounce-by-bounce Neumann series.
+    Jacobi,
+    /// Block Gauss–Seidel over the 4×4 patch blocks.
+    GaussSeidel,
+    /// BiCGSTAB (faer), unpreconditioned.
+    Bicgstab,
+}
+
+impl SolverKind {
+    pub const ALL: [SolverKind; 4] = [SolverKind::Lu, SolverKind::Jacobi, SolverKind::GaussSeidel, SolverKind::Bicgstab];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            SolverKind::Lu => "lu",
+            SolverKind::Jacobi => "jacobi",
+            SolverKind::GaussSeidel => "gauss-seidel",
+            SolverKind::Bicgstab => "bicgstab",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<SolverKind> {
+        match s {
+            "lu" => Ok(SolverKind::Lu),
+            "jacobi" => Ok(SolverKind::Jacobi),
+            "gauss-seidel" | "gs" => Ok(SolverKind::GaussSeidel),
+            "bicgstab" | "krylov" => Ok(SolverKind::Bicgstab),
+            _ => Err(Error::input(format!(
+                "unknown solver '{s}'; choose one of: lu, jacobi, gauss-seidel, bicgstab"
+            ))),
+        }
+    }
+}
+
+/// A dense system A x = b with A column-major.
+pub struct System {
+    pub n: usize,
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct SolveReport {
+    pub x: Vec<f64>,
+    pub solver: SolverKind,
+    pub iterations: usize,
+    /// ‖b − A x‖₂ / ‖b‖₂ at the end.
+    pub residual: f64,
+    pub seconds: f64,
+}
+
+/// Iteration cap of the iterative solvers.
+pub const MAX_ITERATIONS: usize = 10_000;
+
+impl System {
+    pub fn matrix(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.a, self.n, self.n)
+    }
+
+    /// r = b − A x.
+    pub fn residual_vec(&self, x: &[f64]) -> Vec<f64> {
+        let xm = MatRef::from_column_major_slice(x, self.n, 1);
+        let ax: Mat<f64> = self.matrix() * xm;
+        (0..self.n).map(|i| self.b[i] - ax[(i, 0)]).collect()
+    }
+
+    pub fn relative_residual(&self, x: &[f64]) -> f64 {
+        let bn = norm(&self.b);
+        if bn == 0.0 {
+            return norm(&self.residual_vec(x));
+        }
+        norm(&self.residual_vec(x)) / bn
+    }
+
+    pub fn solve(&self, kind: SolverKind, tol: f64) -> Result<SolveReport> {
+        let t0 = Instant::now();
+        let n = self.n;
+        let mut iterations = 0;
+        let x = match kind {
+            SolverKind::Lu => {
+                let lu = self.matrix().partial_piv_lu();
+                let b = MatRef::from_column_major_slice(&self.b, n, 1);
+                let x = lu.solve(b);
+                iterations = 1;
+                (0..n).map(|i| x[(i, 0)]).collect()
+            }
+            SolverKind::Jacobi => {
+                let mut x = self.b.clone();
+                let bn = norm(&self.b).max(f64::MIN_POSITIVE);
+                loop {
+                    let r = self.residual_vec(&x);
+                    if norm(&r) / bn <= tol {
+                        break;
+                    }
+                    if iterations >= MAX_ITERATIONS {
+                        return Err(no_convergence(kind, norm(&r) / bn));
+                    }
+                    for i in 0..n {
+                        x[i] += r[i];
+                    }
+                    iterations += 1;
+                }
+                x
+            }
+            SolverKind::GaussSeidel => self.gauss_seidel(tol, &mut iterations)?,
+            SolverKind::Bicgstab => {
+                use faer::dyn_stack::{MemBuffer, MemStack};
+                use faer::matrix_free::bicgstab::{bicgstab, bicgstab_scratch, BicgParams};
+                use faer::matrix_free::IdentityPrecond;
+                let a = self.matrix();
+                let b = MatRef::from_column_major_slice(&self.b, n, 1);
+                let mut out = Mat::<f64>::zeros(n, 1);
+                let id = IdentityPrecond { dim: n };
+                let params = BicgParams {
+                    initial_guess: faer::matrix_free::InitialGuessStatus::Zero,
+                    abs_tolerance: 0.0,
+                    rel_tolerance: tol,
+                    max_iters: MAX_ITERATIONS,
+                    ..Default::default()
+                };
+                let par = Par::rayon(0);
+                let mut mem = MemBuffer::new(bicgstab_scratch(id, id, a, 1, par));
+                let info = bicgstab(out.as_mut(), id, id, a, b, params, |_| {}, par, MemStack::new(&mut mem))
+                    .map_err(|e| Error::failure(format!("bicgstab did not converge: {e:?}")))?;
+                iterations = info.iter_count;
+                (0..n).map(|i| out[(i, 0)]).collect()
+            }
+        };
+        let residual = self.relative_residual(&x);
+        Ok(SolveReport {
+            x,
+            solver: kind,
+            iterations,
+            residual,
+            seconds: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Block Gauss–Seidel on 4×4 blocks: for each patch i in turn,
+    /// A_ii x_i = b_i − Σ_{j≠i} A_ij x_j with the newest x_j.
+    fn gauss_seidel(&self, tol: f64, iterations: &mut usize) -> Result<Vec<f64>> {
+        let n = self.n;
+        let nb = n / 4;
+        // Row-major copy so that each row block is contiguous.
+        let at: Vec<f64> = {
+            let mut t = vec![0.0; n * n];
+            for c in 0..n {
+                for r in 0..n {
+                    t[r * n + c] = self.a[c * n + r];
+                }
+            }
+            t
+        };
+        let inv_diag: Vec<nalgebra::Matrix4<f64>> = (0..nb)
+            .map(|i| {
+                let m = nalgebra::Matrix4::from_fn(|r, c| at[(4 * i + r) * n + 4 * i + c]);
+                m.try_inverse().unwrap_or_else(nalgebra::Matrix4::identity)
+            })
+            .collect();
+        let mut x = self.b.clone();
+        let bn = norm(&self.b).max(f64::MIN_POSITIVE);
+        loop {
+            let res = self.relative_residual_with(&at, &x) / bn;
+            if res <= tol {
+                return Ok(x);
+            }
+            if *iterations >= MAX_ITERATIONS {
+                return Err(no_convergence(SolverKind::GaussSeidel, res));
+            }
+            for i in 0..nb {
+                let mut rhs = nalgebra::Vector4::zeros();
+                for r in 0..4 {
+                    let row = &at[(4 * i + r) * n..(4 * i + r + 1) * n];
+                    let mut s = self.b[4 * i + r];
+                    s -= dot(row, &x);
+                    // add back the diagonal block's own contribution
+                    for c in 0..4 {
+                        s += row[4 * i + c] * x[4 * i + c];
+                    }
+                    rhs[r] = s;
+                }
+                let xi = inv_diag[i] * rhs;
+                x[4 * i..4 * i + 4].copy_from_slice(xi.as_slice());
+            }
+            *iterations += 1;
+        }
+    }
+
+    fn relative_residual_with(&self, at: &[f64], x: &[f64]) -> f64 {
+        use rayon::prelude::*;
+        let n = self.n;
+        let s: f64 = (0..n)
+            .into_par_iter()
+            .map(|r| {
+                let v = self.b[r] - dot(&at[r * n..(r + 1) * n], x);
+                v * v
+            })
+            .sum();
+        s.sqrt()
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn norm(v: &[f64]) -> f64 {
+    dot(v, v).sqrt()
+}
+
+fn no_convergence(kind: SolverKind, res: f64) -> Error {
+    Error::failure(format!(
+        "solver {} did not reach the tolerance in {MAX_ITERATIONS} iterations (relative residual {res:.3e}); \
+         the scene may reflect almost all light (ρ → 1): try --solver lu",
+        kind.name()
+    ))
+}
