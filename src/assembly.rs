@@ -43,6 +43,8 @@ pub struct Accuracy {
     pub max_inner_depth: u32,
     /// Largest depth of the receiver-side splitting.
     pub max_outer_depth: u32,
+    /// Largest depth to which cells crossed by a shadow edge are split.
+    pub max_shadow_depth: u32,
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
     /// last one a region is split.
     pub thresholds: [f64; 4],
@@ -53,6 +55,7 @@ impl Default for Accuracy {
         Accuracy {
             max_inner_depth: 10,
             max_outer_depth: 3,
+            max_shadow_depth: 9,
             thresholds: [3.0, 1.5, 0.75, 0.4],
         }
     }
@@ -125,6 +128,33 @@ fn inner(
             return;
         }
     };
+    if check_visibility && depth < acc.max_shadow_depth {
+        // A shadow edge crossing the cell: refine where the visibility changes, since a
+        // Gauss rule cannot integrate a discontinuity.
+        // The corners are tested too: an edge between a corner and the outermost Gauss
+        // point would otherwise go unnoticed.
+        let (mut seen, mut hidden) = (false, false);
+        let mut test = |p: DVec3| {
+            if geometry.visible(recv.position, recv.on, p, src.on) {
+                seen = true;
+            } else {
+                hidden = true;
+            }
+        };
+        for (s, t) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+            test(region.point(s, t));
+        }
+        region.for_each_gauss(order, |p, _| test(p));
+        if !seen {
+            return;
+        }
+        if hidden {
+            for sub in region.split4() {
+                inner(recv, response, scalar, src, &sub, geometry, check_visibility, acc, depth + 1, sum);
+            }
+            return;
+        }
+    }
     region.for_each_gauss(order, |p, w| {
         let sp = SurfacePoint {
             position: p,

@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
-use faer::{Mat, MatRef, Par};
+use faer::{Mat, MatRef};
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -15,7 +15,7 @@ pub enum SolverKind {
     Jacobi,
     /// Block Gauss–Seidel over the 4×4 patch blocks.
     GaussSeidel,
-    /// BiCGSTAB (faer), unpreconditioned.
+    /// BiCGSTAB (Krylov), unpreconditioned.
     Bicgstab,
 }
 
@@ -115,28 +115,7 @@ impl System {
                 x
             }
             SolverKind::GaussSeidel => self.gauss_seidel(tol, &mut iterations)?,
-            SolverKind::Bicgstab => {
-                use faer::dyn_stack::{MemBuffer, MemStack};
-                use faer::matrix_free::bicgstab::{bicgstab, bicgstab_scratch, BicgParams};
-                use faer::matrix_free::IdentityPrecond;
-                let a = self.matrix();
-                let b = MatRef::from_column_major_slice(&self.b, n, 1);
-                let mut out = Mat::<f64>::zeros(n, 1);
-                let id = IdentityPrecond { dim: n };
-                let params = BicgParams {
-                    initial_guess: faer::matrix_free::InitialGuessStatus::Zero,
-                    abs_tolerance: 0.0,
-                    rel_tolerance: tol,
-                    max_iters: MAX_ITERATIONS,
-                    ..Default::default()
-                };
-                let par = Par::rayon(0);
-                let mut mem = MemBuffer::new(bicgstab_scratch(id, id, a, 1, par));
-                let info = bicgstab(out.as_mut(), id, id, a, b, params, |_| {}, par, MemStack::new(&mut mem))
-                    .map_err(|e| Error::failure(format!("bicgstab did not converge: {e:?}")))?;
-                iterations = info.iter_count;
-                (0..n).map(|i| out[(i, 0)]).collect()
-            }
+            SolverKind::Bicgstab => self.bicgstab(tol, &mut iterations)?,
         };
         let residual = self.relative_residual(&x);
         Ok(SolveReport {
@@ -196,6 +175,51 @@ impl System {
             }
             *iterations += 1;
         }
+    }
+
+    /// Unpreconditioned BiCGSTAB (van der Vorst 1992), with faer doing the products.
+    /// (faer 0.24's `matrix_free::bicgstab` returned Ok with a relative residual of 0.9
+    /// on this system in our tests, so the textbook recurrence is used instead.)
+    fn bicgstab(&self, tol: f64, iterations: &mut usize) -> Result<Vec<f64>> {
+        let n = self.n;
+        let a = self.matrix();
+        let matvec = |v: &[f64]| -> Vec<f64> {
+            let m: Mat<f64> = a * MatRef::from_column_major_slice(v, n, 1);
+            (0..n).map(|i| m[(i, 0)]).collect()
+        };
+        let bn = norm(&self.b).max(f64::MIN_POSITIVE);
+        let mut x = vec![0.0; n];
+        let mut r = self.b.clone();
+        let r0 = r.clone();
+        let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+        let mut v = vec![0.0; n];
+        let mut p = vec![0.0; n];
+        while norm(&r) / bn > tol {
+            if *iterations >= MAX_ITERATIONS {
+                return Err(no_convergence(SolverKind::Bicgstab, norm(&r) / bn));
+            }
+            let rho_new = dot(&r0, &r);
+            if rho_new == 0.0 || omega == 0.0 {
+                return Err(Error::failure("bicgstab broke down (ρ or ω = 0); try --solver lu or gauss-seidel"));
+            }
+            let beta = (rho_new / rho) * (alpha / omega);
+            rho = rho_new;
+            for i in 0..n {
+                p[i] = r[i] + beta * (p[i] - omega * v[i]);
+            }
+            v = matvec(&p);
+            alpha = rho / dot(&r0, &v);
+            let s: Vec<f64> = (0..n).map(|i| r[i] - alpha * v[i]).collect();
+            let t = matvec(&s);
+            let tt = dot(&t, &t);
+            omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
+            for i in 0..n {
+                x[i] += alpha * p[i] + omega * s[i];
+                r[i] = s[i] - omega * t[i];
+            }
+            *iterations += 1;
+        }
+        Ok(x)
     }
 
     fn relative_residual_with(&self, at: &[f64], x: &[f64]) -> f64 {
