@@ -6,7 +6,10 @@ use polarad::scene::Scene;
 use std::path::Path;
 
 fn main() {
-    let div: usize = std::env::var("DIV").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
+    let div: usize = std::env::var("DIV")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(8);
     let mut acc = Accuracy::default();
     if let Ok(t) = std::env::var("THRESH") {
         let v: Vec<f64> = t.split(',').map(|x| x.parse().unwrap()).collect();
@@ -35,5 +38,8 @@ fn main() {
         }
         worst = worst.max((s - 1.0).abs());
     }
-    println!("div {div} patches {} assembly {dt:.2} s  worst |row sum - 1| {worst:.2e}", n / 4);
+    println!(
+        "div {div} patches {} assembly {dt:.2} s  worst |row sum - 1| {worst:.2e}",
+        n / 4
+    );
 }

@@ -98,7 +98,18 @@ pub fn point_from_source(
     acc: &Accuracy,
 ) -> Mueller {
     let mut sum = Mueller::zeros();
-    inner(recv, response, scalar, src, &src.region, geometry, check_visibility, acc, 0, &mut sum);
+    inner(
+        recv,
+        response,
+        scalar,
+        src,
+        &src.region,
+        geometry,
+        check_visibility,
+        acc,
+        0,
+        &mut sum,
+    );
     sum
 }
 
@@ -117,13 +128,28 @@ fn inner(
 ) {
     let c = region.centroid();
     let d = region.diameter();
-    let ratio = if region.too_wide() { 0.0 } else { gap(recv.position, c, d) / d };
+    let ratio = if region.too_wide() {
+        0.0
+    } else {
+        gap(recv.position, c, d) / d
+    };
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
         None if depth >= acc.max_inner_depth => 6,
         None => {
             for sub in region.split4() {
-                inner(recv, response, scalar, src, &sub, geometry, check_visibility, acc, depth + 1, sum);
+                inner(
+                    recv,
+                    response,
+                    scalar,
+                    src,
+                    &sub,
+                    geometry,
+                    check_visibility,
+                    acc,
+                    depth + 1,
+                    sum,
+                );
             }
             return;
         }
@@ -150,7 +176,18 @@ fn inner(
         }
         if hidden {
             for sub in region.split4() {
-                inner(recv, response, scalar, src, &sub, geometry, check_visibility, acc, depth + 1, sum);
+                inner(
+                    recv,
+                    response,
+                    scalar,
+                    src,
+                    &sub,
+                    geometry,
+                    check_visibility,
+                    acc,
+                    depth + 1,
+                    sum,
+                );
             }
             return;
         }
@@ -203,7 +240,19 @@ pub fn region_from_source(
     let mut sum = Mueller::zeros();
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
-    outer(recv, &recv.region, scalar, src, src_c, src_d, geometry, check_visibility, acc, 0, &mut sum);
+    outer(
+        recv,
+        &recv.region,
+        scalar,
+        src,
+        src_c,
+        src_d,
+        geometry,
+        check_visibility,
+        acc,
+        0,
+        &mut sum,
+    );
     sum / recv.region.area()
 }
 
@@ -223,13 +272,29 @@ fn outer(
 ) {
     let c = region.centroid();
     let d = region.diameter();
-    let ratio = if region.too_wide() { 0.0 } else { gap(c, src_c, src_d + d) / d };
+    let ratio = if region.too_wide() {
+        0.0
+    } else {
+        gap(c, src_c, src_d + d) / d
+    };
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
         None if depth >= acc.max_outer_depth => 4,
         None => {
             for sub in region.split4() {
-                outer(recv, &sub, scalar, src, src_c, src_d, geometry, check_visibility, acc, depth + 1, sum);
+                outer(
+                    recv,
+                    &sub,
+                    scalar,
+                    src,
+                    src_c,
+                    src_d,
+                    geometry,
+                    check_visibility,
+                    acc,
+                    depth + 1,
+                    sum,
+                );
             }
             return;
         }
@@ -241,7 +306,15 @@ fn outer(
             tangent: recv.tangent,
             on: recv.on,
         };
-        let block = point_from_source(&rp, Response::Surface(recv.material), scalar, src, geometry, check_visibility, acc);
+        let block = point_from_source(
+            &rp,
+            Response::Surface(recv.material),
+            scalar,
+            src,
+            geometry,
+            check_visibility,
+            acc,
+        );
         *sum += block * w;
     });
 }

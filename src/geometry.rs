@@ -72,7 +72,14 @@ impl Geometry {
             hi = hi.max(*b);
         }
         // Pad the f32 boxes well beyond f32 rounding so that no f64 hit is ever culled.
-        let mag = if parts.is_empty() { 1.0 } else { lo.abs().max(hi.abs()).max_element().max((hi - lo).max_element()) };
+        let mag = if parts.is_empty() {
+            1.0
+        } else {
+            lo.abs()
+                .max(hi.abs())
+                .max_element()
+                .max((hi - lo).max_element())
+        };
         let pad = 1e-5 * mag;
         let boxes: Vec<PaddedBox> = bounds
             .iter()
@@ -81,7 +88,11 @@ impl Geometry {
         let bvh = if boxes.is_empty() {
             Bvh2::default()
         } else {
-            obvhs::bvh2::builder::build_bvh2(&boxes, BvhBuildParams::medium_build(), &mut Duration::default())
+            obvhs::bvh2::builder::build_bvh2(
+                &boxes,
+                BvhBuildParams::medium_build(),
+                &mut Duration::default(),
+            )
         };
         // Reorder the parts into BVH order so that leaves index them directly.
         let prims = bvh
@@ -102,7 +113,11 @@ impl Geometry {
             g.clear = (0..n * n)
                 .map(|ab| {
                     let (a, b) = (ab / n, ab % n);
-                    (0..n).all(|c| c == a || c == b || g.cannot_block(c, &[&g.parts[a].1, &g.parts[b].1], &[a, b], eps))
+                    (0..n).all(|c| {
+                        c == a
+                            || c == b
+                            || g.cannot_block(c, &[&g.parts[a].1, &g.parts[b].1], &[a, b], eps)
+                    })
                 })
                 .collect();
         }
@@ -113,7 +128,10 @@ impl Geometry {
         let mut m: f64 = 1e-300;
         for (_, r) in &self.parts {
             let (lo, hi) = r.bounds();
-            m = m.max(lo.abs().max_element()).max(hi.abs().max_element()).max((hi - lo).max_element());
+            m = m
+                .max(lo.abs().max_element())
+                .max(hi.abs().max_element())
+                .max((hi - lo).max_element());
         }
         m
     }
@@ -174,7 +192,11 @@ impl Geometry {
 
     /// [`Geometry::set_part_clear`] for a single point.
     pub fn point_part_clear(&self, p: DVec3, n: DVec3, on: &[usize], b: usize) -> bool {
-        let point = Region::Triangle { v0: p, e1: DVec3::ZERO, e2: DVec3::ZERO };
+        let point = Region::Triangle {
+            v0: p,
+            e1: DVec3::ZERO,
+            e2: DVec3::ZERO,
+        };
         self.set_part_clear(&point, n, on, b)
     }
 

@@ -56,7 +56,12 @@ struct MuellerArgs {
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     k: f64,
     /// Comma-separated incidence cosines in [0, 1], e.g. 1,0.8,0.5.
-    #[arg(long, value_delimiter = ',', required = true, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
     cos: Vec<f64>,
     /// Fresnel fraction a in [0, 1]: print the material matrix a·M_F + (1 − a)·ρ_d·E11.
     #[arg(long, requires = "lambert", allow_hyphen_values = true)]
@@ -124,16 +129,22 @@ fn cmd_mueller(a: &MuellerArgs) -> Result<()> {
     }
     for &c in &a.cos {
         if !(0.0..=1.0).contains(&c) {
-            return Err(Error::input(format!("--cos values must lie in [0, 1], got {c}")));
+            return Err(Error::input(format!(
+                "--cos values must lie in [0, 1], got {c}"
+            )));
         }
     }
     let material = match (a.fresnel_fraction, a.lambert) {
         (Some(f), Some(l)) => {
             if !(0.0..=1.0).contains(&f) {
-                return Err(Error::input(format!("--fresnel-fraction must lie in [0, 1], got {f}")));
+                return Err(Error::input(format!(
+                    "--fresnel-fraction must lie in [0, 1], got {f}"
+                )));
             }
             if !(0.0..=1.0).contains(&l) {
-                return Err(Error::input(format!("--lambert must lie in [0, 1], got {l}")));
+                return Err(Error::input(format!(
+                    "--lambert must lie in [0, 1], got {l}"
+                )));
             }
             Some(Material::new("cli", l, f, a.eta, a.k))
         }
@@ -165,7 +176,10 @@ fn cmd_mueller(a: &MuellerArgs) -> Result<()> {
 }
 
 fn default_out(scene: &Path) -> PathBuf {
-    let stem = scene.file_stem().and_then(|s| s.to_str()).unwrap_or("scene");
+    let stem = scene
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("scene");
     PathBuf::from("results").join(stem)
 }
 
@@ -207,8 +221,14 @@ fn cmd_solve(a: &SolveArgs) -> Result<()> {
         "peak_memory_bytes": output::peak_memory_bytes(),
         "detector_sets": output::detector_set_stats(&scene, &sol.detectors),
     });
-    output::write_atomic(&out.join("detectors.csv"), &output::detectors_csv(&scene, &sol.detectors, None)?)?;
-    output::write_atomic(&out.join("patches.csv"), &output::patches_csv(&scene, &sol.radiosity)?)?;
+    output::write_atomic(
+        &out.join("detectors.csv"),
+        &output::detectors_csv(&scene, &sol.detectors, None)?,
+    )?;
+    output::write_atomic(
+        &out.join("patches.csv"),
+        &output::patches_csv(&scene, &sol.radiosity)?,
+    )?;
     output::write_atomic(&out.join("summary.json"), &output::json_bytes(&summary)?)?;
     println!(
         "{} patches ({} unknowns), solver {}: {} iterations, residual {:.2e}; assembly {:.2} s, solve {:.2} s, gather {:.2} s",
@@ -221,8 +241,15 @@ fn cmd_solve(a: &SolveArgs) -> Result<()> {
         sol.report.seconds,
         sol.gather_seconds
     );
-    print!("{}", output::detector_table(&scene, &sol.detectors, None, 24));
-    for (name, s) in output::detector_set_stats(&scene, &sol.detectors).as_object().into_iter().flatten() {
+    print!(
+        "{}",
+        output::detector_table(&scene, &sol.detectors, None, 24)
+    );
+    for (name, s) in output::detector_set_stats(&scene, &sol.detectors)
+        .as_object()
+        .into_iter()
+        .flatten()
+    {
         println!(
             "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",
             s["Emin"].as_f64().unwrap_or(0.0),
@@ -231,6 +258,9 @@ fn cmd_solve(a: &SolveArgs) -> Result<()> {
             s["uniformity"].as_f64().unwrap_or(0.0)
         );
     }
-    println!("wrote {}/{{detectors.csv, patches.csv, summary.json}}", out.display());
+    println!(
+        "wrote {}/{{detectors.csv, patches.csv, summary.json}}",
+        out.display()
+    );
     Ok(())
 }

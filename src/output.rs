@@ -9,8 +9,12 @@ use std::path::{Path, PathBuf};
 
 /// Writes `bytes` to `path` atomically (temporary file + rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| Error::failure(format!("cannot create directory {}: {e}", dir.display())))?;
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::failure(format!("cannot create directory {}: {e}", dir.display())))?;
     let tmp: PathBuf = dir.join(format!(
         ".{}.tmp{}",
         path.file_name().and_then(|s| s.to_str()).unwrap_or("out"),
@@ -24,16 +28,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })();
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::failure(format!("cannot write {}: {e}", path.display())));
+        return Err(Error::failure(format!(
+            "cannot write {}: {e}",
+            path.display()
+        )));
     }
     Ok(())
 }
 
 fn csv_bytes(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(header).map_err(|e| Error::failure(e.to_string()))?;
+    w.write_record(header)
+        .map_err(|e| Error::failure(e.to_string()))?;
     for r in rows {
-        w.write_record(&r).map_err(|e| Error::failure(e.to_string()))?;
+        w.write_record(&r)
+            .map_err(|e| Error::failure(e.to_string()))?;
     }
     w.into_inner().map_err(|e| Error::failure(e.to_string()))
 }
@@ -42,7 +51,13 @@ fn csv_bytes(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result
 pub fn num(x: f64) -> String {
     format!("{x:e}")
         .parse::<f64>()
-        .map(|v| if v == x { format!("{x}") } else { format!("{x:e}") })
+        .map(|v| {
+            if v == x {
+                format!("{x}")
+            } else {
+                format!("{x:e}")
+            }
+        })
         .unwrap_or_else(|_| format!("{x}"))
 }
 
@@ -75,7 +90,8 @@ pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Resu
 /// patches.csv: geometry and Stokes radiosity of every patch.
 pub fn patches_csv(scene: &Scene, b: &[Stokes]) -> Result<Vec<u8>> {
     let header = [
-        "patch", "surface", "part", "cx", "cy", "cz", "nx", "ny", "nz", "area", "B_I", "B_Q", "B_U", "B_V", "dop",
+        "patch", "surface", "part", "cx", "cy", "cz", "nx", "ny", "nz", "area", "B_I", "B_Q",
+        "B_U", "B_V", "dop",
     ];
     let rows = scene.patches.iter().enumerate().map(|(i, p)| {
         let mut r = vec![
@@ -132,7 +148,12 @@ pub fn peak_memory_bytes() -> Option<u64> {
 }
 
 /// A small fixed-width table of the detectors' Stokes irradiance.
-pub fn detector_table(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>, max_rows: usize) -> String {
+pub fn detector_table(
+    scene: &Scene,
+    e: &[Stokes],
+    se: Option<&[Stokes]>,
+    max_rows: usize,
+) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
     let _ = writeln!(
@@ -169,7 +190,11 @@ pub fn detector_table(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>, max_ro
         s.push('\n');
     }
     if scene.detectors.len() > max_rows {
-        let _ = writeln!(s, "  … {} more rows in detectors.csv", scene.detectors.len() - max_rows);
+        let _ = writeln!(
+            s,
+            "  … {} more rows in detectors.csv",
+            scene.detectors.len() - max_rows
+        );
     }
     s
 }

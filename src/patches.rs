@@ -27,7 +27,13 @@ pub struct Patch {
 }
 
 impl Patch {
-    pub fn new(region: Region, surface: usize, part: usize, material: usize, tangent: DVec3) -> Self {
+    pub fn new(
+        region: Region,
+        surface: usize,
+        part: usize,
+        material: usize,
+        tangent: DVec3,
+    ) -> Self {
         Patch {
             region,
             surface,

@@ -1,7 +1,9 @@
 //! The deterministic solver (MODEL.md §6): assemble (I − K) B = B_e + B_lum, solve it,
 //! and gather the detectors' Stokes irradiance E(r_d) = E_lum(r_d) + Σ_j G_dj B_j.
 
-use crate::assembly::{point_from_source, region_from_source, Accuracy, Receiver, Response, Source};
+use crate::assembly::{
+    point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
+};
 use crate::error::{Error, Result};
 use crate::scene::Scene;
 use crate::solvers::{SolveReport, SolverKind, System};
@@ -140,14 +142,22 @@ pub fn source_term(scene: &Scene, scalar: bool, acc: &Accuracy) -> Vec<f64> {
     let lum_clear: Vec<Vec<bool>> = scene
         .luminaires
         .iter()
-        .map(|l| (0..scene.parts.len()).map(|b| geom.set_part_clear(&l.region, l.normal, &l.on_parts, b)).collect())
+        .map(|l| {
+            (0..scene.parts.len())
+                .map(|b| geom.set_part_clear(&l.region, l.normal, &l.on_parts, b))
+                .collect()
+        })
         .collect();
     let per_patch: Vec<Stokes> = scene
         .patches
         .par_iter()
         .map(|p| {
             let mat = &scene.materials[p.material];
-            let mut b = if scalar { Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0) } else { mat.exitance };
+            let mut b = if scalar {
+                Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0)
+            } else {
+                mat.exitance
+            };
             let on = [p.part];
             let recv = Receiver {
                 region: p.region,
@@ -185,7 +195,9 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                 tangent: d.tangent,
                 on: &d.on_parts,
             };
-            let clear: Vec<bool> = (0..scene.parts.len()).map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b)).collect();
+            let clear: Vec<bool> = (0..scene.parts.len())
+                .map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b))
+                .collect();
             let mut e = Stokes::zeros();
             for l in &scene.luminaires {
                 let src = Source {
@@ -195,7 +207,8 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                     on: &l.on_parts,
                 };
                 let check = !luminaire_clear_of_point(scene, l, d);
-                let g = point_from_source(&recv, Response::Detector, scalar, &src, geom, check, acc);
+                let g =
+                    point_from_source(&recv, Response::Detector, scalar, &src, geom, check, acc);
                 e += g * l.exitance();
             }
             for (j, p) in scene.patches.iter().enumerate() {
@@ -210,7 +223,15 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                     tangent: p.tangent,
                     on: &on,
                 };
-                let g = point_from_source(&recv, Response::Detector, scalar, &src, geom, !clear[p.part], acc);
+                let g = point_from_source(
+                    &recv,
+                    Response::Detector,
+                    scalar,
+                    &src,
+                    geom,
+                    !clear[p.part],
+                    acc,
+                );
                 e += g * b;
             }
             e
@@ -220,7 +241,11 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
 
 /// Whether no part blocks the segments from a detector to a luminaire: every part is
 /// either one the ends lie on, or has both ends on one side of its plane.
-fn luminaire_clear_of_point(scene: &Scene, l: &crate::scene::Luminaire, d: &crate::scene::Detector) -> bool {
+fn luminaire_clear_of_point(
+    scene: &Scene,
+    l: &crate::scene::Luminaire,
+    d: &crate::scene::Detector,
+) -> bool {
     let point = crate::shapes::Region::Triangle {
         v0: d.position,
         e1: glam::DVec3::ZERO,
@@ -246,7 +271,11 @@ pub fn solve(scene: &Scene, opts: &Options) -> Result<Solution> {
     let assembly_seconds = t0.elapsed().as_secs_f64();
     let report = system.solve(opts.solver, opts.tol)?;
     drop(system);
-    let radiosity: Vec<Stokes> = report.x.chunks_exact(4).map(Stokes::from_column_slice).collect();
+    let radiosity: Vec<Stokes> = report
+        .x
+        .chunks_exact(4)
+        .map(Stokes::from_column_slice)
+        .collect();
     let t1 = Instant::now();
     let detectors = gather(scene, &radiosity, opts.scalar, &opts.accuracy);
     let gather_seconds = t1.elapsed().as_secs_f64();

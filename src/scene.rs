@@ -217,8 +217,12 @@ pub struct Scene {
 impl Scene {
     /// Reads, overrides (`PATH=VALUE` pairs) and validates a scene file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::input(format!("{}: cannot read the scene file: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            Error::input(format!(
+                "{}: cannot read the scene file: {e}",
+                path.display()
+            ))
+        })?;
         Scene::from_str(&text, path, overrides)
     }
 
@@ -266,17 +270,32 @@ impl Scene {
         );
         for (i, surf) in self.surfaces.iter().enumerate() {
             let n = self.patches.iter().filter(|p| p.surface == i).count();
-            let area: f64 = self.patches.iter().filter(|p| p.surface == i).map(|p| p.area).sum();
+            let area: f64 = self
+                .patches
+                .iter()
+                .filter(|p| p.surface == i)
+                .map(|p| p.area)
+                .sum();
             let _ = writeln!(
                 s,
                 "  {:<16} {:<8} material {:<10} {:>6} patches  area {:.6}",
                 surf.name, surf.kind, self.materials[surf.material].name, n, area
             );
         }
-        let _ = writeln!(s, "patches    {} ({} unknowns)", self.patches.len(), 4 * self.patches.len());
+        let _ = writeln!(
+            s,
+            "patches    {} ({} unknowns)",
+            self.patches.len(),
+            4 * self.patches.len()
+        );
         let _ = writeln!(s, "total area {:.6}", self.total_area());
         let lum: f64 = self.luminaires.iter().map(|l| l.flux).sum();
-        let _ = writeln!(s, "luminaires {} (total flux {:.6})", self.luminaires.len(), lum);
+        let _ = writeln!(
+            s,
+            "luminaires {} (total flux {:.6})",
+            self.luminaires.len(),
+            lum
+        );
         for l in &self.luminaires {
             let _ = writeln!(
                 s,
@@ -284,7 +303,12 @@ impl Scene {
                 l.name, l.flux, l.area, l.stokes[0], l.stokes[1], l.stokes[2], l.stokes[3]
             );
         }
-        let _ = writeln!(s, "detectors  {} points in {} sets", self.detectors.len(), self.detector_sets.len());
+        let _ = writeln!(
+            s,
+            "detectors  {} points in {} sets",
+            self.detectors.len(),
+            self.detector_sets.len()
+        );
         for d in &self.detector_sets {
             let _ = writeln!(s, "  {:<16} {} points", d.name, d.range.len());
         }
@@ -319,12 +343,16 @@ pub fn apply_overrides(text: &str, path: &Path, overrides: &[String]) -> Result<
 
 /// Splits "PATH=VALUE" and parses VALUE as a TOML value (a bare word becomes a string).
 pub fn parse_override(o: &str) -> Result<(String, toml_edit::Value)> {
-    let (key, value) = o
-        .split_once('=')
-        .ok_or_else(|| Error::input(format!("--set '{o}': expected PATH=VALUE, e.g. materials.wall.fresnel_fraction=0.3")))?;
+    let (key, value) = o.split_once('=').ok_or_else(|| {
+        Error::input(format!(
+            "--set '{o}': expected PATH=VALUE, e.g. materials.wall.fresnel_fraction=0.3"
+        ))
+    })?;
     let key = key.trim();
     if key.is_empty() || key.split('.').any(|s| s.is_empty()) {
-        return Err(Error::input(format!("--set '{o}': the path '{key}' has an empty part")));
+        return Err(Error::input(format!(
+            "--set '{o}': the path '{key}' has an empty part"
+        )));
     }
     let value = value.trim();
     let v = value
@@ -333,12 +361,19 @@ pub fn parse_override(o: &str) -> Result<(String, toml_edit::Value)> {
     Ok((key.to_string(), v))
 }
 
-fn set_in_table(t: &mut toml_edit::Table, segs: &[&str], val: toml_edit::Value, o: &str) -> Result<()> {
+fn set_in_table(
+    t: &mut toml_edit::Table,
+    segs: &[&str],
+    val: toml_edit::Value,
+    o: &str,
+) -> Result<()> {
     let (seg, rest) = segs.split_first().expect("non-empty path");
     if rest.is_empty() {
         return match t.get_mut(seg) {
             Some(toml_edit::Item::Value(v)) => replace_value(v, val, o),
-            Some(_) => Err(Error::input(format!("--set '{o}': '{seg}' is a table, not a value"))),
+            Some(_) => Err(Error::input(format!(
+                "--set '{o}': '{seg}' is a table, not a value"
+            ))),
             None => {
                 t.insert(seg, toml_edit::Item::Value(val));
                 Ok(())
@@ -353,7 +388,9 @@ fn set_in_table(t: &mut toml_edit::Table, segs: &[&str], val: toml_edit::Value, 
             let idx = parse_index(rest[0], n, o)?;
             let child = arr.get_mut(idx).expect("index checked");
             if rest.len() == 1 {
-                return Err(Error::input(format!("--set '{o}': cannot replace a whole table")));
+                return Err(Error::input(format!(
+                    "--set '{o}': cannot replace a whole table"
+                )));
             }
             set_in_table(child, &rest[1..], val, o)
         }
@@ -365,7 +402,12 @@ fn set_in_table(t: &mut toml_edit::Table, segs: &[&str], val: toml_edit::Value, 
     }
 }
 
-fn set_in_value(v: &mut toml_edit::Value, segs: &[&str], val: toml_edit::Value, o: &str) -> Result<()> {
+fn set_in_value(
+    v: &mut toml_edit::Value,
+    segs: &[&str],
+    val: toml_edit::Value,
+    o: &str,
+) -> Result<()> {
     let (seg, rest) = segs.split_first().expect("non-empty path");
     let child = match v {
         toml_edit::Value::InlineTable(t) => {
@@ -380,7 +422,11 @@ fn set_in_value(v: &mut toml_edit::Value, segs: &[&str], val: toml_edit::Value, 
             let idx = parse_index(seg, a.len(), o)?;
             a.get_mut(idx).expect("index checked")
         }
-        _ => return Err(Error::input(format!("--set '{o}': '{seg}' is below a plain value"))),
+        _ => {
+            return Err(Error::input(format!(
+                "--set '{o}': '{seg}' is below a plain value"
+            )))
+        }
     };
     if rest.is_empty() {
         replace_value(child, val, o)
@@ -401,7 +447,9 @@ fn parse_index(seg: &str, n: usize, o: &str) -> Result<usize> {
 
 fn replace_value(slot: &mut toml_edit::Value, mut val: toml_edit::Value, o: &str) -> Result<()> {
     if matches!(slot, toml_edit::Value::InlineTable(_)) {
-        return Err(Error::input(format!("--set '{o}': the target is a table, not a value")));
+        return Err(Error::input(format!(
+            "--set '{o}': the target is a table, not a value"
+        )));
     }
     *val.decor_mut() = slot.decor().clone();
     *slot = val;
@@ -434,7 +482,10 @@ impl<'a> Builder<'a> {
     fn vec3(&self, v: &Spanned<[f64; 3]>, what: &str) -> Result<DVec3> {
         let a = v.get_ref();
         if a.iter().any(|x| !x.is_finite()) {
-            return self.err(v.span(), format!("{what} must be three finite numbers, got {a:?}"));
+            return self.err(
+                v.span(),
+                format!("{what} must be three finite numbers, got {a:?}"),
+            );
         }
         Ok(DVec3::from_array(*a))
     }
@@ -442,12 +493,21 @@ impl<'a> Builder<'a> {
     fn unit(&self, v: &Spanned<[f64; 3]>, what: &str) -> Result<DVec3> {
         let d = self.vec3(v, what)?;
         if d.length() < 1e-12 {
-            return self.err(v.span(), format!("{what} is a zero vector; it must have a direction"));
+            return self.err(
+                v.span(),
+                format!("{what} is a zero vector; it must have a direction"),
+            );
         }
         Ok(d.normalize())
     }
 
-    fn need<'b, T>(&self, v: &'b Option<Spanned<T>>, item: &Range<usize>, key: &str, kind: &str) -> Result<&'b Spanned<T>> {
+    fn need<'b, T>(
+        &self,
+        v: &'b Option<Spanned<T>>,
+        item: &Range<usize>,
+        key: &str,
+        kind: &str,
+    ) -> Result<&'b Spanned<T>> {
         match v {
             Some(x) => Ok(x),
             None => self.err(item.clone(), format!("a {kind} needs '{key}'")),
@@ -457,7 +517,10 @@ impl<'a> Builder<'a> {
     fn positive(&self, v: &Spanned<f64>, what: &str) -> Result<f64> {
         let x = *v.get_ref();
         if !(x.is_finite() && x > 0.0) {
-            return self.err(v.span(), format!("{what} must be a positive finite number, got {x}"));
+            return self.err(
+                v.span(),
+                format!("{what} must be a positive finite number, got {x}"),
+            );
         }
         Ok(x)
     }
@@ -473,7 +536,10 @@ impl<'a> Builder<'a> {
     fn stokes_state(&self, v: &Spanned<[f64; 4]>, what: &str) -> Result<Stokes> {
         let a = v.get_ref();
         if a.iter().any(|x| !x.is_finite()) || a[0] <= 0.0 {
-            return self.err(v.span(), format!("{what} must be [I, Q, U, V] with finite entries and I > 0, got {a:?}"));
+            return self.err(
+                v.span(),
+                format!("{what} must be [I, Q, U, V] with finite entries and I > 0, got {a:?}"),
+            );
         }
         let s = Stokes::new(1.0, a[1] / a[0], a[2] / a[0], a[3] / a[0]);
         let dop = degree_of_polarization(&s);
@@ -489,7 +555,10 @@ impl<'a> Builder<'a> {
     fn count(&self, v: &Spanned<i64>, what: &str) -> Result<usize> {
         let n = *v.get_ref();
         if !(1..=100_000).contains(&n) {
-            return self.err(v.span(), format!("{what} must be an integer from 1 to 100000, got {n}"));
+            return self.err(
+                v.span(),
+                format!("{what} must be an integer from 1 to 100000, got {n}"),
+            );
         }
         Ok(n as usize)
     }
@@ -498,7 +567,12 @@ impl<'a> Builder<'a> {
         // Scene-wide default cut.
         let defaults = file.mesh.unwrap_or_default();
         let default_cut = match (&defaults.divisions, &defaults.patch_size) {
-            (Some(_), Some(p)) => return self.err(p.span(), "[mesh] takes 'divisions' or 'patch_size', not both"),
+            (Some(_), Some(p)) => {
+                return self.err(
+                    p.span(),
+                    "[mesh] takes 'divisions' or 'patch_size', not both",
+                )
+            }
             (Some(d), None) => {
                 let n = self.count(d, "mesh.divisions")?;
                 Cut::Divisions(n, n)
@@ -512,7 +586,10 @@ impl<'a> Builder<'a> {
         let mut material_index = BTreeMap::new();
         for (name, def) in &file.materials {
             let m = def.get_ref();
-            let lambert = self.fraction(&m.lambert, &format!("materials.{name}.lambert (Lambertian reflectance)"))?;
+            let lambert = self.fraction(
+                &m.lambert,
+                &format!("materials.{name}.lambert (Lambertian reflectance)"),
+            )?;
             let a = match &m.fresnel_fraction {
                 Some(f) => self.fraction(f, &format!("materials.{name}.fresnel_fraction"))?,
                 None => 0.0,
@@ -525,10 +602,16 @@ impl<'a> Builder<'a> {
                         IorDef::Complex([n, k]) => (*n, *k),
                     };
                     if !(n.is_finite() && n > 0.0) {
-                        return self.err(ior.span(), format!("materials.{name}.ior: n must be > 0, got {n}"));
+                        return self.err(
+                            ior.span(),
+                            format!("materials.{name}.ior: n must be > 0, got {n}"),
+                        );
                     }
                     if !(k.is_finite() && k >= 0.0) {
-                        return self.err(ior.span(), format!("materials.{name}.ior: k must be >= 0 (η = n + ik), got {k}"));
+                        return self.err(
+                            ior.span(),
+                            format!("materials.{name}.ior: k must be >= 0 (η = n + ik), got {k}"),
+                        );
                     }
                     (n, k)
                 }
@@ -541,11 +624,17 @@ impl<'a> Builder<'a> {
             if let Some(e) = &m.exitance {
                 let x = *e.get_ref();
                 if !(x.is_finite() && x >= 0.0) {
-                    return self.err(e.span(), format!("materials.{name}.exitance must be >= 0 (flux per area), got {x}"));
+                    return self.err(
+                        e.span(),
+                        format!("materials.{name}.exitance must be >= 0 (flux per area), got {x}"),
+                    );
                 }
                 mat.exitance = state * x;
             } else if let Some(s) = &m.exitance_stokes {
-                return self.err(s.span(), format!("materials.{name}.exitance_stokes is given without 'exitance'"));
+                return self.err(
+                    s.span(),
+                    format!("materials.{name}.exitance_stokes is given without 'exitance'"),
+                );
             }
             material_index.insert(name.clone(), materials.len());
             materials.push(mat);
@@ -662,7 +751,10 @@ impl<'a> Builder<'a> {
             });
         }
         if patches.is_empty() && file.luminaires.is_empty() {
-            return Err(Error::input(format!("{}: the scene has no surfaces and no luminaires", self.path.display())));
+            return Err(Error::input(format!(
+                "{}: the scene has no surfaces and no luminaires",
+                self.path.display()
+            )));
         }
 
         // Luminaires.
@@ -679,29 +771,60 @@ impl<'a> Builder<'a> {
             let kind = l.kind.get_ref().as_str();
             let region = match kind {
                 "disk" => {
-                    for (k, present) in [("origin", l.origin.is_some()), ("edge1", l.edge1.is_some()), ("edge2", l.edge2.is_some())] {
+                    for (k, present) in [
+                        ("origin", l.origin.is_some()),
+                        ("edge1", l.edge1.is_some()),
+                        ("edge2", l.edge2.is_some()),
+                    ] {
                         if present {
                             return self.err(span.clone(), format!("a disk luminaire does not take '{k}' (it takes center, normal, radius)"));
                         }
                     }
-                    let c = self.vec3(self.need(&l.center, &span, "center", "disk luminaire")?, "center")?;
-                    let n = self.unit(self.need(&l.normal, &span, "normal", "disk luminaire")?, "normal")?;
-                    let r = self.positive(self.need(&l.radius, &span, "radius", "disk luminaire")?, "radius")?;
+                    let c = self.vec3(
+                        self.need(&l.center, &span, "center", "disk luminaire")?,
+                        "center",
+                    )?;
+                    let n = self.unit(
+                        self.need(&l.normal, &span, "normal", "disk luminaire")?,
+                        "normal",
+                    )?;
+                    let r = self.positive(
+                        self.need(&l.radius, &span, "radius", "disk luminaire")?,
+                        "radius",
+                    )?;
                     disk(c, n, r, any_perpendicular(n))
                 }
                 "rectangle" | "quad" => {
-                    for (k, present) in [("center", l.center.is_some()), ("normal", l.normal.is_some()), ("radius", l.radius.is_some())] {
+                    for (k, present) in [
+                        ("center", l.center.is_some()),
+                        ("normal", l.normal.is_some()),
+                        ("radius", l.radius.is_some()),
+                    ] {
                         if present {
                             return self.err(span.clone(), format!("a rectangle luminaire does not take '{k}' (it takes origin, edge1, edge2; its normal is edge1 × edge2)"));
                         }
                     }
-                    let o = self.vec3(self.need(&l.origin, &span, "origin", "rectangle luminaire")?, "origin")?;
-                    let e1 = self.vec3(self.need(&l.edge1, &span, "edge1", "rectangle luminaire")?, "edge1")?;
-                    let e2 = self.vec3(self.need(&l.edge2, &span, "edge2", "rectangle luminaire")?, "edge2")?;
+                    let o = self.vec3(
+                        self.need(&l.origin, &span, "origin", "rectangle luminaire")?,
+                        "origin",
+                    )?;
+                    let e1 = self.vec3(
+                        self.need(&l.edge1, &span, "edge1", "rectangle luminaire")?,
+                        "edge1",
+                    )?;
+                    let e2 = self.vec3(
+                        self.need(&l.edge2, &span, "edge2", "rectangle luminaire")?,
+                        "edge2",
+                    )?;
                     self.check_parallelogram(e1, e2, &span, &name)?;
                     Region::Parallelogram { origin: o, e1, e2 }
                 }
-                other => return self.err(l.kind.span(), format!("unknown luminaire type \"{other}\"; allowed: disk, rectangle")),
+                other => {
+                    return self.err(
+                        l.kind.span(),
+                        format!("unknown luminaire type \"{other}\"; allowed: disk, rectangle"),
+                    )
+                }
             };
             luminaires.push(Luminaire {
                 name,
@@ -739,64 +862,119 @@ impl<'a> Builder<'a> {
             let d = ddef.get_ref();
             let name = d.name.get_ref().clone();
             if detector_sets.iter().any(|s| s.name == name) {
-                return self.err(d.name.span(), format!("detector set name '{name}' is used twice"));
+                return self.err(
+                    d.name.span(),
+                    format!("detector set name '{name}' is used twice"),
+                );
             }
             let set = detector_sets.len();
             let first = detectors.len();
-            let (points, default_normal, default_tangent): (Vec<DVec3>, Option<DVec3>, Option<DVec3>) = match d.kind.get_ref().as_str() {
+            let (points, default_normal, default_tangent): (
+                Vec<DVec3>,
+                Option<DVec3>,
+                Option<DVec3>,
+            ) = match d.kind.get_ref().as_str() {
                 "points" => {
                     let p = self.need(&d.points, &span, "points", "points detector")?;
                     if p.get_ref().is_empty() {
-                        return self.err(p.span(), format!("detector set '{name}' has an empty point list"));
+                        return self.err(
+                            p.span(),
+                            format!("detector set '{name}' has an empty point list"),
+                        );
                     }
-                    let pts: Vec<DVec3> = p.get_ref().iter().map(|a| DVec3::from_array(*a)).collect();
+                    let pts: Vec<DVec3> =
+                        p.get_ref().iter().map(|a| DVec3::from_array(*a)).collect();
                     if pts.iter().any(|x| !x.is_finite()) {
-                        return self.err(p.span(), format!("detector set '{name}': points must be finite numbers"));
+                        return self.err(
+                            p.span(),
+                            format!("detector set '{name}': points must be finite numbers"),
+                        );
                     }
                     (pts, None, None)
                 }
                 "grid" => {
-                    let o = self.vec3(self.need(&d.origin, &span, "origin", "grid detector")?, "origin")?;
-                    let e1 = self.vec3(self.need(&d.edge1, &span, "edge1", "grid detector")?, "edge1")?;
-                    let e2 = self.vec3(self.need(&d.edge2, &span, "edge2", "grid detector")?, "edge2")?;
+                    let o = self.vec3(
+                        self.need(&d.origin, &span, "origin", "grid detector")?,
+                        "origin",
+                    )?;
+                    let e1 = self.vec3(
+                        self.need(&d.edge1, &span, "edge1", "grid detector")?,
+                        "edge1",
+                    )?;
+                    let e2 = self.vec3(
+                        self.need(&d.edge2, &span, "edge2", "grid detector")?,
+                        "edge2",
+                    )?;
                     self.check_parallelogram(e1, e2, &span, &name)?;
                     let c = self.need(&d.counts, &span, "counts", "grid detector")?;
                     let [n1, n2] = *c.get_ref();
                     if !(1..=10_000).contains(&n1) || !(1..=10_000).contains(&n2) {
-                        return self.err(c.span(), format!("counts must be two integers from 1 to 10000, got [{n1}, {n2}]"));
+                        return self.err(
+                            c.span(),
+                            format!(
+                                "counts must be two integers from 1 to 10000, got [{n1}, {n2}]"
+                            ),
+                        );
                     }
                     let mut pts = Vec::new();
                     for j in 0..n2 {
                         for i in 0..n1 {
-                            pts.push(o + e1 * ((i as f64 + 0.5) / n1 as f64) + e2 * ((j as f64 + 0.5) / n2 as f64));
+                            pts.push(
+                                o + e1 * ((i as f64 + 0.5) / n1 as f64)
+                                    + e2 * ((j as f64 + 0.5) / n2 as f64),
+                            );
                         }
                     }
                     (pts, Some(e1.cross(e2).normalize()), Some(e1.normalize()))
                 }
-                other => return self.err(d.kind.span(), format!("unknown detector type \"{other}\"; allowed: points, grid")),
+                other => {
+                    return self.err(
+                        d.kind.span(),
+                        format!("unknown detector type \"{other}\"; allowed: points, grid"),
+                    )
+                }
             };
             let normal = match (&d.normal, default_normal) {
                 (Some(n), _) => self.unit(n, "normal")?,
                 (None, Some(n)) => n,
-                (None, None) => return self.err(span.clone(), format!("detector set '{name}' needs a 'normal'")),
+                (None, None) => {
+                    return self.err(
+                        span.clone(),
+                        format!("detector set '{name}' needs a 'normal'"),
+                    )
+                }
             };
             let tangent = match (&d.tangent, default_tangent) {
                 (Some(t), _) => {
                     let t = self.unit(t, "tangent")?;
                     let tp = t - normal * t.dot(normal);
                     if tp.length() < 1e-9 {
-                        return self.err(d.tangent.as_ref().unwrap().span(), "tangent must not be parallel to the normal");
+                        return self.err(
+                            d.tangent.as_ref().unwrap().span(),
+                            "tangent must not be parallel to the normal",
+                        );
                     }
                     tp.normalize()
                 }
-                (None, Some(t)) if (t - normal * t.dot(normal)).length() > 1e-9 => (t - normal * t.dot(normal)).normalize(),
+                (None, Some(t)) if (t - normal * t.dot(normal)).length() > 1e-9 => {
+                    (t - normal * t.dot(normal)).normalize()
+                }
                 _ => any_perpendicular(normal),
             };
             for p in points {
                 let on_parts = self.check_detector(p, normal, &name, &span, &parts, &surfaces)?;
-                detectors.push(Detector { set, position: p, normal, tangent, on_parts });
+                detectors.push(Detector {
+                    set,
+                    position: p,
+                    normal,
+                    tangent,
+                    on_parts,
+                });
             }
-            detector_sets.push(DetectorSet { name, range: first..detectors.len() });
+            detector_sets.push(DetectorSet {
+                name,
+                range: first..detectors.len(),
+            });
         }
         if detectors.is_empty() {
             return Err(Error::input(format!(
@@ -849,7 +1027,13 @@ impl<'a> Builder<'a> {
         for (key, present) in given {
             if present && !allowed.contains(&key) {
                 let key = if key == "rings" { "rings/sectors" } else { key };
-                return self.err(span.clone(), format!("a {kind} surface does not take '{key}'; it takes: {}", allowed.join(", ")));
+                return self.err(
+                    span.clone(),
+                    format!(
+                        "a {kind} surface does not take '{key}'; it takes: {}",
+                        allowed.join(", ")
+                    ),
+                );
             }
         }
         Ok(())
@@ -878,7 +1062,13 @@ impl<'a> Builder<'a> {
         }
     }
 
-    fn check_parallelogram(&self, e1: DVec3, e2: DVec3, span: &Range<usize>, name: &str) -> Result<()> {
+    fn check_parallelogram(
+        &self,
+        e1: DVec3,
+        e2: DVec3,
+        span: &Range<usize>,
+        name: &str,
+    ) -> Result<()> {
         if is_degenerate(e1, e2) {
             return self.err(
                 span.clone(),
@@ -888,16 +1078,30 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
-    fn load_mesh(&self, s: &SurfaceDef, span: &Range<usize>, name: &str) -> Result<Vec<(Region, String)>> {
+    fn load_mesh(
+        &self,
+        s: &SurfaceDef,
+        span: &Range<usize>,
+        name: &str,
+    ) -> Result<Vec<(Region, String)>> {
         let f = self.need(&s.file, span, "file", "mesh")?;
-        let file = self.path.parent().unwrap_or(Path::new(".")).join(f.get_ref());
+        let file = self
+            .path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(f.get_ref());
         let opts = tobj::LoadOptions {
             triangulate: true,
             single_index: true,
             ..Default::default()
         };
         let (models, _) = tobj::load_obj(&file, &opts).map_err(|e| {
-            at_span(self.path, self.text, f.span(), &format!("cannot read OBJ file {}: {e}", file.display()))
+            at_span(
+                self.path,
+                self.text,
+                f.span(),
+                &format!("cannot read OBJ file {}: {e}", file.display()),
+            )
         })?;
         let scale = match &s.scale {
             None => DVec3::ONE,
@@ -907,7 +1111,10 @@ impl<'a> Builder<'a> {
                     ScaleDef::PerAxis(a) => DVec3::from_array(*a),
                 };
                 if !v.is_finite() || v.min_element() <= 0.0 {
-                    return self.err(sc.span(), "scale must be positive finite (a number or [sx, sy, sz])");
+                    return self.err(
+                        sc.span(),
+                        "scale must be positive finite (a number or [sx, sy, sz])",
+                    );
                 }
                 v
             }
@@ -916,7 +1123,9 @@ impl<'a> Builder<'a> {
             None => DMat3::IDENTITY,
             Some(r) => {
                 let d = self.vec3(r, "rotate (degrees about x, y, z)")?;
-                DMat3::from_rotation_z(d.z.to_radians()) * DMat3::from_rotation_y(d.y.to_radians()) * DMat3::from_rotation_x(d.x.to_radians())
+                DMat3::from_rotation_z(d.z.to_radians())
+                    * DMat3::from_rotation_y(d.y.to_radians())
+                    * DMat3::from_rotation_x(d.x.to_radians())
             }
         };
         let tr = match &s.translate {
@@ -934,7 +1143,14 @@ impl<'a> Builder<'a> {
             for (fi, tri) in m.mesh.indices.chunks_exact(3).enumerate() {
                 let (a, b, c) = (vert(tri[0]), vert(tri[1]), vert(tri[2]));
                 if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-                    return self.err(f.span(), format!("OBJ {}: object '{}' face {fi} has non-finite coordinates", file.display(), m.name));
+                    return self.err(
+                        f.span(),
+                        format!(
+                            "OBJ {}: object '{}' face {fi} has non-finite coordinates",
+                            file.display(),
+                            m.name
+                        ),
+                    );
                 }
                 if is_degenerate(b - a, c - a) {
                     return self.err(
@@ -942,11 +1158,21 @@ impl<'a> Builder<'a> {
                         format!("OBJ {}: object '{}' face {fi} is a degenerate triangle (zero area): {a}, {b}, {c}", file.display(), m.name),
                     );
                 }
-                out.push((Region::Triangle { v0: a, e1: b - a, e2: c - a }, format!("{name}/{}", out.len())));
+                out.push((
+                    Region::Triangle {
+                        v0: a,
+                        e1: b - a,
+                        e2: c - a,
+                    },
+                    format!("{name}/{}", out.len()),
+                ));
             }
         }
         if out.is_empty() {
-            return self.err(f.span(), format!("OBJ {} contains no triangles", file.display()));
+            return self.err(
+                f.span(),
+                format!("OBJ {} contains no triangles", file.display()),
+            );
         }
         Ok(out)
     }
@@ -976,7 +1202,9 @@ impl<'a> Builder<'a> {
         let mut on = Vec::new();
         for (i, part) in parts.iter().enumerate() {
             let scale = part.region.diameter();
-            if part.region.plane_distance(p).abs() <= 1e-9 * scale && part.region.contains_planar(p, 1e-9) {
+            if part.region.plane_distance(p).abs() <= 1e-9 * scale
+                && part.region.contains_planar(p, 1e-9)
+            {
                 if normal.dot(part.normal) <= 0.0 {
                     return self.err(
                         span.clone(),
@@ -995,7 +1223,7 @@ impl<'a> Builder<'a> {
 
 fn is_degenerate(e1: DVec3, e2: DVec3) -> bool {
     let l = e1.length() * e2.length();
-    !(l > 0.0) || e1.cross(e2).length() <= 1e-12 * l
+    l.is_nan() || l <= 0.0 || e1.cross(e2).length() <= 1e-12 * l
 }
 
 /// The six faces of an axis-aligned box, normals inward (`inside`) or outward.
@@ -1024,7 +1252,10 @@ fn cut_region(region: &Region, cut: Cut, kind: &str, s: &SurfaceDef) -> Vec<Regi
     match *region {
         Region::Parallelogram { e1, e2, .. } => match cut {
             Cut::Divisions(a, b) => region.grid(a, b),
-            Cut::Size(h) => region.grid(((e1.length() / h).ceil() as usize).max(1), ((e2.length() / h).ceil() as usize).max(1)),
+            Cut::Size(h) => region.grid(
+                ((e1.length() / h).ceil() as usize).max(1),
+                ((e2.length() / h).ceil() as usize).max(1),
+            ),
         },
         Region::Triangle { e1, e2, .. } => match cut {
             Cut::Divisions(a, _) => region.grid(a, a),

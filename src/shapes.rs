@@ -121,7 +121,14 @@ impl Region {
             Region::Sector { .. } => {
                 let c = self.centroid();
                 let mut r: f64 = 0.0;
-                for &(s, t) in &[(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0), (1.0, 0.5), (0.0, 0.5)] {
+                for &(s, t) in &[
+                    (0.0, 0.0),
+                    (0.0, 1.0),
+                    (1.0, 0.0),
+                    (1.0, 1.0),
+                    (1.0, 0.5),
+                    (0.0, 0.5),
+                ] {
                     r = r.max((self.point(s, t) - c).length());
                 }
                 2.0 * r
@@ -136,20 +143,48 @@ impl Region {
             Region::Parallelogram { origin, e1, e2 } => {
                 let (h1, h2) = (e1 * 0.5, e2 * 0.5);
                 [
-                    Region::Parallelogram { origin, e1: h1, e2: h2 },
-                    Region::Parallelogram { origin: origin + h1, e1: h1, e2: h2 },
-                    Region::Parallelogram { origin: origin + h2, e1: h1, e2: h2 },
-                    Region::Parallelogram { origin: origin + h1 + h2, e1: h1, e2: h2 },
+                    Region::Parallelogram {
+                        origin,
+                        e1: h1,
+                        e2: h2,
+                    },
+                    Region::Parallelogram {
+                        origin: origin + h1,
+                        e1: h1,
+                        e2: h2,
+                    },
+                    Region::Parallelogram {
+                        origin: origin + h2,
+                        e1: h1,
+                        e2: h2,
+                    },
+                    Region::Parallelogram {
+                        origin: origin + h1 + h2,
+                        e1: h1,
+                        e2: h2,
+                    },
                 ]
             }
             Region::Triangle { v0, e1, e2 } => {
                 let (h1, h2) = (e1 * 0.5, e2 * 0.5);
                 [
                     Region::Triangle { v0, e1: h1, e2: h2 },
-                    Region::Triangle { v0: v0 + h1, e1: h1, e2: h2 },
-                    Region::Triangle { v0: v0 + h2, e1: h1, e2: h2 },
+                    Region::Triangle {
+                        v0: v0 + h1,
+                        e1: h1,
+                        e2: h2,
+                    },
+                    Region::Triangle {
+                        v0: v0 + h2,
+                        e1: h1,
+                        e2: h2,
+                    },
                     // The middle triangle, reversed twice so that the normal is kept.
-                    Region::Triangle { v0: v0 + h1 + h2, e1: -h1, e2: -h2 },
+                    Region::Triangle {
+                        v0: v0 + h1 + h2,
+                        e1: -h1,
+                        e2: -h2,
+                    },
                 ]
             }
             Region::Sector {
@@ -172,7 +207,12 @@ impl Region {
                     th0: c,
                     th1: d,
                 };
-                [mk(r0, rm, th0, tm), mk(rm, r1, th0, tm), mk(r0, rm, tm, th1), mk(rm, r1, tm, th1)]
+                [
+                    mk(r0, rm, th0, tm),
+                    mk(rm, r1, th0, tm),
+                    mk(r0, rm, tm, th1),
+                    mk(rm, r1, tm, th1),
+                ]
             }
         }
     }
@@ -203,9 +243,17 @@ impl Region {
                 for j in 0..n {
                     for i in 0..(n - j) {
                         let p = v0 + h1 * i as f64 + h2 * j as f64;
-                        out.push(Region::Triangle { v0: p, e1: h1, e2: h2 });
+                        out.push(Region::Triangle {
+                            v0: p,
+                            e1: h1,
+                            e2: h2,
+                        });
                         if i + j + 1 < n {
-                            out.push(Region::Triangle { v0: p + h1 + h2, e1: -h1, e2: -h2 });
+                            out.push(Region::Triangle {
+                                v0: p + h1 + h2,
+                                e1: -h1,
+                                e2: -h2,
+                            });
                         }
                     }
                 }
@@ -226,9 +274,17 @@ impl Region {
                 let dt = (th1 - th0) / n2 as f64;
                 for i in 0..n1 {
                     let ra = (a0 + da * i as f64).sqrt();
-                    let rb = if i + 1 == n1 { r1 } else { (a0 + da * (i + 1) as f64).sqrt() };
+                    let rb = if i + 1 == n1 {
+                        r1
+                    } else {
+                        (a0 + da * (i + 1) as f64).sqrt()
+                    };
                     for j in 0..n2 {
-                        let tb = if j + 1 == n2 { th1 } else { th0 + dt * (j + 1) as f64 };
+                        let tb = if j + 1 == n2 {
+                            th1
+                        } else {
+                            th0 + dt * (j + 1) as f64
+                        };
                         out.push(Region::Sector {
                             center,
                             u,
@@ -357,9 +413,13 @@ impl Region {
     /// (min, max) of the signed distance (p − o)·n over the region's points.
     pub fn plane_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {
         let pts: Vec<DVec3> = match *self {
-            Region::Parallelogram { origin, e1, e2 } => vec![origin, origin + e1, origin + e2, origin + e1 + e2],
+            Region::Parallelogram { origin, e1, e2 } => {
+                vec![origin, origin + e1, origin + e2, origin + e1 + e2]
+            }
             Region::Triangle { v0, e1, e2 } => vec![v0, v0 + e1, v0 + e2],
-            Region::Sector { center, u, v, r1, .. } => {
+            Region::Sector {
+                center, u, v, r1, ..
+            } => {
                 let m = u.cross(v);
                 let reach = (n - m * n.dot(m)).length() * r1;
                 let c = (center - o).dot(n);
@@ -385,7 +445,10 @@ impl Region {
             Region::Triangle { v0, e1, e2 } => {
                 for &(s, ws) in g {
                     for &(t, wt) in g {
-                        f(v0 + e1 * (s * (1.0 - t)) + e2 * (s * t), 2.0 * area * s * ws * wt);
+                        f(
+                            v0 + e1 * (s * (1.0 - t)) + e2 * (s * t),
+                            2.0 * area * s * ws * wt,
+                        );
                     }
                 }
             }
@@ -404,7 +467,10 @@ impl Region {
                     let r = r0 + s * (r1 - r0);
                     for &(t, wt) in g {
                         let (sn, cs) = (th0 + t * (th1 - th0)).sin_cos();
-                        f(center + (u * cs + v * sn) * r, r * (r1 - r0) * (th1 - th0) * ws * wt);
+                        f(
+                            center + (u * cs + v * sn) * r,
+                            r * (r1 - r0) * (th1 - th0) * ws * wt,
+                        );
                     }
                 }
             }
@@ -433,9 +499,13 @@ impl Region {
     /// Axis-aligned bounds (min, max).
     pub fn bounds(&self) -> (DVec3, DVec3) {
         let pts: Vec<DVec3> = match *self {
-            Region::Parallelogram { origin, e1, e2 } => vec![origin, origin + e1, origin + e2, origin + e1 + e2],
+            Region::Parallelogram { origin, e1, e2 } => {
+                vec![origin, origin + e1, origin + e2, origin + e1 + e2]
+            }
             Region::Triangle { v0, e1, e2 } => vec![v0, v0 + e1, v0 + e2],
-            Region::Sector { center, u, v, r1, .. } => {
+            Region::Sector {
+                center, u, v, r1, ..
+            } => {
                 // The whole disk's box (a slight over-estimate for a sector).
                 let n = u.cross(v);
                 let ext = DVec3::new(
@@ -524,7 +594,11 @@ mod tests {
             let w: f64 = rule.iter().map(|x| x.1).sum();
             assert!((w - r.area()).abs() < 1e-12 * r.area());
             let c = rule.iter().fold(DVec3::ZERO, |acc, (p, w)| acc + *p * *w) / w;
-            assert!((c - r.centroid()).length() < 1e-9, "{r:?}: {c} vs {}", r.centroid());
+            assert!(
+                (c - r.centroid()).length() < 1e-9,
+                "{r:?}: {c} vs {}",
+                r.centroid()
+            );
         }
     }
 
@@ -540,6 +614,8 @@ mod tests {
         assert!(sq.intersect(DVec3::new(1.3, 0.4, 2.0), -DVec3::Z).is_none());
         let d = disk(DVec3::ZERO, DVec3::Z, 1.0, DVec3::X);
         assert!(d.intersect(DVec3::new(0.7, 0.7, 1.0), -DVec3::Z).is_some());
-        assert!(d.intersect(DVec3::new(0.75, 0.75, 1.0), -DVec3::Z).is_none());
+        assert!(d
+            .intersect(DVec3::new(0.75, 0.75, 1.0), -DVec3::Z)
+            .is_none());
     }
 }

@@ -20,7 +20,12 @@ pub enum SolverKind {
 }
 
 impl SolverKind {
-    pub const ALL: [SolverKind; 4] = [SolverKind::Lu, SolverKind::Jacobi, SolverKind::GaussSeidel, SolverKind::Bicgstab];
+    pub const ALL: [SolverKind; 4] = [
+        SolverKind::Lu,
+        SolverKind::Jacobi,
+        SolverKind::GaussSeidel,
+        SolverKind::Bicgstab,
+    ];
 
     pub fn name(&self) -> &'static str {
         match self {
@@ -200,7 +205,9 @@ impl System {
             }
             let rho_new = dot(&r0, &r);
             if rho_new == 0.0 || omega == 0.0 {
-                return Err(Error::failure("bicgstab broke down (ρ or ω = 0); try --solver lu or gauss-seidel"));
+                return Err(Error::failure(
+                    "bicgstab broke down (ρ or ω = 0); try --solver lu or gauss-seidel",
+                ));
             }
             let beta = (rho_new / rho) * (alpha / omega);
             rho = rho_new;

@@ -25,7 +25,9 @@ const ORACLE: [(f64, f64, f64, f64, f64, f64, f64); 8] = [
 fn oracle_mueller_table() {
     for &(n, k, c, a, b, cc, s) in &ORACLE {
         let m = fresnel::mueller(c, n, k);
-        let want = Mueller::new(a, b, 0.0, 0.0, b, a, 0.0, 0.0, 0.0, 0.0, cc, -s, 0.0, 0.0, s, cc);
+        let want = Mueller::new(
+            a, b, 0.0, 0.0, b, a, 0.0, 0.0, 0.0, 0.0, cc, -s, 0.0, 0.0, s, cc,
+        );
         // The oracle is printed to 6 decimals: 1e-6 is its rounding (5e-7) plus margin.
         for i in 0..4 {
             for j in 0..4 {
@@ -66,10 +68,22 @@ fn brewster_angle_gives_s_polarized_output() {
 
 #[test]
 fn grazing_incidence_gives_identity() {
-    assert_relative_eq!(fresnel::mueller(0.0, 1.5, 0.0), Mueller::identity(), epsilon = 1e-15);
-    assert_relative_eq!(fresnel::mueller(0.0, 0.2, 3.0), Mueller::identity(), epsilon = 1e-15);
+    assert_relative_eq!(
+        fresnel::mueller(0.0, 1.5, 0.0),
+        Mueller::identity(),
+        epsilon = 1e-15
+    );
+    assert_relative_eq!(
+        fresnel::mueller(0.0, 0.2, 3.0),
+        Mueller::identity(),
+        epsilon = 1e-15
+    );
     // and continuously so: at cos = 1e-7 the matrix is within ~1e-6 of the identity.
-    assert_relative_eq!(fresnel::mueller(1e-7, 1.5, 0.0), Mueller::identity(), epsilon = 1e-5);
+    assert_relative_eq!(
+        fresnel::mueller(1e-7, 1.5, 0.0),
+        Mueller::identity(),
+        epsilon = 1e-5
+    );
 }
 
 #[test]
@@ -92,7 +106,11 @@ fn normal_incidence_and_fallback_rotation() {
 #[test]
 fn conjugate_index_gives_same_matrix_and_k_to_zero_is_continuous() {
     for &c in &[1.0, 0.7, 0.3, 0.01] {
-        assert_relative_eq!(fresnel::mueller(c, 0.2, 3.0), fresnel::mueller(c, 0.2, -3.0), epsilon = 1e-15);
+        assert_relative_eq!(
+            fresnel::mueller(c, 0.2, 3.0),
+            fresnel::mueller(c, 0.2, -3.0),
+            epsilon = 1e-15
+        );
         let m0 = fresnel::mueller(c, 1.5, 0.0);
         let m1 = fresnel::mueller(c, 1.5, 1e-9);
         assert_relative_eq!(m0, m1, epsilon = 1e-8);
@@ -109,9 +127,17 @@ fn rotator_laws() {
         let ab = Rotator::from_angle(a).matrix() * Rotator::from_angle(b).matrix();
         assert_relative_eq!(ab, Rotator::from_angle(a + b).matrix(), epsilon = 1e-14);
         let c = Rotator::from_angle(a).compose(&Rotator::from_angle(b));
-        assert_relative_eq!(c.matrix(), Rotator::from_angle(a + b).matrix(), epsilon = 1e-14);
+        assert_relative_eq!(
+            c.matrix(),
+            Rotator::from_angle(a + b).matrix(),
+            epsilon = 1e-14
+        );
     }
-    assert_relative_eq!(Rotator::from_angle(std::f64::consts::PI).matrix(), Mueller::identity(), epsilon = 1e-15);
+    assert_relative_eq!(
+        Rotator::from_angle(std::f64::consts::PI).matrix(),
+        Mueller::identity(),
+        epsilon = 1e-15
+    );
     // Replacing s by −s (a rotation by π) changes nothing.
     let d = DVec3::new(0.2, 0.3, -0.9).normalize();
     let x1 = meridian_s(DVec3::Z, d, DVec3::X);
@@ -137,11 +163,22 @@ fn material_matrix_mixes_fresnel_and_lambert() {
 
 /// A physical Stokes vector: I ≥ sqrt(Q² + U² + V²).
 fn physical_stokes() -> impl Strategy<Value = Stokes> {
-    (0.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64, 0.01..10.0f64).prop_map(|(p, x, y, z, i)| {
-        let v = DVec3::new(x, y, z);
-        let v = if v.length() > 1e-9 { v.normalize() * p * i } else { DVec3::ZERO };
-        Stokes::new(i, v.x, v.y, v.z)
-    })
+    (
+        0.0..1.0f64,
+        -1.0..1.0f64,
+        -1.0..1.0f64,
+        -1.0..1.0f64,
+        0.01..10.0f64,
+    )
+        .prop_map(|(p, x, y, z, i)| {
+            let v = DVec3::new(x, y, z);
+            let v = if v.length() > 1e-9 {
+                v.normalize() * p * i
+            } else {
+                DVec3::ZERO
+            };
+            Stokes::new(i, v.x, v.y, v.z)
+        })
 }
 
 proptest! {

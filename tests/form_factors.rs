@@ -2,7 +2,9 @@
 //! (Howell, "A Catalog of Radiation Heat Transfer Configuration Factors").
 
 use glam::DVec3;
-use polarad::assembly::{point_from_source, region_from_source, Accuracy, Receiver, Response, Source};
+use polarad::assembly::{
+    point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
+};
 use polarad::geometry::Geometry;
 use polarad::material::Material;
 use polarad::shapes::{disk, Region};
@@ -55,7 +57,15 @@ fn point_factor(p: DVec3, n: DVec3, src: Region) -> f64 {
         tangent: src.tangent(),
         on: &[],
     };
-    point_from_source(&recv, Response::Detector, true, &s, &geom, false, &Accuracy::default())[(0, 0)]
+    point_from_source(
+        &recv,
+        Response::Detector,
+        true,
+        &s,
+        &geom,
+        false,
+        &Accuracy::default(),
+    )[(0, 0)]
 }
 
 // The quadrature error estimate behind this tolerance: each adaptive piece is
@@ -66,7 +76,10 @@ const REL_TOL: f64 = 1e-4;
 fn check(name: &str, got: f64, want: f64) {
     let rel = (got - want).abs() / want;
     println!("{name}: got {got:.7}, want {want:.6}, relative error {rel:.2e}");
-    assert!(rel < REL_TOL, "{name}: got {got}, want {want} (relative error {rel:.2e})");
+    assert!(
+        rel < REL_TOL,
+        "{name}: got {got}, want {want} (relative error {rel:.2e})"
+    );
 }
 
 #[test]
@@ -111,13 +124,29 @@ fn point_to_disk_and_rectangle() {
     let d = disk(DVec3::new(0.0, 0.0, 2.0), down, 1.0, DVec3::X);
     check("B-12 h=2 r=1", point_factor(DVec3::ZERO, DVec3::Z, d), 0.2);
     let d = disk(DVec3::new(1.0, 0.0, 1.0), down, 1.0, DVec3::X);
-    check("offset disk h=r=a=1", point_factor(DVec3::ZERO, DVec3::Z, d), 0.276393);
+    check(
+        "offset disk h=r=a=1",
+        point_factor(DVec3::ZERO, DVec3::Z, d),
+        0.276393,
+    );
     let d = disk(DVec3::new(1.5, 0.0, 2.0), down, 1.0, DVec3::X);
-    check("offset disk h=2 r=1 a=1.5", point_factor(DVec3::ZERO, DVec3::Z, d), 0.102284);
+    check(
+        "offset disk h=2 r=1 a=1.5",
+        point_factor(DVec3::ZERO, DVec3::Z, d),
+        0.102284,
+    );
     let r = quad([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]);
-    check("B-3 a=b=c=1", point_factor(DVec3::ZERO, DVec3::Z, r), 0.138532);
+    check(
+        "B-3 a=b=c=1",
+        point_factor(DVec3::ZERO, DVec3::Z, r),
+        0.138532,
+    );
     let r = quad([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]);
-    check("B-3 a=2 b=c=1", point_factor(DVec3::ZERO, DVec3::Z, r), 0.167375);
+    check(
+        "B-3 a=2 b=c=1",
+        point_factor(DVec3::ZERO, DVec3::Z, r),
+        0.167375,
+    );
 }
 
 #[test]

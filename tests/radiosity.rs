@@ -6,7 +6,6 @@ use polarad::assembly::{point_from_source, Accuracy, Response, Source};
 use polarad::radiosity::{assemble, solve, Options};
 use polarad::scene::Scene;
 use polarad::solvers::SolverKind;
-use polarad::stokes::Stokes;
 use polarad::transport::SurfacePoint;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -17,7 +16,11 @@ fn scene(text: &str, overrides: &[&str]) -> Scene {
 }
 
 fn paper(overrides: &[&str]) -> Scene {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/paper_room.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/paper_room.toml"
+    ))
+    .unwrap();
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     Scene::from_str(&text, Path::new("scenes/paper_room.toml"), &o).unwrap()
 }
@@ -98,7 +101,12 @@ fn closed_box_average_illuminance() {
     let s = paper(&["mesh.divisions=6"]);
     let sol = solve(&s, &Options::default()).unwrap();
     let rho = 0.5;
-    let total: f64 = s.patches.iter().zip(&sol.radiosity).map(|(p, b)| p.area * b[0] / rho).sum();
+    let total: f64 = s
+        .patches
+        .iter()
+        .zip(&sol.radiosity)
+        .map(|(p, b)| p.area * b[0] / rho)
+        .sum();
     let avg = total / s.total_area();
     let want = 1.0 / (6.0 * (1.0 - rho));
     println!("area-averaged illuminance {avg:.7} vs {want:.7}");
@@ -111,7 +119,14 @@ fn closed_box_average_illuminance() {
 fn lambertian_walls_reduce_to_classical_radiosity() {
     let s = paper(&["mesh.divisions=6"]);
     let pol = solve(&s, &Options::default()).unwrap();
-    let sca = solve(&s, &Options { scalar: true, ..Default::default() }).unwrap();
+    let sca = solve(
+        &s,
+        &Options {
+            scalar: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     for (p, q) in pol.radiosity.iter().zip(&sca.radiosity) {
         assert_eq!((p[1], p[2], p[3]), (0.0, 0.0, 0.0));
         assert!((p[0] - q[0]).abs() <= 1e-12 * q[0]);
@@ -121,7 +136,11 @@ fn lambertian_walls_reduce_to_classical_radiosity() {
         assert!((p[0] - q[0]).abs() <= 1e-12 * q[0]);
     }
     // The floor centre: direct part from ORACLES.md (0.317516) plus interreflection.
-    let centre = s.detectors.iter().position(|d| (d.position - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12).unwrap();
+    let centre = s
+        .detectors
+        .iter()
+        .position(|d| (d.position - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12)
+        .unwrap();
     assert!(pol.detectors[centre][0] > 0.317516);
 }
 
@@ -130,16 +149,32 @@ fn direct_illuminance_of_the_paper_luminaire() {
     // ORACLES.md: E = 1/(π(0.05² + 1)) = 0.317516 below the disk, with black walls.
     let s = paper(&["materials.wall.lambert=0.0"]);
     let sol = solve(&s, &Options::default()).unwrap();
-    let centre = s.detectors.iter().position(|d| (d.position - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12).unwrap();
+    let centre = s
+        .detectors
+        .iter()
+        .position(|d| (d.position - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12)
+        .unwrap();
     let want = 1.0 / (PI * (0.05f64.powi(2) + 1.0));
-    assert!((sol.detectors[centre][0] - want).abs() < 1e-5 * want, "{} vs {want}", sol.detectors[centre][0]);
+    assert!(
+        (sol.detectors[centre][0] - want).abs() < 1e-5 * want,
+        "{} vs {want}",
+        sol.detectors[centre][0]
+    );
 }
 
 #[test]
 fn conductor_walls_make_circular_polarization_dielectric_do_not() {
-    let cond = paper(&["mesh.divisions=4", "materials.wall.fresnel_fraction=1.0", "materials.wall.ior=[0.2, 3.0]"]);
+    let cond = paper(&[
+        "mesh.divisions=4",
+        "materials.wall.fresnel_fraction=1.0",
+        "materials.wall.ior=[0.2, 3.0]",
+    ]);
     let sol = solve(&cond, &Options::default()).unwrap();
-    let vmax = sol.detectors.iter().map(|e| (e[3] / e[0]).abs()).fold(0.0, f64::max);
+    let vmax = sol
+        .detectors
+        .iter()
+        .map(|e| (e[3] / e[0]).abs())
+        .fold(0.0, f64::max);
     println!("conductor: largest |V|/I at a detector {vmax:.3e}");
     assert!(vmax > 1e-4, "no circular polarization from conductor walls");
     let diel = paper(&["mesh.divisions=4", "materials.wall.fresnel_fraction=1.0"]);
@@ -157,10 +192,22 @@ fn solvers_agree_on_the_paper_room() {
     let sys = assemble(&s, false, &Accuracy::default());
     let reference = sys.solve(SolverKind::Lu, 1e-13).unwrap();
     for kind in SolverKind::ALL {
-        let r = sys.solve(kind, 1e-10).unwrap_or_else(|e| panic!("{}: {e}", kind.name()));
+        let r = sys
+            .solve(kind, 1e-10)
+            .unwrap_or_else(|e| panic!("{}: {e}", kind.name()));
         let scale = reference.x.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        let worst = r.x.iter().zip(&reference.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / scale;
-        println!("{}: {} iterations, residual {:.1e}, max relative difference to LU {worst:.1e}", kind.name(), r.iterations, r.residual);
+        let worst =
+            r.x.iter()
+                .zip(&reference.x)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+                / scale;
+        println!(
+            "{}: {} iterations, residual {:.1e}, max relative difference to LU {worst:.1e}",
+            kind.name(),
+            r.iterations,
+            r.residual
+        );
         // Residual 1e-10 with a condition number ≲ 1/(1 − ρ) = 2: differences ≲ 2e-10.
         assert!(worst < 1e-9, "{} differs from LU by {worst}", kind.name());
         assert!(r.residual <= 1e-10);
@@ -170,7 +217,8 @@ fn solvers_agree_on_the_paper_room() {
 /// Howell B-3: point to a parallel a × b rectangle at height c, normal through a corner.
 fn corner_factor(a: f64, b: f64, c: f64) -> f64 {
     let (x, y) = (a / c, b / c);
-    (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan() + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+    (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+        + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
         / (2.0 * PI)
 }
 
@@ -184,10 +232,28 @@ fn partly_occluded_source() {
         [[detectors]]\nname = \"d\"\ntype = \"points\"\nnormal = [0,0,1]\npoints = [[0,0,0]]\n";
     let s = scene(text, &[]);
     let d = &s.detectors[0];
-    let recv = SurfacePoint { position: d.position, normal: d.normal, tangent: d.tangent, on: &d.on_parts };
+    let recv = SurfacePoint {
+        position: d.position,
+        normal: d.normal,
+        tangent: d.tangent,
+        on: &d.on_parts,
+    };
     let l = &s.luminaires[0];
-    let src = Source { region: l.region, normal: l.normal, tangent: l.tangent, on: &l.on_parts };
-    let f = point_from_source(&recv, Response::Detector, true, &src, &s.geometry, true, &Accuracy::default())[(0, 0)];
+    let src = Source {
+        region: l.region,
+        normal: l.normal,
+        tangent: l.tangent,
+        on: &l.on_parts,
+    };
+    let f = point_from_source(
+        &recv,
+        Response::Detector,
+        true,
+        &src,
+        &s.geometry,
+        true,
+        &Accuracy::default(),
+    )[(0, 0)];
     // Visible part: x ∈ [0.2, 0.5], y ∈ [−0.5, 0.5] = 2 × (corner 0.5×0.5 − corner 0.2×0.5).
     let want = 2.0 * (corner_factor(0.5, 0.5, 1.0) - corner_factor(0.2, 0.5, 1.0));
     let rel = (f - want).abs() / want;
@@ -204,16 +270,43 @@ fn partly_occluded_source() {
 fn icosphere_obj(level: usize, dir: &Path) -> std::path::PathBuf {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut v: Vec<DVec3> = [
-        (-1.0, t, 0.0), (1.0, t, 0.0), (-1.0, -t, 0.0), (1.0, -t, 0.0),
-        (0.0, -1.0, t), (0.0, 1.0, t), (0.0, -1.0, -t), (0.0, 1.0, -t),
-        (t, 0.0, -1.0), (t, 0.0, 1.0), (-t, 0.0, -1.0), (-t, 0.0, 1.0),
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
     ]
     .iter()
     .map(|&(x, y, z)| DVec3::new(x, y, z).normalize())
     .collect();
     let mut f: Vec<[usize; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..level {
         let mut cache = std::collections::HashMap::new();
@@ -262,7 +355,12 @@ fn meshed_sphere_approaches_the_integrating_sphere() {
         let sol = solve(&s, &Options::default()).unwrap();
         let b_lum = polarad::radiosity::source_term(&s, true, &Accuracy::default());
         // Indirect illuminance of patch i: (B_i − B_lum,i)/ρ; its area average.
-        let total: f64 = s.patches.iter().enumerate().map(|(i, p)| p.area * (sol.radiosity[i][0] - b_lum[4 * i]) / 0.8).sum();
+        let total: f64 = s
+            .patches
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p.area * (sol.radiosity[i][0] - b_lum[4 * i]) / 0.8)
+            .sum();
         let avg = total / s.total_area();
         let spread = s
             .patches

@@ -1,0 +1,43 @@
+//! Assembly and each linear solver on the paper room at two mesh sizes.
+use criterion::{criterion_group, criterion_main, Criterion};
+use polarad::assembly::Accuracy;
+use polarad::radiosity::assemble;
+use polarad::scene::Scene;
+use polarad::solvers::SolverKind;
+use std::path::Path;
+
+fn paper(div: usize) -> Scene {
+    let path = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/paper_room.toml"
+    ));
+    Scene::load(
+        path,
+        &[
+            format!("mesh.divisions={div}"),
+            "materials.wall.fresnel_fraction=0.5".into(),
+        ],
+    )
+    .unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("paper_room");
+    g.sample_size(10);
+    for div in [6, 12] {
+        let scene = paper(div);
+        g.bench_function(format!("assembly/{div}div"), |b| {
+            b.iter(|| assemble(&scene, false, &Accuracy::default()))
+        });
+        let sys = assemble(&scene, false, &Accuracy::default());
+        for kind in SolverKind::ALL {
+            g.bench_function(format!("solve/{}/{div}div", kind.name()), |b| {
+                b.iter(|| sys.solve(kind, 1e-10).unwrap())
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
