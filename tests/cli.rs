@@ -1,0 +1,183 @@
+//! The `polarad` command line: exit codes (0 ok, 2 bad input, 1 other failure), where
+//! messages go, and the formats of `check` and `mueller`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn polarad(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_polarad"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("cannot run the polarad binary")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_exit(o: &Output, code: i32, what: &str) {
+    assert_eq!(
+        o.status.code(),
+        Some(code),
+        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
+        stdout(o),
+        stderr(o)
+    );
+}
+
+/// 1-based (line, column) where `needle` + `offset` bytes lies in `text`.
+fn pos_of(text: &str, needle: &str, offset: usize) -> (usize, usize) {
+    assert_eq!(text.matches(needle).count(), 1, "{needle:?} must occur once");
+    let at = text.find(needle).unwrap() + offset;
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().unwrap().chars().count() + 1;
+    (line, col)
+}
+
+#[test]
+fn check_paper_room() {
+    let path = "scenes/paper_room.toml";
+    let o = polarad(&["check", path]);
+    assert_exit(&o, 0, "check paper_room");
+    let out = stdout(&o);
+    // The expected patch count, from the file: one box of 6 faces, divisions² patches each.
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(path)).unwrap();
+    let v: toml::Table = text.parse().unwrap();
+    let surfaces = v["surfaces"].as_array().unwrap();
+    assert_eq!(surfaces.len(), 1);
+    assert_eq!(surfaces[0]["type"].as_str(), Some("box"));
+    assert!(surfaces[0].get("divisions").is_none() && surfaces[0].get("patch_size").is_none());
+    let div = v["mesh"]["divisions"].as_integer().unwrap() as usize;
+    let patches = 6 * div * div;
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("patches"))
+        .unwrap_or_else(|| panic!("no 'patches' line in:\n{out}"));
+    let words: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(words.get(1), Some(&patches.to_string().as_str()), "{line}");
+    assert!(line.contains(&format!("({} unknowns)", 4 * patches)), "{line}");
+    assert!(out.contains("paper_room.toml"), "{out}");
+    assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
+    assert!(stderr(&o).is_empty(), "unexpected stderr: {}", stderr(&o));
+}
+
+#[test]
+fn check_with_an_override() {
+    let o = polarad(&["check", "scenes/paper_room.toml", "--set", "mesh.divisions=3"]);
+    assert_exit(&o, 0, "check --set mesh.divisions=3");
+    assert!(stdout(&o).lines().any(|l| l.starts_with("patches") && l.split_whitespace().nth(1) == Some("54")), "{}", stdout(&o));
+}
+
+#[test]
+fn check_bad_scene() {
+    let path = "tests/data/bad_scene.toml";
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(path)).unwrap();
+    let (line, col) = pos_of(&text, "lambert = 1.25", "lambert = ".len());
+    let o = polarad(&["check", path]);
+    assert_exit(&o, 2, "check bad_scene");
+    let err = stderr(&o);
+    assert!(err.contains(&format!("{path}:{line}:{col}:")), "expected {path}:{line}:{col}: in stderr:\n{err}");
+    assert!(err.contains("lambert") && err.contains("[0, 1]"), "{err}");
+    assert!(!stdout(&o).contains("ok"), "stdout: {}", stdout(&o));
+}
+
+#[test]
+fn check_missing_file() {
+    let o = polarad(&["check", "tests/data/no_such_scene.toml"]);
+    assert_exit(&o, 2, "check missing file");
+    assert!(stderr(&o).contains("no_such_scene.toml"), "{}", stderr(&o));
+}
+
+#[test]
+fn check_bad_set_syntax() {
+    for bad in ["materials.wall.fresnel_fraction", "=0.3", "materials..lambert=0.3"] {
+        let o = polarad(&["check", "scenes/paper_room.toml", "--set", bad]);
+        assert_exit(&o, 2, &format!("--set {bad}"));
+        let err = stderr(&o);
+        assert!(err.contains("--set") && err.contains(bad), "{err}");
+    }
+    let o = polarad(&["check", "scenes/paper_room.toml", "--set", "materials.nope.lambert=0.3"]);
+    assert_exit(&o, 2, "--set to a missing path");
+    assert!(stderr(&o).contains("nope"), "{}", stderr(&o));
+}
+
+/// Fresnel reflectances (Rs, Rp) of a dielectric of index n at incidence cosine c.
+fn fresnel(n: f64, c: f64) -> (f64, f64) {
+    let s2 = 1.0 - c * c;
+    let ct = (1.0 - s2 / (n * n)).sqrt();
+    let rs = (c - n * ct) / (c + n * ct);
+    let rp = (n * c - ct) / (n * c + ct);
+    (rs * rs, rp * rp)
+}
+
+#[test]
+fn mueller_csv() {
+    let o = polarad(&["mueller", "--eta", "1.5", "--cos", "1,0.5"]);
+    assert_exit(&o, 0, "mueller");
+    let out = stdout(&o);
+    let lines: Vec<&str> = out.lines().collect();
+    let mut header = vec!["cos".to_string()];
+    for r in 0..4 {
+        for c in 0..4 {
+            header.push(format!("m{r}{c}"));
+        }
+    }
+    assert_eq!(lines[0], header.join(","));
+    assert_eq!(lines.len(), 3, "{out}");
+    let rows: Vec<Vec<f64>> = lines[1..]
+        .iter()
+        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or_else(|_| panic!("bad number {x:?} in {l}"))).collect())
+        .collect();
+    for r in &rows {
+        assert_eq!(r.len(), 17, "{r:?}");
+    }
+    assert_eq!(rows[0][0], 1.0);
+    assert_eq!(rows[1][0], 0.5);
+    // Normal incidence: R = ((n − 1)/(n + 1))² = 0.04, unpolarizing.
+    assert!((rows[0][1] - 0.04).abs() < 1e-6, "m00 = {}", rows[0][1]);
+    assert!(rows[0][2].abs() < 1e-9 && rows[0][5].abs() < 1e-9, "{:?}", rows[0]);
+    // At cos = 0.5: m00 = (Rs + Rp)/2 and |m01| = |Rs − Rp|/2 (row-major: m01 is entry 2).
+    let (rs, rp) = fresnel(1.5, 0.5);
+    assert!((rows[1][1] - 0.5 * (rs + rp)).abs() < 1e-8, "m00 = {} vs {}", rows[1][1], 0.5 * (rs + rp));
+    assert!((rows[1][2].abs() - 0.5 * (rs - rp).abs()).abs() < 1e-8, "m01 = {}", rows[1][2]);
+    assert!((rows[1][6] - rows[1][1]).abs() < 1e-8, "m11 = {} must equal m00", rows[1][6]);
+    assert!((rows[1][5] - rows[1][2]).abs() < 1e-8, "m10 = {} must equal m01", rows[1][5]);
+    // m22 = m33 = ±sqrt(Rs Rp) (no phase shift for a real index), m23 = m32 = 0.
+    assert!((rows[1][11].abs() - (rs * rp).sqrt()).abs() < 1e-8, "m22 = {}", rows[1][11]);
+    assert!((rows[1][16] - rows[1][11]).abs() < 1e-9 && rows[1][12].abs() < 1e-9 && rows[1][15].abs() < 1e-9);
+    for idx in [3, 4, 7, 8, 9, 10, 13, 14] {
+        // m02, m03, m12, m13, m20, m21, m30, m31 vanish.
+        assert!(rows[1][idx].abs() < 1e-9, "entry {idx} = {}", rows[1][idx]);
+    }
+}
+
+#[test]
+fn mueller_bad_arguments() {
+    let o = polarad(&["mueller", "--eta", "-1", "--cos", "1"]);
+    assert_exit(&o, 2, "mueller --eta -1");
+    assert!(stderr(&o).contains("--eta"), "{}", stderr(&o));
+    assert!(stdout(&o).is_empty(), "{}", stdout(&o));
+    let o = polarad(&["mueller", "--eta", "1.5", "--cos", "1.5"]);
+    assert_exit(&o, 2, "mueller --cos 1.5");
+    assert!(stderr(&o).contains("--cos"), "{}", stderr(&o));
+    let o = polarad(&["mueller", "--eta", "1.5"]);
+    assert_exit(&o, 2, "mueller without --cos");
+}
+
+#[test]
+fn help_lists_subcommands() {
+    let o = polarad(&["--help"]);
+    assert_exit(&o, 0, "--help");
+    let out = stdout(&o);
+    for sub in ["check", "mueller", "solve"] {
+        assert!(out.lines().any(|l| l.trim_start().starts_with(sub)), "--help does not list '{sub}':\n{out}");
+    }
+    let o = polarad(&["frobnicate"]);
+    assert_exit(&o, 2, "an unknown subcommand");
+}
