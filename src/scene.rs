@@ -607,6 +607,11 @@ impl<'a> Builder<'a> {
                     let n = self.unit(self.need(&s.normal, &span, "normal", kind)?, "normal")?;
                     let r = self.need(&s.radius, &span, "radius", kind)?;
                     let r = self.positive(r, "radius")?;
+                    for (v, what) in [(&s.rings, "rings"), (&s.sectors, "sectors")] {
+                        if let Some(v) = v {
+                            self.count(v, what)?;
+                        }
+                    }
                     vec![(disk(c, n, r, any_perpendicular(n)), name.clone())]
                 }
                 "box" => {
