@@ -44,7 +44,7 @@ struct MeshDefaults {
 }
 
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "ior must be a number n or a pair [n, k] (η = n + ik, n > 0, k >= 0)")]
 enum IorDef {
     Real(f64),
     Complex([f64; 2]),
@@ -61,14 +61,14 @@ struct MaterialDef {
 }
 
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "divisions must be an integer or a pair [n1, n2] of integers")]
 enum DivisionsDef {
     One(i64),
     Two([i64; 2]),
 }
 
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "scale must be a positive number or [sx, sy, sz]")]
 enum ScaleDef {
     Uniform(f64),
     PerAxis([f64; 3]),
