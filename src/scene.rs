@@ -4,7 +4,7 @@
 //! Every error names the file and the line and column of the offending value (or the
 //! offending item), and says what is allowed. The format is documented in README.md.
 
-use crate::error::{at_span, Error, Result};
+use crate::error::{at_span, line_col, Error, Result};
 use crate::frames::any_perpendicular;
 use crate::geometry::Geometry;
 use crate::material::Material;
@@ -224,15 +224,16 @@ impl Scene {
 
     /// Parses a scene from text; `path` names it in messages and anchors relative paths.
     pub fn from_str(text: &str, path: &Path, overrides: &[String]) -> Result<Scene> {
-        let text = apply_overrides(text, path, overrides)?;
+        let (text, lines) = apply_overrides_mapped(text, path, overrides)?;
+        let b = Builder { path, text: &text, lines: lines.as_deref(), overrides };
         let file: SceneFile = toml::from_str(&text).map_err(|e| {
             let msg = e.message().trim().to_string();
             match e.span() {
-                Some(span) => at_span(path, &text, span, &msg),
+                Some(span) => b.at(span, &msg),
                 None => Error::input(format!("{}: {msg}", path.display())),
             }
         })?;
-        Builder { path, text: &text }.build(file)
+        b.build(file)
     }
 
     pub fn total_area(&self) -> f64 {
@@ -299,8 +300,24 @@ impl Scene {
 /// Applies `PATH=VALUE` overrides to the TOML text, keeping its layout (so that line
 /// numbers in later messages still match the file).
 pub fn apply_overrides(text: &str, path: &Path, overrides: &[String]) -> Result<String> {
+    Ok(apply_overrides_mapped(text, path, overrides)?.0)
+}
+
+/// Where a line of the overridden text comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Line {
+    /// This (0-based) line of the file.
+    File(usize),
+    /// Added by the override with this index (a key the file does not have).
+    Set(usize),
+}
+
+/// [`apply_overrides`], and (when there are overrides) the origin of each line of the
+/// result: an override can add lines (a new key) or remove some (a multi-line value
+/// replaced by a one-line one), and messages must still name lines of the file.
+fn apply_overrides_mapped(text: &str, path: &Path, overrides: &[String]) -> Result<(String, Option<Vec<Line>>)> {
     if overrides.is_empty() {
-        return Ok(text.to_string());
+        return Ok((text.to_string(), None));
     }
     let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| {
         let msg = e.message().trim().to_string();
@@ -309,12 +326,32 @@ pub fn apply_overrides(text: &str, path: &Path, overrides: &[String]) -> Result<
             None => Error::input(format!("{}: {msg}", path.display())),
         }
     })?;
-    for o in overrides {
+    // toml_edit may normalize line endings and the final newline, but keeps the lines.
+    let mut out = doc.to_string();
+    let n = text.split('\n').count();
+    let mut lines: Vec<Line> = (0..out.split('\n').count()).map(|i| Line::File(i.min(n - 1))).collect();
+    for (i, o) in overrides.iter().enumerate() {
         let (key, value) = parse_override(o)?;
         let segs: Vec<&str> = key.split('.').collect();
         set_in_table(doc.as_table_mut(), &segs, value, o)?;
+        // Each override changes one run of lines: map the new text onto the previous one.
+        let next = doc.to_string();
+        let (a, b): (Vec<&str>, Vec<&str>) = (out.split('\n').collect(), next.split('\n').collect());
+        let pre = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
+        let room = a.len().min(b.len()) - pre;
+        let suf = a.iter().rev().zip(b.iter().rev()).take(room).take_while(|(x, y)| x == y).count();
+        let (old_run, new_end) = (a.len() - suf - pre, b.len() - suf);
+        lines = (0..b.len())
+            .map(|j| match j {
+                j if j < pre => lines[j],
+                j if j >= new_end => lines[j + a.len() - b.len()],
+                _ if old_run == 0 => Line::Set(i),
+                j => lines[pre + (j - pre).min(old_run - 1)],
+            })
+            .collect();
+        out = next;
     }
-    Ok(doc.to_string())
+    Ok((out, Some(lines)))
 }
 
 /// Splits "PATH=VALUE" and parses VALUE as a TOML value (a bare word becomes a string).
@@ -415,6 +452,9 @@ fn replace_value(slot: &mut toml_edit::Value, mut val: toml_edit::Value, o: &str
 struct Builder<'a> {
     path: &'a Path,
     text: &'a str,
+    /// The origin of each line of `text` when overrides changed it.
+    lines: Option<&'a [Line]>,
+    overrides: &'a [String],
 }
 
 /// Default divisions per edge when neither the surface nor `[mesh]` says.
@@ -428,7 +468,21 @@ enum Cut {
 
 impl<'a> Builder<'a> {
     fn err<T>(&self, span: Range<usize>, msg: impl AsRef<str>) -> Result<T> {
-        Err(at_span(self.path, self.text, span, msg.as_ref()))
+        Err(self.at(span, msg.as_ref()))
+    }
+
+    /// "FILE:LINE:COL: MESSAGE" for a span of `text`, with the line of the file as
+    /// written; "FILE: --set 'PATH=VALUE': MESSAGE" for a value that only an override gave.
+    fn at(&self, span: Range<usize>, msg: &str) -> Error {
+        let Some(lines) = self.lines else {
+            return at_span(self.path, self.text, span, msg);
+        };
+        let (line, col) = line_col(self.text, span.start);
+        match lines.get(line - 1) {
+            Some(Line::Set(i)) => Error::input(format!("{}: --set '{}': {msg}", self.path.display(), self.overrides[*i])),
+            Some(Line::File(l)) => Error::input(format!("{}:{}:{col}: {msg}", self.path.display(), l + 1)),
+            None => Error::input(format!("{}: {msg}", self.path.display())),
+        }
     }
 
     fn vec3(&self, v: &Spanned<[f64; 3]>, what: &str) -> Result<DVec3> {
@@ -902,7 +956,7 @@ impl<'a> Builder<'a> {
             ..Default::default()
         };
         let (models, _) = tobj::load_obj(&file, &opts).map_err(|e| {
-            at_span(self.path, self.text, f.span(), &format!("cannot read OBJ file {}: {e}", file.display()))
+            self.at(f.span(), &format!("cannot read OBJ file {}: {e}", file.display()))
         })?;
         let scale = match &s.scale {
             None => DVec3::ONE,

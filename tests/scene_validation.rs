@@ -736,3 +736,83 @@ fn patch_normals_are_unit_and_rules_sum_to_area() {
         assert!((p.tangent.length() - 1.0).abs() < 1e-12 && p.tangent.dot(p.normal).abs() < 1e-12, "patch {k}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Regressions
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn disk_rings_and_sectors_out_of_range() {
+    for (key, bad) in [("rings", "0"), ("sectors", "-3"), ("sectors", "0"), ("rings", "1000000")] {
+        let text = with_surface(&edit(DISK, "radius = 0.2\n", &format!("radius = 0.2\n{key} = {bad}\n")));
+        let msg = input_err(&text);
+        assert_at(&msg, &text, &format!("{key} = ^{bad}"), &[key, "from 1 to 100000"]);
+    }
+    let s = load(&with_surface(&edit(DISK, "radius = 0.2\n", "radius = 0.2\nrings = 2\nsectors = 5\n"))).unwrap();
+    assert_eq!(s.patches.iter().filter(|p| p.surface == 1).count(), 10);
+}
+
+#[test]
+fn values_of_the_wrong_shape_say_what_is_allowed() {
+    let text = edit(BASE, "ior = 1.5", "ior = \"glass\"");
+    let msg = input_err(&text);
+    assert_at(&msg, &text, "ior = ^\"glass\"", &["[n, k]"]);
+    let text = edit(BASE, "ior = 1.5", "ior = [1.5, 0.1, 2.0]");
+    let msg = input_err(&text);
+    assert_at(&msg, &text, "ior = ^[1.5", &["[n, k]"]);
+    let text = edit(BASE, "divisions = 2", "divisions = \"fine\"");
+    let msg = input_err(&text);
+    assert_at(&msg, &text, "divisions = ^\"fine\"", &["[n1, n2]"]);
+    let text = with_surface(&mesh_surface(&data("pyramid.obj"), "scale = \"big\"\n"));
+    let msg = input_err(&text);
+    assert_at(&msg, &text, "scale = ^\"big\"", &["[sx, sy, sz]"]);
+}
+
+/// BASE with a multi-line point list and a detector error (a zero normal) at its end.
+fn base_with_late_error() -> String {
+    let t = edit(BASE, "points = [[0.5, 0.5, 0.0], [0.25, 0.75, 0.0]]", "points = [\n  [0.5, 0.5, 0.0],\n  [0.25, 0.75, 0.0],\n]");
+    format!("{t}\n[[detectors]]\nname = \"late\"\ntype = \"points\"\nnormal = [0.0, 0.0, 0.0]\npoints = [[0.5, 0.5, 0.0]]\n")
+}
+
+#[test]
+fn override_positions_refer_to_the_file_as_written() {
+    let text = base_with_late_error();
+    let anchor = "normal = ^[0.0, 0.0, 0.0]";
+    // Without overrides.
+    assert_at(&input_err(&text), &text, anchor, &["zero vector"]);
+    // Replacing a value with one of the same length.
+    assert_at(&input_message(load_with(&text, &["materials.wall.lambert=0.6"]), &text), &text, anchor, &["zero vector"]);
+    // Inserting keys that the file does not have (the README's `surfaces.0.divisions`
+    // example when the surface has none) adds lines to the edited text.
+    let text2 = edit(&text, "divisions = 2\n", "");
+    for o in [
+        &["surfaces.0.divisions=3"][..],
+        &["surfaces.0.divisions=3", "materials.wall.exitance=0.0", "luminaires.0.stokes=[1, 0, 0, 0]"][..],
+        // Replacing a multi-line value by a one-line one removes lines.
+        &["detectors.0.points=[[0.5, 0.5, 0.0]]"][..],
+        &["detectors.0.points=[[0.5, 0.5, 0.0]]", "surfaces.0.divisions=3"][..],
+    ] {
+        let msg = input_message(load_with(&text2, o), &text2);
+        assert_at(&msg, &text2, anchor, &["zero vector"]);
+    }
+    // CRLF line endings and a missing final newline (which toml_edit normalizes) do not
+    // shift positions either.
+    for t in [text2.replace('\n', "\r\n"), text2.trim_end().to_string()] {
+        let msg = input_message(load_with(&t, &["detectors.0.points=[[0.5, 0.5, 0.0]]", "surfaces.0.divisions=3"]), &t);
+        assert_at(&msg, &t, anchor, &["zero vector"]);
+    }
+    // An invalid value after a line-count change is still found where it is written.
+    let msg = input_message(load_with(&text2, &["detectors.0.points=[[0.5, 0.5, 0.0]]", "materials.wall.fresnel_fraction=2"]), &text2);
+    assert_at(&msg, &text2, "fresnel_fraction = ^0.2", &["fresnel_fraction", "[0, 1]"]);
+}
+
+#[test]
+fn invalid_inserted_value_is_attributed_to_the_override() {
+    // `facing` is not in the file: the error cannot point into it, and must say that the
+    // value came from --set rather than name a line that holds something else.
+    let msg = input_message(load_with(BASE, &["surfaces.0.facing=sideways"]), BASE);
+    assert_mentions(&msg, &["--set", "facing", "sideways"]);
+    assert!(!msg.starts_with(&format!("{NAME}:1")) && !msg.starts_with(&format!("{NAME}:2")), "{msg}");
+    let msg = input_message(load_with(BASE, &["materials.wall.fresnel_fractoin=0.3"]), BASE);
+    assert_mentions(&msg, &["--set", "fresnel_fractoin"]);
+}
