@@ -439,6 +439,17 @@ impl Region {
     /// Calls `f(point, weight)` for each point of the n × n Gauss rule, without allocating.
     #[inline]
     pub fn for_each_gauss(&self, n: usize, mut f: impl FnMut(DVec3, f64)) {
+        self.gauss_points(n, &mut f);
+    }
+
+    fn gauss_points(&self, n: usize, f: &mut impl FnMut(DVec3, f64)) {
+        if self.too_wide() {
+            // A sector wider than a right angle: one rule per quarter.
+            for sub in self.split4() {
+                sub.gauss_points(n, f);
+            }
+            return;
+        }
         let g = gauss_legendre(n);
         let area = self.area();
         match *self {
