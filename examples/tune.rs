@@ -15,6 +15,9 @@ fn main() {
         let v: Vec<f64> = t.split(',').map(|x| x.parse().unwrap()).collect();
         acc.thresholds = [v[0], v[1], v[2], v[3]];
     }
+    if let Ok(d) = std::env::var("LEAF") {
+        acc.outer_leaf_order = d.parse().unwrap();
+    }
     if let Ok(d) = std::env::var("OUTER") {
         acc.max_outer_depth = d.parse().unwrap();
     }

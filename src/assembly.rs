@@ -43,6 +43,8 @@ pub struct Accuracy {
     pub max_inner_depth: u32,
     /// Largest depth of the receiver-side splitting.
     pub max_outer_depth: u32,
+    /// Gauss order of the receiver cells at the largest depth (they touch the source).
+    pub outer_leaf_order: usize,
     /// Largest depth to which cells crossed by a shadow edge are split.
     pub max_shadow_depth: u32,
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
@@ -54,7 +56,8 @@ impl Default for Accuracy {
     fn default() -> Self {
         Accuracy {
             max_inner_depth: 10,
-            max_outer_depth: 3,
+            max_outer_depth: 2,
+            outer_leaf_order: 8,
             max_shadow_depth: 9,
             thresholds: [3.0, 1.5, 0.75, 0.4],
         }
@@ -279,7 +282,7 @@ fn outer(
     };
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
-        None if depth >= acc.max_outer_depth => 4,
+        None if depth >= acc.max_outer_depth => acc.outer_leaf_order,
         None => {
             for sub in region.split4() {
                 outer(

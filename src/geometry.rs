@@ -26,6 +26,8 @@ pub struct Geometry {
     /// clear[a·n + b]: no third part can block a segment between a point in front of
     /// part a on a and a point in front of it on b (only for scenes of few parts).
     clear: Vec<bool>,
+    /// The parts form a convex enclosure seen from inside: Θ = 1 between any two of them.
+    all_clear: bool,
 }
 
 /// Up to this many parts the part-pair table of [`Geometry::parts_clear`] is built.
@@ -106,10 +108,18 @@ impl Geometry {
             prims,
             parts: plain,
             clear: Vec::new(),
+            all_clear: false,
         };
         let n = parts.len();
-        if n <= CLEAR_TABLE_MAX_PARTS {
-            let eps = SIDE_EPS * mag;
+        let eps = SIDE_EPS * mag;
+        // A convex enclosure seen from inside (every part in front of every other part's
+        // plane): no part can block any segment between two of them.
+        g.all_clear = (0..n).all(|c| {
+            let (nc, rc) = &g.parts[c];
+            let oc = rc.anchor();
+            (0..n).all(|a| a == c || g.parts[a].1.plane_extent(oc, *nc).0 >= -eps)
+        });
+        if !g.all_clear && n <= CLEAR_TABLE_MAX_PARTS {
             g.clear = (0..n * n)
                 .map(|ab| {
                     let (a, b) = (ab / n, ab % n);
@@ -160,6 +170,9 @@ impl Geometry {
     /// Θ = 1 for every pair of mutually facing points on parts a and b (see `clear`).
     #[inline]
     pub fn parts_clear(&self, a: usize, b: usize) -> bool {
+        if self.all_clear {
+            return true;
+        }
         let n = self.parts.len();
         !self.clear.is_empty() && self.clear[a * n + b]
     }
@@ -168,10 +181,17 @@ impl Geometry {
     /// luminaire, or a detector as a zero-size triangle) and every point of part b in
     /// front of it. Checked against every part: meant for set-up work.
     pub fn set_part_clear(&self, set: &Region, n: DVec3, on: &[usize], b: usize) -> bool {
+        let eps = SIDE_EPS * self.scale();
+        if self.all_clear {
+            // Inside a convex enclosure nothing blocks a set that lies inside it.
+            return self
+                .parts
+                .iter()
+                .all(|(nc, rc)| set.plane_extent(rc.anchor(), *nc).0 >= -eps);
+        }
         if self.parts.len() > 4 * CLEAR_TABLE_MAX_PARTS {
             return false;
         }
-        let eps = SIDE_EPS * self.scale();
         let (nb, rb) = &self.parts[b];
         let anchor = set.anchor();
         (0..self.parts.len()).all(|c| {
