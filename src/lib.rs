@@ -13,12 +13,14 @@ pub mod geometry;
 pub mod material;
 pub mod output;
 pub mod patches;
+pub mod plot;
 pub mod quadrature;
 pub mod radiosity;
 pub mod scene;
 pub mod shapes;
 pub mod solvers;
 pub mod stokes;
+pub mod sweep;
 pub mod transport;
 
 pub use error::Error;

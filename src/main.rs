@@ -35,6 +35,39 @@ enum Command {
     Mueller(MuellerArgs),
     /// Deterministic solve: writes detectors.csv, patches.csv and summary.json.
     Solve(SolveArgs),
+    /// Step one scene value and solve at each: writes sweep.csv and sweep.svg.
+    Sweep(SweepArgs),
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// The scene file (TOML).
+    scene: PathBuf,
+    /// The swept value PATH=START:STOP:STEP (exactly one), and any fixed overrides
+    /// PATH=VALUE, e.g. --set materials.wall.fresnel_fraction=0:1:0.1
+    #[arg(long = "set", value_name = "PATH=VALUE", required = true)]
+    set: Vec<String>,
+    /// solve (deterministic) or mc (Monte Carlo, adds _se columns).
+    #[arg(long, default_value = "solve")]
+    method: String,
+    /// Polarization-blind transport only.
+    #[arg(long, conflicts_with = "both")]
+    scalar: bool,
+    /// Both polarized and polarization-blind transport.
+    #[arg(long)]
+    both: bool,
+    /// Output directory (default: results/<scene file stem>-sweep).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Linear solver for --method solve.
+    #[arg(long, default_value = "gauss-seidel")]
+    solver: String,
+    /// Walks per value for --method mc.
+    #[arg(long, default_value_t = 200_000)]
+    walks: u64,
+    /// Seed for --method mc.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Args, Clone)]
@@ -102,6 +135,7 @@ fn main() {
         Command::Check(a) => cmd_check(&a),
         Command::Mueller(a) => cmd_mueller(&a),
         Command::Solve(a) => cmd_solve(&a),
+        Command::Sweep(a) => cmd_sweep(&a),
     };
     if let Err(e) = res {
         eprintln!("error: {e}");
@@ -263,4 +297,98 @@ fn cmd_solve(a: &SolveArgs) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// Splits --set values into the one sweep range and the fixed overrides.
+fn split_sweep(set: &[String]) -> Result<(polarad::sweep::SweepSpec, Vec<String>)> {
+    let (ranges, fixed): (Vec<&String>, Vec<&String>) = set
+        .iter()
+        .partition(|s| s.split_once('=').is_some_and(|(_, v)| v.contains(':')));
+    if ranges.len() != 1 {
+        return Err(Error::input(format!(
+            "sweep needs exactly one --set PATH=START:STOP:STEP (got {}), e.g. --set materials.wall.fresnel_fraction=0:1:0.1",
+            ranges.len()
+        )));
+    }
+    Ok((
+        polarad::sweep::SweepSpec::parse(ranges[0])?,
+        fixed.into_iter().cloned().collect(),
+    ))
+}
+
+fn cmd_sweep(a: &SweepArgs) -> Result<()> {
+    use polarad::sweep;
+    let (spec, fixed) = split_sweep(&a.set)?;
+    let modes: Vec<bool> = if a.both {
+        vec![false, true]
+    } else {
+        vec![a.scalar]
+    };
+    let solver = SolverKind::parse(&a.solver)?;
+    let first = sweep::scene_at(&a.scene, &fixed, &spec, spec.values[0])?;
+    let points = match a.method.as_str() {
+        "solve" => sweep::sweep_solve(
+            &a.scene,
+            &fixed,
+            &spec,
+            &modes,
+            &radiosity::Options {
+                solver,
+                ..Default::default()
+            },
+        )?,
+        "mc" => sweep_mc(a, &spec, &fixed, &modes)?,
+        other => {
+            return Err(Error::input(format!(
+                "--method must be solve or mc, got '{other}'"
+            )))
+        }
+    };
+    let out = a.out.clone().unwrap_or_else(|| {
+        let mut d = default_out(&a.scene).into_os_string();
+        d.push("-sweep");
+        PathBuf::from(d)
+    });
+    output::write_atomic(
+        &out.join("sweep.csv"),
+        &sweep::sweep_csv(&first, &points, false)?,
+    )?;
+    let series = sweep::sweep_series(&first, &points);
+    polarad::plot::line_chart(
+        &out.join("sweep"),
+        &["svg"],
+        &format!("Illuminance against {}", spec.path),
+        &spec.path,
+        "illuminance E.I",
+        &series,
+    )?;
+    println!(
+        "{:>10} {:>10} {}",
+        "value", "mode", "E.I at the first detectors"
+    );
+    for p in &points {
+        let row: Vec<String> = p
+            .irradiance
+            .iter()
+            .take(6)
+            .map(|e| format!("{:.6}", e[0]))
+            .collect();
+        println!(
+            "{:>10} {:>10} {}",
+            output::num(p.value),
+            sweep::mode_name(p.scalar),
+            row.join(" ")
+        );
+    }
+    println!("wrote {}/{{sweep.csv, sweep.svg}}", out.display());
+    Ok(())
+}
+
+fn sweep_mc(
+    _a: &SweepArgs,
+    _spec: &polarad::sweep::SweepSpec,
+    _fixed: &[String],
+    _modes: &[bool],
+) -> Result<Vec<polarad::sweep::SweepPoint>> {
+    Err(Error::input("--method mc is not available in this build"))
 }

@@ -5,6 +5,7 @@ use crate::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
 };
 use crate::error::{Error, Result};
+use crate::material::Material;
 use crate::scene::Scene;
 use crate::solvers::{SolveReport, SolverKind, System};
 use crate::stokes::Stokes;
@@ -95,6 +96,17 @@ pub fn check_memory(scene: &Scene, opts: &Options) -> Result<u64> {
 
 /// The system (I − K) B = B_e + B_lum, A column-major.
 pub fn assemble(scene: &Scene, scalar: bool, acc: &Accuracy) -> System {
+    assemble_with(scene, &scene.materials, scalar, acc)
+}
+
+/// [`assemble`] with the receivers' materials taken from `materials` (same indices as
+/// the scene's) instead of the scene's own.
+pub fn assemble_with(
+    scene: &Scene,
+    materials: &[Material],
+    scalar: bool,
+    acc: &Accuracy,
+) -> System {
     let np = scene.patches.len();
     let n = 4 * np;
     let geom = &scene.geometry;
@@ -118,7 +130,7 @@ pub fn assemble(scene: &Scene, scalar: bool, acc: &Accuracy) -> System {
                 normal: pi.normal,
                 tangent: pi.tangent,
                 on: &parts_on[i],
-                material: &scene.materials[pi.material],
+                material: &materials[pi.material],
             };
             let check = !geom.parts_clear(pi.part, pj.part);
             let k = region_from_source(&recv, scalar, &src, geom, check, acc);
@@ -132,12 +144,21 @@ pub fn assemble(scene: &Scene, scalar: bool, acc: &Accuracy) -> System {
             cols[c * n + 4 * j + c] += 1.0;
         }
     });
-    let b = source_term(scene, scalar, acc);
+    let b = source_term_with(scene, materials, scalar, acc);
     System { n, a, b }
 }
 
 /// B_e + B_lum per patch, flattened.
 pub fn source_term(scene: &Scene, scalar: bool, acc: &Accuracy) -> Vec<f64> {
+    source_term_with(scene, &scene.materials, scalar, acc)
+}
+
+fn source_term_with(
+    scene: &Scene,
+    materials: &[Material],
+    scalar: bool,
+    acc: &Accuracy,
+) -> Vec<f64> {
     let geom = &scene.geometry;
     let lum_clear: Vec<Vec<bool>> = scene
         .luminaires
@@ -152,7 +173,7 @@ pub fn source_term(scene: &Scene, scalar: bool, acc: &Accuracy) -> Vec<f64> {
         .patches
         .par_iter()
         .map(|p| {
-            let mat = &scene.materials[p.material];
+            let mat = &materials[p.material];
             let mut b = if scalar {
                 Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0)
             } else {
@@ -285,6 +306,160 @@ pub fn solve(scene: &Scene, opts: &Options) -> Result<Solution> {
         report,
         assembly_seconds,
         gather_seconds,
+        matrix_bytes,
+    })
+}
+
+/// The system split by what the materials contribute, for sweeps over `lambert` and
+/// `fresnel_fraction` without re-integrating. Each row block of K belongs to one
+/// receiving patch, so with ρ = a·M_F + (1 − a)·ρ_d·E11:
+///
+///   K_i = a_i·K_F,i + (1 − a_i)·ρ_d,i·K_L,i,   B_lum,i likewise,
+///
+/// where K_F is assembled with a = 1 and K_L with a = 0, ρ_d = 1 (same geometry and η).
+/// The polarization-blind system is the (0, 0) entry of every block.
+pub struct Basis {
+    n: usize,
+    /// A_F = I − K_F and A_L = I − K_L, column-major.
+    a_f: Vec<f64>,
+    a_l: Vec<f64>,
+    b_f: Vec<f64>,
+    b_l: Vec<f64>,
+    /// The same in polarization-blind transport (differs for polarized sources).
+    b_f_scalar: Vec<f64>,
+    b_l_scalar: Vec<f64>,
+}
+
+impl Basis {
+    /// Bytes the basis and one combined system take.
+    pub fn memory_needed(n_patches: usize) -> u64 {
+        let n = 4 * n_patches as u64;
+        3 * n * n * 8
+    }
+
+    pub fn assemble(scene: &Scene, acc: &Accuracy) -> Basis {
+        let fresnel: Vec<Material> = scene
+            .materials
+            .iter()
+            .map(|m| Material {
+                fresnel_fraction: 1.0,
+                exitance: crate::stokes::Stokes::zeros(),
+                ..m.clone()
+            })
+            .collect();
+        let lambert: Vec<Material> = scene
+            .materials
+            .iter()
+            .map(|m| Material {
+                fresnel_fraction: 0.0,
+                lambert: 1.0,
+                exitance: crate::stokes::Stokes::zeros(),
+                ..m.clone()
+            })
+            .collect();
+        let f = assemble_with(scene, &fresnel, false, acc);
+        let l = assemble_with(scene, &lambert, false, acc);
+        Basis {
+            n: f.n,
+            a_f: f.a,
+            a_l: l.a,
+            b_f: f.b,
+            b_l: l.b,
+            b_f_scalar: source_term_with(scene, &fresnel, true, acc),
+            b_l_scalar: source_term_with(scene, &lambert, true, acc),
+        }
+    }
+
+    /// The system for the scene's own `lambert`, `fresnel_fraction` and exitance (its
+    /// geometry and indices of refraction must be those the basis was built with).
+    pub fn system(&self, scene: &Scene, scalar: bool) -> System {
+        let n = self.n;
+        let coef: Vec<(f64, f64)> = scene
+            .patches
+            .iter()
+            .map(|p| {
+                let m = &scene.materials[p.material];
+                (m.fresnel_fraction, (1.0 - m.fresnel_fraction) * m.lambert)
+            })
+            .collect();
+        let mut a = vec![0.0; n * n];
+        a.par_chunks_mut(n).enumerate().for_each(|(col, out)| {
+            let (af, al) = (
+                &self.a_f[col * n..(col + 1) * n],
+                &self.a_l[col * n..(col + 1) * n],
+            );
+            for row in 0..n {
+                let (cf, cl) = coef[row / 4];
+                if scalar && (row % 4 != 0 || col % 4 != 0) {
+                    out[row] = if row == col { 1.0 } else { 0.0 };
+                    continue;
+                }
+                let id = if row == col { 1.0 } else { 0.0 };
+                // A = I − (cf·K_F + cl·K_L) with K = I − A.
+                out[row] = id - cf * (id - af[row]) - cl * (id - al[row]);
+            }
+        });
+        let b = (0..n)
+            .map(|row| {
+                let p = &scene.patches[row / 4];
+                let e = scene.materials[p.material].exitance;
+                let (cf, cl) = coef[row / 4];
+                if scalar && row % 4 != 0 {
+                    return 0.0;
+                }
+                if scalar {
+                    e[0] + cf * self.b_f_scalar[row] + cl * self.b_l_scalar[row]
+                } else {
+                    e[row % 4] + cf * self.b_f[row] + cl * self.b_l[row]
+                }
+            })
+            .collect();
+        System { n, a, b }
+    }
+}
+
+/// Whether two scenes differ at most in their materials' `lambert`, `fresnel_fraction`
+/// and exitance, so that one [`Basis`] serves both.
+pub fn same_transport_geometry(a: &Scene, b: &Scene) -> bool {
+    a.patches.len() == b.patches.len()
+        && a.patches
+            .iter()
+            .zip(&b.patches)
+            .all(|(p, q)| p.region == q.region && p.material == q.material)
+        && a.materials.len() == b.materials.len()
+        && a.materials
+            .iter()
+            .zip(&b.materials)
+            .all(|(m, n)| m.ior_n == n.ior_n && m.ior_k == n.ior_k)
+        && a.luminaires.len() == b.luminaires.len()
+        && a.luminaires
+            .iter()
+            .zip(&b.luminaires)
+            .all(|(l, k)| l.region == k.region && l.flux == k.flux && l.stokes == k.stokes)
+        && a.detectors.len() == b.detectors.len()
+        && a.detectors
+            .iter()
+            .zip(&b.detectors)
+            .all(|(d, e)| d.position == e.position && d.normal == e.normal)
+}
+
+/// Solve and gather with a prepared system.
+pub fn solve_system(scene: &Scene, system: &System, opts: &Options) -> Result<Solution> {
+    let matrix_bytes = check_memory(scene, opts)?;
+    let report = system.solve(opts.solver, opts.tol)?;
+    let radiosity: Vec<Stokes> = report
+        .x
+        .chunks_exact(4)
+        .map(Stokes::from_column_slice)
+        .collect();
+    let t1 = Instant::now();
+    let detectors = gather(scene, &radiosity, opts.scalar, &opts.accuracy);
+    Ok(Solution {
+        radiosity,
+        detectors,
+        report,
+        assembly_seconds: 0.0,
+        gather_seconds: t1.elapsed().as_secs_f64(),
         matrix_bytes,
     })
 }

@@ -1,0 +1,309 @@
+//! Figures (plotters): line charts with error bars and false-colour maps with a labelled
+//! colour bar, as SVG and PNG. Each file is drawn to a temporary path and renamed, so it
+//! is whole or absent. Fonts come from the `dejavu` crate, registered once.
+
+use crate::error::{Error, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+/// One line of a chart; `err` gives symmetric error bars (e.g. 2 standard errors).
+#[derive(Clone, Debug)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub err: Option<Vec<f64>>,
+    /// Draw markers only (no line), e.g. for Monte Carlo checks.
+    pub markers_only: bool,
+}
+
+fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+fn perr<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> Error + '_ {
+    move |e| Error::failure(format!("cannot draw {}: {e}", path.display()))
+}
+
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// Writes `stem.EXT` for each extension ("svg", "png") via a temporary file + rename.
+fn write_both(
+    stem: &Path,
+    exts: &[&str],
+    size: (u32, u32),
+    draw: &dyn Fn(&DrawingArea<SVGBackend, Shift>) -> Result<()>,
+    draw_png: &dyn Fn(&DrawingArea<BitMapBackend, Shift>) -> Result<()>,
+) -> Result<Vec<PathBuf>> {
+    register_fonts();
+    let mut written = Vec::new();
+    for ext in exts {
+        let path = stem.with_extension(ext);
+        let dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::failure(format!("cannot create {}: {e}", dir.display())))?;
+        let tmp = dir.join(format!(
+            ".{}.tmp{}.{ext}",
+            stem.file_name().and_then(|s| s.to_str()).unwrap_or("fig"),
+            std::process::id()
+        ));
+        let res = match *ext {
+            "svg" => {
+                let root = SVGBackend::new(&tmp, size).into_drawing_area();
+                draw(&root).and_then(|_| root.present().map_err(perr(&path)))
+            }
+            _ => {
+                let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+                draw_png(&root).and_then(|_| root.present().map_err(perr(&path)))
+            }
+        };
+        if let Err(e) = res {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+        std::fs::rename(&tmp, &path)
+            .map_err(|e| Error::failure(format!("cannot write {}: {e}", path.display())))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// A line chart of several series against a common x axis.
+pub fn line_chart(
+    stem: &Path,
+    exts: &[&str],
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[Series],
+) -> Result<Vec<PathBuf>> {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for s in series {
+        for (i, &(x, y)) in s.points.iter().enumerate() {
+            let e = s.err.as_ref().map_or(0.0, |e| e[i]);
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y - e);
+            y1 = y1.max(y + e);
+        }
+    }
+    if !(x0.is_finite() && y0.is_finite()) {
+        return Err(Error::failure(format!(
+            "{}: nothing to plot",
+            stem.display()
+        )));
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = 0.06 * (y1 - y0).max(1e-12 * y1.abs().max(1e-300));
+    let (y0, y1) = (y0 - pad, y1 + pad);
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let p = stem;
+            root.fill(&WHITE).map_err(perr(p))?;
+            let mut chart = ChartBuilder::on(root)
+                .caption(title, ("sans-serif", 22))
+                .margin(12)
+                .x_label_area_size(44)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(perr(p))?;
+            chart
+                .configure_mesh()
+                .x_desc(xlabel)
+                .y_desc(ylabel)
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 16))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(perr(p))?;
+            for (k, s) in series.iter().enumerate() {
+                let c = PALETTE[k % PALETTE.len()];
+                let style = ShapeStyle::from(&c).stroke_width(2);
+                let anno = if s.markers_only {
+                    chart
+                        .draw_series(
+                            s.points
+                                .iter()
+                                .map(|&(x, y)| Circle::new((x, y), 4, style.filled())),
+                        )
+                        .map_err(perr(p))?
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(s.points.iter().copied(), style))
+                        .map_err(perr(p))?
+                };
+                anno.label(s.label.clone()).legend(move |(x, y)| {
+                    PathElement::new(
+                        vec![(x, y), (x + 18, y)],
+                        ShapeStyle::from(&c).stroke_width(3),
+                    )
+                });
+                if let Some(err) = &s.err {
+                    chart
+                        .draw_series(s.points.iter().zip(err).map(|(&(x, y), &e)| {
+                            ErrorBar::new_vertical(x, y - e, y, y + e, style, 6)
+                        }))
+                        .map_err(perr(p))?;
+                }
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .position(SeriesLabelPosition::LowerRight)
+                .draw()
+                .map_err(perr(p))?;
+            Ok(())
+        }};
+    }
+    write_both(stem, exts, (900, 600), &|root| body!(root), &|root| {
+        body!(root)
+    })
+}
+
+/// A viridis-like colour for t ∈ [0, 1].
+pub fn colour(t: f64) -> RGBColor {
+    const ANCHORS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    } * 4.0;
+    let i = (t.floor() as usize).min(3);
+    let f = t - i as f64;
+    let (a, b) = (ANCHORS[i], ANCHORS[i + 1]);
+    let mix = |x: f64, y: f64| (x + (y - x) * f).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// A false-colour map: `values[j][i]` is the cell (i, j) of an n1 × n2 grid spanning
+/// x ∈ [x0, x1], y ∈ [y0, y1]; with a colour bar labelled `bar_label`.
+#[allow(clippy::too_many_arguments)]
+pub fn heat_map(
+    stem: &Path,
+    exts: &[&str],
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    bar_label: &str,
+    values: &[Vec<f64>],
+    x: (f64, f64),
+    y: (f64, f64),
+) -> Result<Vec<PathBuf>> {
+    let n2 = values.len();
+    let n1 = values.first().map_or(0, |r| r.len());
+    if n1 == 0 || n2 == 0 {
+        return Err(Error::failure(format!("{}: empty map", stem.display())));
+    }
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.iter().flatten() {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    if hi <= lo {
+        hi = lo + 1e-12_f64.max(lo.abs() * 1e-9);
+    }
+    let (dx, dy) = ((x.1 - x.0) / n1 as f64, (y.1 - y.0) / n2 as f64);
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let p = stem;
+            root.fill(&WHITE).map_err(perr(p))?;
+            let (map_area, bar_area) = root.split_horizontally(640);
+            let mut chart = ChartBuilder::on(&map_area)
+                .caption(title, ("sans-serif", 20))
+                .margin(12)
+                .x_label_area_size(44)
+                .y_label_area_size(56)
+                .build_cartesian_2d(x.0..x.1, y.0..y.1)
+                .map_err(perr(p))?;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc(xlabel)
+                .y_desc(ylabel)
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 16))
+                .draw()
+                .map_err(perr(p))?;
+            chart
+                .draw_series((0..n2).flat_map(|j| {
+                    (0..n1).map(move |i| {
+                        let c = colour((values[j][i] - lo) / (hi - lo));
+                        let (xa, ya) = (x.0 + dx * i as f64, y.0 + dy * j as f64);
+                        Rectangle::new([(xa, ya), (xa + dx, ya + dy)], c.filled())
+                    })
+                }))
+                .map_err(perr(p))?;
+            let mut bar = ChartBuilder::on(&bar_area)
+                .margin_top(50)
+                .margin_bottom(56)
+                .margin_right(12)
+                .y_label_area_size(90)
+                .caption(bar_label, ("sans-serif", 15))
+                .build_cartesian_2d(0.0..1.0, lo..hi)
+                .map_err(perr(p))?;
+            bar.configure_mesh()
+                .disable_mesh()
+                .disable_x_axis()
+                .y_labels(8)
+                .label_style(("sans-serif", 13))
+                .draw()
+                .map_err(perr(p))?;
+            let steps = 200;
+            bar.draw_series((0..steps).map(|k| {
+                let (a, b) = (
+                    lo + (hi - lo) * k as f64 / steps as f64,
+                    lo + (hi - lo) * (k + 1) as f64 / steps as f64,
+                );
+                Rectangle::new(
+                    [(0.0, a), (1.0, b)],
+                    colour((k as f64 + 0.5) / steps as f64).filled(),
+                )
+            }))
+            .map_err(perr(p))?;
+            Ok(())
+        }};
+    }
+    write_both(stem, exts, (820, 640), &|root| body!(root), &|root| {
+        body!(root)
+    })
+}
