@@ -11,6 +11,7 @@ pub mod frames;
 pub mod fresnel;
 pub mod geometry;
 pub mod material;
+pub mod montecarlo;
 pub mod output;
 pub mod patches;
 pub mod quadrature;

@@ -1,0 +1,740 @@
+//! The Monte Carlo solver: random walks with local estimates (MODEL.md §7).
+//!
+//! A walk starts on a source — a luminaire or an emitting patch, chosen with probability
+//! proportional to its flux — at a point uniform by area, with the vector weight
+//! Q_0 = Φ_total · s_e. Every node n of the walk (the start included) scores a local
+//! estimate at every detector,
+//!
+//!   E_d += R(φ(r_d, r_n)) · Q_n · k(r_d, r_n) · Θ(r_d, r_n),
+//!
+//! and the walk goes on in a cosine-distributed direction to the closest surface, where
+//! Q_n = ρ(θi) · R(φ(r_n, r_{n−1})) · Q_{n−1} (cosine sampling makes the density of the
+//! hit point per unit area exactly k, so no pdf factor appears). Walks end when the ray
+//! escapes, when the light arrives at the back of a surface (k = 0), or by Russian
+//! roulette on Q.I (survivors are divided by their survival probability: unbiased).
+//!
+//! In [`Mode::Patches`] the walk is moved, after each collision on patch i, to a uniform
+//! random point of P_i before it scores and continues: this estimates exactly the patch
+//! system of MODEL.md §6, so it must agree with [`crate::radiosity::solve`] on the same
+//! mesh to within its standard errors (plus the quadrature error of the deterministic
+//! integrals).
+//!
+//! The per-walk score x_w (the sum of the walk's local estimates with Q_0 = Φ_total·s_e)
+//! is an unbiased estimate of E_d; the result is the mean over walks, and the standard
+//! error comes from the spread of the x_w (sum and sum of squares per component, kept in
+//! [`Tally`] so that independent runs can be merged). This is the same as the brief
+//! "Q_0 = (Φ_total / N) · s_e, summed over walks" of MODEL.md §7.
+//!
+//! Reproducibility: the walks are cut into blocks of [`BLOCK_WALKS`]; block b draws from
+//! its own PCG stream keyed by (seed, b), and the block tallies are added in block order,
+//! so a result is bit-for-bit the same whatever the number of threads.
+
+use crate::error::{Error, Result};
+use crate::geometry::Geometry;
+use crate::scene::Scene;
+use crate::shapes::Region;
+use crate::stokes::Stokes;
+use crate::transport::{detector_response, link, reflection_block, SurfacePoint};
+use glam::DVec3;
+use rand::Rng;
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use std::f64::consts::PI;
+use std::time::Instant;
+
+/// Walks per reproducibility block (each block has its own random stream).
+pub const BLOCK_WALKS: u64 = 4096;
+
+/// Russian roulette keeps Q.I at or above this fraction of Q_0.I: below it a walk survives
+/// with probability Q.I / (ROULETTE · Q_0.I) and is then scaled back up to ROULETTE · Q_0.I.
+pub const ROULETTE: f64 = 0.5;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Estimates the exact equation of MODEL.md §5.
+    Continuous,
+    /// Estimates the patch system of MODEL.md §6 on the scene's mesh.
+    Patches,
+}
+
+#[derive(Clone, Debug)]
+pub struct McOptions {
+    pub walks: u64,
+    pub seed: u64,
+    pub mode: Mode,
+    /// Polarization-blind transport (ρ11 only).
+    pub scalar: bool,
+    /// Worker threads (None: rayon's default, the number of cores).
+    pub threads: Option<usize>,
+    /// A progress bar on stderr for runs expected to last over a second.
+    pub progress: bool,
+}
+
+impl Default for McOptions {
+    fn default() -> Self {
+        McOptions {
+            walks: 1_000_000,
+            seed: 1,
+            mode: Mode::Continuous,
+            scalar: false,
+            threads: None,
+            progress: false,
+        }
+    }
+}
+
+/// Raw per-detector tallies over walks: enough to merge independent runs and to form
+/// means and standard errors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tally {
+    /// Number of walks.
+    pub count: u64,
+    /// Σ_w x_w per detector (x_w: one walk's score, weights starting at Φ_total · s_e).
+    pub sum: Vec<Stokes>,
+    /// Σ_w x_w² per detector, component by component.
+    pub sum_sq: Vec<Stokes>,
+}
+
+impl Tally {
+    pub fn new(detectors: usize) -> Self {
+        Tally {
+            count: 0,
+            sum: vec![Stokes::zeros(); detectors],
+            sum_sq: vec![Stokes::zeros(); detectors],
+        }
+    }
+
+    /// Adds another run's (or block's) tallies.
+    pub fn merge(&mut self, other: &Tally) {
+        assert_eq!(self.sum.len(), other.sum.len(), "tallies of different detector sets");
+        self.count += other.count;
+        for (a, b) in self.sum.iter_mut().zip(&other.sum) {
+            *a += b;
+        }
+        for (a, b) in self.sum_sq.iter_mut().zip(&other.sum_sq) {
+            *a += b;
+        }
+    }
+
+    /// The mean Stokes irradiance per detector.
+    pub fn mean(&self) -> Vec<Stokes> {
+        let n = self.count.max(1) as f64;
+        self.sum.iter().map(|s| s / n).collect()
+    }
+
+    /// The standard error of the mean, per component: sqrt(s² / N) with the unbiased
+    /// sample variance s² of the per-walk scores (infinite below two walks).
+    pub fn std_error(&self) -> Vec<Stokes> {
+        let n = self.count as f64;
+        self.sum
+            .iter()
+            .zip(&self.sum_sq)
+            .map(|(s, s2)| {
+                if self.count < 2 {
+                    return Stokes::repeat(f64::INFINITY);
+                }
+                Stokes::from_fn(|c, _| {
+                    let m = s[c] / n;
+                    let var = ((s2[c] - s[c] * m) / (n - 1.0)).max(0.0);
+                    (var / n).sqrt()
+                })
+            })
+            .collect()
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct McResult {
+    /// Mean Stokes irradiance E per detector (in its incidence meridian frames).
+    pub irradiance: Vec<Stokes>,
+    /// Standard error of each component of E.
+    pub std_error: Vec<Stokes>,
+    pub tally: Tally,
+    pub walks: u64,
+    /// Surface collisions (walk nodes after the start).
+    pub collisions: u64,
+    /// Local estimates made: nodes × detectors (pairs that face away count too).
+    pub local_estimates: u64,
+    pub seconds: f64,
+}
+
+impl McResult {
+    /// A result from (possibly merged) tallies.
+    pub fn from_tally(tally: Tally, collisions: u64, local_estimates: u64, seconds: f64) -> Self {
+        McResult {
+            irradiance: tally.mean(),
+            std_error: tally.std_error(),
+            walks: tally.count,
+            tally,
+            collisions,
+            local_estimates,
+            seconds,
+        }
+    }
+
+    /// Merges an independent run of the same scene (different seed).
+    pub fn merge(&self, other: &McResult) -> McResult {
+        let mut t = self.tally.clone();
+        t.merge(&other.tally);
+        McResult::from_tally(
+            t,
+            self.collisions + other.collisions,
+            self.local_estimates + other.local_estimates,
+            self.seconds + other.seconds,
+        )
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Set-up
+// ---------------------------------------------------------------------------------------
+
+#[derive(Clone, Copy, Debug)]
+enum SourceRef {
+    Luminaire(usize),
+    Patch(usize),
+}
+
+/// How to find the patch of a part that contains a point of the part.
+#[derive(Clone, Debug)]
+enum Locate {
+    /// Parallelogram grid n1 × n2 (index j·n1 + i); (a1, a2) the dual basis of (e1, e2).
+    Grid { origin: DVec3, a1: DVec3, a2: DVec3, n1: usize, n2: usize },
+    /// Triangle grid of n² triangles (see Region::grid).
+    Tri { origin: DVec3, a1: DVec3, a2: DVec3, n: usize },
+    /// Disk-sector grid, rings × sectors (index i·sectors + j), rings equal by area.
+    Sector { center: DVec3, u: DVec3, v: DVec3, a0: f64, da: f64, th0: f64, dth: f64, rings: usize, sectors: usize },
+    /// Linear search with Region::contains_planar.
+    Search,
+}
+
+struct PartPatches {
+    ids: Vec<usize>,
+    locate: Locate,
+}
+
+fn dual_basis(e1: DVec3, e2: DVec3) -> (DVec3, DVec3) {
+    let (a, b, c) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let det = a * c - b * b;
+    ((e1 * c - e2 * b) / det, (e2 * a - e1 * b) / det)
+}
+
+#[inline]
+fn cell(x: f64, n: usize) -> usize {
+    if x <= 0.0 {
+        0
+    } else {
+        (x as usize).min(n - 1)
+    }
+}
+
+impl PartPatches {
+    /// Position in `ids` of the patch containing `p` (a point of the part's plane).
+    #[inline]
+    fn locate(&self, p: DVec3, scene: &Scene) -> usize {
+        match self.locate {
+            Locate::Grid { origin, a1, a2, n1, n2 } => {
+                let q = p - origin;
+                let i = cell(q.dot(a1) * n1 as f64, n1);
+                let j = cell(q.dot(a2) * n2 as f64, n2);
+                j * n1 + i
+            }
+            Locate::Tri { origin, a1, a2, n } => {
+                let q = p - origin;
+                let (x, y) = (q.dot(a1) * n as f64, q.dot(a2) * n as f64);
+                let j = cell(y, n);
+                let mut i = cell(x, n);
+                if i + j > n - 1 {
+                    i = n - 1 - j;
+                }
+                let inverted = (x - i as f64) + (y - j as f64) > 1.0 && i + j + 1 < n;
+                2 * n * j - j * j + 2 * i + inverted as usize
+            }
+            Locate::Sector { center, u, v, a0, da, th0, dth, rings, sectors } => {
+                let q = p - center;
+                let (x, y) = (q.dot(u), q.dot(v));
+                let i = cell((x * x + y * y - a0) / da, rings);
+                let mut th = y.atan2(x);
+                while th < th0 {
+                    th += 2.0 * PI;
+                }
+                let j = cell((th - th0) / dth, sectors);
+                i * sectors + j
+            }
+            Locate::Search => {
+                let pts = &scene.patches;
+                if let Some(k) = self.ids.iter().position(|&i| pts[i].region.contains_planar(p, 1e-9)) {
+                    return k;
+                }
+                // Rounding put p just outside every patch: take the nearest centroid.
+                let mut best = (f64::INFINITY, 0);
+                for (k, &i) in self.ids.iter().enumerate() {
+                    let d = (pts[i].centroid - p).length_squared();
+                    if d < best.0 {
+                        best = (d, k);
+                    }
+                }
+                best.1
+            }
+        }
+    }
+
+    fn build(region: &Region, ids: Vec<usize>, scene: &Scene) -> PartPatches {
+        let n = ids.len();
+        let first = ids.first().map(|&i| scene.patches[i].region);
+        let guess = match (*region, first) {
+            (_, None) => Locate::Search,
+            (Region::Parallelogram { origin, e1, e2 }, Some(Region::Parallelogram { e1: f1, .. })) => {
+                let n1 = (e1.length() / f1.length()).round().max(1.0) as usize;
+                let (a1, a2) = dual_basis(e1, e2);
+                if n % n1 == 0 {
+                    Locate::Grid { origin, a1, a2, n1, n2: n / n1 }
+                } else {
+                    Locate::Search
+                }
+            }
+            (Region::Triangle { v0, e1, e2 }, Some(_)) => {
+                let k = (n as f64).sqrt().round() as usize;
+                let (a1, a2) = dual_basis(e1, e2);
+                if k * k == n {
+                    Locate::Tri { origin: v0, a1, a2, n: k }
+                } else {
+                    Locate::Search
+                }
+            }
+            (Region::Sector { center, u, v, r0, r1, th0, th1 }, Some(Region::Sector { th0: f0, th1: f1, .. })) => {
+                let sectors = ((th1 - th0) / (f1 - f0)).round().max(1.0) as usize;
+                if n % sectors == 0 {
+                    let rings = n / sectors;
+                    Locate::Sector {
+                        center,
+                        u,
+                        v,
+                        a0: r0 * r0,
+                        da: (r1 * r1 - r0 * r0) / rings as f64,
+                        th0,
+                        dth: (th1 - th0) / sectors as f64,
+                        rings,
+                        sectors,
+                    }
+                } else {
+                    Locate::Search
+                }
+            }
+            _ => Locate::Search,
+        };
+        let mut pp = PartPatches { ids, locate: guess };
+        if !matches!(pp.locate, Locate::Search) {
+            // Check the guessed layout against every patch (centroid and a few interior points).
+            let ok = pp.ids.iter().enumerate().all(|(k, &i)| {
+                let r = &scene.patches[i].region;
+                [r.centroid(), r.point(0.1, 0.2), r.point(0.9, 0.8), r.point(0.95, 0.05)]
+                    .iter()
+                    .all(|&p| pp.locate(p, scene) == k)
+            });
+            if !ok {
+                pp.locate = Locate::Search;
+            }
+        }
+        pp
+    }
+}
+
+/// Θ = 1 between detector `d` and every point of luminaire `l` in front of it: no part
+/// (other than those the ends lie on) separates them — each part has both ends on one
+/// side of its plane, or lies behind one end's plane.
+fn luminaire_point_clear(scene: &Scene, li: usize, d: usize, eps: f64) -> bool {
+    let l = &scene.luminaires[li];
+    let det = &scene.detectors[d];
+    let point = Region::Triangle { v0: det.position, e1: DVec3::ZERO, e2: DVec3::ZERO };
+    scene.parts.iter().enumerate().all(|(c, part)| {
+        if det.on_parts.contains(&c) || l.on_parts.contains(&c) {
+            return true;
+        }
+        let o = part.region.anchor();
+        let (a0, a1) = point.plane_extent(o, part.normal);
+        let (b0, b1) = l.region.plane_extent(o, part.normal);
+        if a0.min(b0) >= -eps || a1.max(b1) <= eps {
+            return true;
+        }
+        part.region.plane_extent(l.region.anchor(), l.normal).1 <= eps
+            || part.region.plane_extent(det.position, det.normal).1 <= eps
+    })
+}
+
+fn scene_scale(scene: &Scene) -> f64 {
+    let mut m: f64 = 1e-300;
+    let regions = scene.parts.iter().map(|p| &p.region).chain(scene.luminaires.iter().map(|l| &l.region));
+    for r in regions {
+        let (lo, hi) = r.bounds();
+        m = m.max(lo.abs().max_element()).max(hi.abs().max_element()).max((hi - lo).max_element());
+    }
+    for d in &scene.detectors {
+        m = m.max(d.position.abs().max_element());
+    }
+    m
+}
+
+/// Everything a walk needs, precomputed once.
+struct Ctx<'a> {
+    scene: &'a Scene,
+    geom: &'a Geometry,
+    scalar: bool,
+    patches_mode: bool,
+    detectors: Vec<SurfacePoint<'a>>,
+    /// clear[key · nd + d]: the node key (part p, or nparts + luminaire) never is
+    /// hidden from detector d, so Θ needs no ray.
+    clear: Vec<bool>,
+    part_on: Vec<[usize; 1]>,
+    part_material: Vec<usize>,
+    part_patches: Vec<PartPatches>,
+    sources: Vec<SourceRef>,
+    /// Cumulative flux of `sources`.
+    cdf: Vec<f64>,
+    total_flux: f64,
+    /// Normalized Stokes state (I = 1) of each source.
+    source_state: Vec<Stokes>,
+}
+
+impl<'a> Ctx<'a> {
+    fn new(scene: &'a Scene, opts: &McOptions) -> Result<Ctx<'a>> {
+        let geom = &scene.geometry;
+        let np = scene.parts.len();
+        let nd = scene.detectors.len();
+        let detectors: Vec<SurfacePoint<'a>> = scene
+            .detectors
+            .iter()
+            .map(|d| SurfacePoint { position: d.position, normal: d.normal, tangent: d.tangent, on: &d.on_parts })
+            .collect();
+        let eps = 1e-9 * scene_scale(scene);
+        let keys = np + scene.luminaires.len();
+        let clear: Vec<bool> = (0..keys * nd)
+            .into_par_iter()
+            .map(|kd| {
+                let (key, d) = (kd / nd, kd % nd);
+                let det = &scene.detectors[d];
+                if key < np {
+                    geom.point_part_clear(det.position, det.normal, &det.on_parts, key)
+                } else {
+                    luminaire_point_clear(scene, key - np, d, eps)
+                }
+            })
+            .collect();
+        let part_material: Vec<usize> = scene.parts.iter().map(|p| scene.surfaces[p.surface].material).collect();
+        let mut ids: Vec<Vec<usize>> = vec![Vec::new(); np];
+        for (i, p) in scene.patches.iter().enumerate() {
+            ids[p.part].push(i);
+        }
+        let part_patches: Vec<PartPatches> = if opts.mode == Mode::Patches {
+            ids.into_iter()
+                .enumerate()
+                .map(|(p, v)| PartPatches::build(&scene.parts[p].region, v, scene))
+                .collect()
+        } else {
+            Vec::new()
+        };
+
+        let mut sources = Vec::new();
+        let mut cdf = Vec::new();
+        let mut source_state = Vec::new();
+        let mut acc = 0.0;
+        let unpolarized = Stokes::new(1.0, 0.0, 0.0, 0.0);
+        for (i, l) in scene.luminaires.iter().enumerate() {
+            if l.flux > 0.0 {
+                acc += l.flux;
+                sources.push(SourceRef::Luminaire(i));
+                cdf.push(acc);
+                source_state.push(if opts.scalar { unpolarized } else { l.stokes / l.stokes[0] });
+            }
+        }
+        for (i, p) in scene.patches.iter().enumerate() {
+            let e = scene.materials[p.material].exitance;
+            if e[0] > 0.0 {
+                acc += e[0] * p.area;
+                sources.push(SourceRef::Patch(i));
+                cdf.push(acc);
+                source_state.push(if opts.scalar { unpolarized } else { e / e[0] });
+            }
+        }
+        if !(acc > 0.0 && acc.is_finite()) {
+            return Err(Error::input(format!(
+                "{}: nothing emits light (total flux {acc}); Monte Carlo walks need a luminaire or an emitting material",
+                scene.source.display()
+            )));
+        }
+        Ok(Ctx {
+            scene,
+            geom,
+            scalar: opts.scalar,
+            patches_mode: opts.mode == Mode::Patches,
+            detectors,
+            clear,
+            part_on: (0..np).map(|p| [p]).collect(),
+            part_material,
+            part_patches,
+            sources,
+            cdf,
+            total_flux: acc,
+            source_state,
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Walks
+// ---------------------------------------------------------------------------------------
+
+/// A uniform f64 in [0, 1) with 53 random bits.
+#[inline]
+fn uniform(rng: &mut Pcg64) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+#[inline]
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The random stream of block `b`: state and stream both hashed from (seed, b).
+fn block_rng(seed: u64, b: u64) -> Pcg64 {
+    let k1 = splitmix(seed ^ splitmix(b));
+    let k2 = splitmix(k1 ^ 0x5851_F42D_4C95_7F2D);
+    let k3 = splitmix(k2 ^ b);
+    let k4 = splitmix(k3 ^ seed.rotate_left(17));
+    Pcg64::new(((k1 as u128) << 64) | k2 as u128, ((k3 as u128) << 64) | k4 as u128)
+}
+
+/// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n).
+#[inline]
+fn cosine_direction(n: DVec3, t: DVec3, rng: &mut Pcg64) -> DVec3 {
+    let u1 = uniform(rng);
+    let u2 = uniform(rng);
+    let r = u1.sqrt();
+    let (s, c) = (2.0 * PI * u2).sin_cos();
+    let b = n.cross(t);
+    let z = (1.0 - u1).max(0.0).sqrt();
+    (t * (r * c) + b * (r * s) + n * z).normalize()
+}
+
+struct BlockTally {
+    tally: Tally,
+    collisions: u64,
+    local_estimates: u64,
+}
+
+/// A walk node: where it is, what it lies on and its clear-table key.
+#[derive(Clone, Copy)]
+struct Node<'a> {
+    point: SurfacePoint<'a>,
+    key: usize,
+}
+
+impl<'a> Ctx<'a> {
+    /// Scores the local estimates of one node into `acc` (one entry per detector).
+    #[inline]
+    fn score(&self, node: &Node, q: &Stokes, acc: &mut [Stokes]) {
+        let nd = self.detectors.len();
+        let clear = &self.clear[node.key * nd..(node.key + 1) * nd];
+        let src = &node.point;
+        for ((det, a), &clr) in self.detectors.iter().zip(acc.iter_mut()).zip(clear) {
+            if let Some(l) = link(det, src) {
+                if !clr && !self.geom.visible(det.position, det.on, src.position, src.on) {
+                    continue;
+                }
+                *a += detector_response(self.scalar, &l, q);
+            }
+        }
+    }
+
+    /// The start of a walk: a source point and its weight Q_0 = Φ_total · s_e.
+    #[inline]
+    fn start(&self, rng: &mut Pcg64) -> (Node<'_>, Stokes) {
+        let u = uniform(rng) * self.total_flux;
+        let k = self.cdf.partition_point(|&c| c <= u).min(self.sources.len() - 1);
+        let (s, t) = (uniform(rng), uniform(rng));
+        let scene = self.scene;
+        let node = match self.sources[k] {
+            SourceRef::Luminaire(i) => {
+                let l = &scene.luminaires[i];
+                Node {
+                    point: SurfacePoint { position: l.region.point(s, t), normal: l.normal, tangent: l.tangent, on: &l.on_parts },
+                    key: scene.parts.len() + i,
+                }
+            }
+            SourceRef::Patch(i) => {
+                let p = &scene.patches[i];
+                Node {
+                    point: SurfacePoint { position: p.region.point(s, t), normal: p.normal, tangent: p.tangent, on: &self.part_on[p.part] },
+                    key: p.part,
+                }
+            }
+        };
+        (node, self.source_state[k] * self.total_flux)
+    }
+
+    /// Runs `n` walks of block `b`.
+    fn block(&self, seed: u64, b: u64, n: u64) -> BlockTally {
+        let nd = self.detectors.len();
+        let mut rng = block_rng(seed, b);
+        let mut tally = Tally::new(nd);
+        let mut acc = vec![Stokes::zeros(); nd];
+        let mut nodes = 0u64;
+        let scene = self.scene;
+        for _ in 0..n {
+            let (mut node, mut q) = self.start(&mut rng);
+            let threshold = ROULETTE * q[0];
+            loop {
+                self.score(&node, &q, &mut acc);
+                nodes += 1;
+                let dir = cosine_direction(node.point.normal, node.point.tangent, &mut rng);
+                let Some(hit) = self.geom.closest_hit(node.point.position, dir, node.point.on) else {
+                    break; // escaped
+                };
+                let part = &scene.parts[hit.part];
+                // Put the hit back onto the part's plane (the ray parameter carries rounding).
+                let point = hit.point - part.normal * part.region.plane_distance(hit.point);
+                let recv = SurfacePoint { position: point, normal: part.normal, tangent: part.tangent, on: &self.part_on[hit.part] };
+                let Some(l) = link(&recv, &node.point) else {
+                    break; // the back of a surface: absorbed (k = 0)
+                };
+                let material = &scene.materials[self.part_material[hit.part]];
+                q = reflection_block(material, self.scalar, &l) * q;
+                // Russian roulette on Q.I.
+                if q[0] < threshold {
+                    let survive = q[0] / threshold;
+                    if !(survive > 0.0) || uniform(&mut rng) >= survive {
+                        break;
+                    }
+                    q /= survive;
+                }
+                node = Node { point: recv, key: hit.part };
+                if self.patches_mode {
+                    let pp = &self.part_patches[hit.part];
+                    let k = pp.locate(point, scene);
+                    let patch = &scene.patches[pp.ids[k]];
+                    node.point.position = patch.region.point(uniform(&mut rng), uniform(&mut rng));
+                }
+            }
+            for ((a, s), s2) in acc.iter_mut().zip(tally.sum.iter_mut()).zip(tally.sum_sq.iter_mut()) {
+                *s += *a;
+                *s2 += a.component_mul(a);
+                *a = Stokes::zeros();
+            }
+        }
+        tally.count = n;
+        BlockTally { tally, collisions: nodes - n, local_estimates: nodes * nd as u64 }
+    }
+}
+
+/// Runs `opts.walks` walks and returns the detectors' mean Stokes irradiance with
+/// standard errors.
+pub fn run(scene: &Scene, opts: &McOptions) -> Result<McResult> {
+    if opts.walks == 0 {
+        return Err(Error::input("the number of Monte Carlo walks must be at least 1"));
+    }
+    if opts.threads == Some(0) {
+        return Err(Error::input("the number of threads must be at least 1"));
+    }
+    let t0 = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::failure(format!("cannot start the worker threads: {e}")))?;
+    pool.install(|| run_in_pool(scene, opts, t0))
+}
+
+fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult> {
+    let ctx = Ctx::new(scene, opts)?;
+    let nd = scene.detectors.len();
+    let blocks = opts.walks.div_ceil(BLOCK_WALKS);
+    let walks_of = |b: u64| if b + 1 == blocks { opts.walks - b * BLOCK_WALKS } else { BLOCK_WALKS };
+    let threads = rayon::current_num_threads() as u64;
+    // Blocks run a window at a time; the window only bounds memory (and paces the
+    // progress bar): the tallies are summed in block order, whatever ran where.
+    let window = (8 * threads).max(16);
+    let mut total = Tally::new(nd);
+    let (mut collisions, mut local_estimates) = (0u64, 0u64);
+    let mut bar: Option<indicatif::ProgressBar> = None;
+    let mut next = 0u64;
+    let mut first = true;
+    let run_started = Instant::now();
+    while next < blocks {
+        // The first window is a single round of blocks, to time the run before deciding
+        // on a progress bar.
+        let size = if next == 0 { threads.min(blocks) } else { window.min(blocks - next) };
+        let results: Vec<BlockTally> = (next..next + size)
+            .into_par_iter()
+            .map(|b| {
+                let r = ctx.block(opts.seed, b, walks_of(b));
+                if let Some(pb) = &bar {
+                    pb.inc(r.tally.count);
+                }
+                r
+            })
+            .collect();
+        for r in &results {
+            total.merge(&r.tally);
+            collisions += r.collisions;
+            local_estimates += r.local_estimates;
+        }
+        next += size;
+        if std::mem::take(&mut first) && opts.progress && next < blocks {
+            let elapsed = run_started.elapsed().as_secs_f64();
+            let expected = elapsed * blocks as f64 / next as f64;
+            if expected > 1.0 {
+                let pb = indicatif::ProgressBar::with_draw_target(Some(opts.walks), indicatif::ProgressDrawTarget::stderr());
+                if let Ok(style) = indicatif::ProgressStyle::with_template(
+                    "mc {bar:40} {pos}/{len} walks  {per_sec}  eta {eta}",
+                ) {
+                    pb.set_style(style);
+                }
+                pb.set_position(total.count);
+                bar = Some(pb);
+            }
+        }
+    }
+    if let Some(pb) = &bar {
+        pb.finish_and_clear();
+    }
+    Ok(McResult::from_tally(total, collisions, local_estimates, t0.elapsed().as_secs_f64()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_in_unit_interval_and_streams_differ() {
+        let mut a = block_rng(7, 0);
+        let mut b = block_rng(7, 1);
+        let mut c = block_rng(8, 0);
+        let xa: Vec<u64> = (0..4).map(|_| a.next_u64()).collect();
+        let xb: Vec<u64> = (0..4).map(|_| b.next_u64()).collect();
+        let xc: Vec<u64> = (0..4).map(|_| c.next_u64()).collect();
+        assert_ne!(xa, xb);
+        assert_ne!(xa, xc);
+        let mut r = block_rng(1, 2);
+        for _ in 0..1000 {
+            let u = uniform(&mut r);
+            assert!((0.0..1.0).contains(&u));
+        }
+    }
+
+    #[test]
+    fn cosine_directions_have_mean_cosine_two_thirds() {
+        let mut r = block_rng(3, 0);
+        let n = DVec3::new(0.0, 0.6, 0.8);
+        let t = DVec3::X;
+        let m = 200_000;
+        let mut s = 0.0;
+        for _ in 0..m {
+            let d = cosine_direction(n, t, &mut r);
+            assert!(d.dot(n) >= 0.0);
+            s += d.dot(n);
+        }
+        assert!((s / m as f64 - 2.0 / 3.0).abs() < 3e-3);
+    }
+}
