@@ -35,8 +35,36 @@ enum Command {
     Mueller(MuellerArgs),
     /// Deterministic solve: writes detectors.csv, patches.csv and summary.json.
     Solve(SolveArgs),
+    /// Monte Carlo local estimates: writes detectors.csv (with standard errors) and summary.json.
+    Mc(McArgs),
     /// Step one scene value and solve at each: writes sweep.csv and sweep.svg.
     Sweep(SweepArgs),
+}
+
+#[derive(Args)]
+struct McArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Number of random walks.
+    #[arg(long, default_value_t = 1_000_000)]
+    walks: u64,
+    /// Seed of the random streams: the same seed and walks give the same numbers on any
+    /// number of threads.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// continuous: the exact equation; patches: move each collision to a uniform point of
+    /// its patch, which estimates the deterministic patch system exactly.
+    #[arg(long, default_value = "continuous")]
+    mode: String,
+    /// Polarization-blind transport: only ρ11 (Q = U = V = 0).
+    #[arg(long)]
+    scalar: bool,
+    /// Output directory (default: results/<scene file stem>-mc).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -135,6 +163,7 @@ fn main() {
         Command::Check(a) => cmd_check(&a),
         Command::Mueller(a) => cmd_mueller(&a),
         Command::Solve(a) => cmd_solve(&a),
+        Command::Mc(a) => cmd_mc(&a),
         Command::Sweep(a) => cmd_sweep(&a),
     };
     if let Err(e) = res {
@@ -391,4 +420,81 @@ fn sweep_mc(
     _modes: &[bool],
 ) -> Result<Vec<polarad::sweep::SweepPoint>> {
     Err(Error::input("--method mc is not available in this build"))
+}
+
+fn cmd_mc(a: &McArgs) -> Result<()> {
+    use polarad::montecarlo::{self, McOptions, Mode};
+    let mode = match a.mode.as_str() {
+        "continuous" => Mode::Continuous,
+        "patches" => Mode::Patches,
+        other => {
+            return Err(Error::input(format!(
+                "--mode must be continuous or patches, got '{other}'"
+            )))
+        }
+    };
+    if a.walks == 0 {
+        return Err(Error::input("--walks must be at least 1"));
+    }
+    if a.threads == Some(0) {
+        return Err(Error::input("--threads must be at least 1"));
+    }
+    let scene = load(&a.scene)?;
+    let out = a.out.clone().unwrap_or_else(|| {
+        let mut d = default_out(&a.scene.scene).into_os_string();
+        d.push("-mc");
+        PathBuf::from(d)
+    });
+    let opts = McOptions {
+        walks: a.walks,
+        seed: a.seed,
+        mode,
+        scalar: a.scalar,
+        threads: a.threads,
+        progress: true,
+    };
+    let r = montecarlo::run(&scene, &opts)?;
+    let tallies: Vec<serde_json::Value> = (0..scene.detectors.len())
+        .map(|i| {
+            serde_json::json!({
+                "detector": i,
+                "sum": r.tally.sum[i].as_slice(),
+                "sum_sq": r.tally.sum_sq[i].as_slice(),
+            })
+        })
+        .collect();
+    let summary = serde_json::json!({
+        "scene": scene.source.display().to_string(),
+        "overrides": a.scene.set,
+        "mode": a.mode,
+        "transport": if a.scalar { "scalar" } else { "polarized" },
+        "seed": a.seed,
+        "walks": r.walks,
+        "collisions": r.collisions,
+        "local_estimates": r.local_estimates,
+        "seconds": r.seconds,
+        "collisions_per_second": r.collisions as f64 / r.seconds.max(1e-12),
+        "local_estimates_per_second": r.local_estimates as f64 / r.seconds.max(1e-12),
+        "detector_sets": output::detector_set_stats(&scene, &r.irradiance),
+        "tallies": { "count": r.tally.count, "per_detector": tallies },
+    });
+    output::write_atomic(
+        &out.join("detectors.csv"),
+        &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,
+    )?;
+    output::write_atomic(&out.join("summary.json"), &output::json_bytes(&summary)?)?;
+    println!(
+        "{} walks, {} collisions, {} local estimates in {:.2} s ({:.3e} local estimates/s)",
+        r.walks,
+        r.collisions,
+        r.local_estimates,
+        r.seconds,
+        r.local_estimates as f64 / r.seconds.max(1e-12)
+    );
+    print!(
+        "{}",
+        output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
+    );
+    println!("wrote {}/{{detectors.csv, summary.json}}", out.display());
+    Ok(())
 }

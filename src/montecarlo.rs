@@ -106,7 +106,11 @@ impl Tally {
 
     /// Adds another run's (or block's) tallies.
     pub fn merge(&mut self, other: &Tally) {
-        assert_eq!(self.sum.len(), other.sum.len(), "tallies of different detector sets");
+        assert_eq!(
+            self.sum.len(),
+            other.sum.len(),
+            "tallies of different detector sets"
+        );
         self.count += other.count;
         for (a, b) in self.sum.iter_mut().zip(&other.sum) {
             *a += b;
@@ -199,11 +203,32 @@ enum SourceRef {
 #[derive(Clone, Debug)]
 enum Locate {
     /// Parallelogram grid n1 × n2 (index j·n1 + i); (a1, a2) the dual basis of (e1, e2).
-    Grid { origin: DVec3, a1: DVec3, a2: DVec3, n1: usize, n2: usize },
+    Grid {
+        origin: DVec3,
+        a1: DVec3,
+        a2: DVec3,
+        n1: usize,
+        n2: usize,
+    },
     /// Triangle grid of n² triangles (see Region::grid).
-    Tri { origin: DVec3, a1: DVec3, a2: DVec3, n: usize },
+    Tri {
+        origin: DVec3,
+        a1: DVec3,
+        a2: DVec3,
+        n: usize,
+    },
     /// Disk-sector grid, rings × sectors (index i·sectors + j), rings equal by area.
-    Sector { center: DVec3, u: DVec3, v: DVec3, a0: f64, da: f64, th0: f64, dth: f64, rings: usize, sectors: usize },
+    Sector {
+        center: DVec3,
+        u: DVec3,
+        v: DVec3,
+        a0: f64,
+        da: f64,
+        th0: f64,
+        dth: f64,
+        rings: usize,
+        sectors: usize,
+    },
     /// Linear search with Region::contains_planar.
     Search,
 }
@@ -233,7 +258,13 @@ impl PartPatches {
     #[inline]
     fn locate(&self, p: DVec3, scene: &Scene) -> usize {
         match self.locate {
-            Locate::Grid { origin, a1, a2, n1, n2 } => {
+            Locate::Grid {
+                origin,
+                a1,
+                a2,
+                n1,
+                n2,
+            } => {
                 let q = p - origin;
                 let i = cell(q.dot(a1) * n1 as f64, n1);
                 let j = cell(q.dot(a2) * n2 as f64, n2);
@@ -250,7 +281,17 @@ impl PartPatches {
                 let inverted = (x - i as f64) + (y - j as f64) > 1.0 && i + j + 1 < n;
                 2 * n * j - j * j + 2 * i + inverted as usize
             }
-            Locate::Sector { center, u, v, a0, da, th0, dth, rings, sectors } => {
+            Locate::Sector {
+                center,
+                u,
+                v,
+                a0,
+                da,
+                th0,
+                dth,
+                rings,
+                sectors,
+            } => {
                 let q = p - center;
                 let (x, y) = (q.dot(u), q.dot(v));
                 let i = cell((x * x + y * y - a0) / da, rings);
@@ -263,7 +304,11 @@ impl PartPatches {
             }
             Locate::Search => {
                 let pts = &scene.patches;
-                if let Some(k) = self.ids.iter().position(|&i| pts[i].region.contains_planar(p, 1e-9)) {
+                if let Some(k) = self
+                    .ids
+                    .iter()
+                    .position(|&i| pts[i].region.contains_planar(p, 1e-9))
+                {
                     return k;
                 }
                 // Rounding put p just outside every patch: take the nearest centroid.
@@ -284,11 +329,20 @@ impl PartPatches {
         let first = ids.first().map(|&i| scene.patches[i].region);
         let guess = match (*region, first) {
             (_, None) => Locate::Search,
-            (Region::Parallelogram { origin, e1, e2 }, Some(Region::Parallelogram { e1: f1, .. })) => {
+            (
+                Region::Parallelogram { origin, e1, e2 },
+                Some(Region::Parallelogram { e1: f1, .. }),
+            ) => {
                 let n1 = (e1.length() / f1.length()).round().max(1.0) as usize;
                 let (a1, a2) = dual_basis(e1, e2);
                 if n % n1 == 0 {
-                    Locate::Grid { origin, a1, a2, n1, n2: n / n1 }
+                    Locate::Grid {
+                        origin,
+                        a1,
+                        a2,
+                        n1,
+                        n2: n / n1,
+                    }
                 } else {
                     Locate::Search
                 }
@@ -297,12 +351,30 @@ impl PartPatches {
                 let k = (n as f64).sqrt().round() as usize;
                 let (a1, a2) = dual_basis(e1, e2);
                 if k * k == n {
-                    Locate::Tri { origin: v0, a1, a2, n: k }
+                    Locate::Tri {
+                        origin: v0,
+                        a1,
+                        a2,
+                        n: k,
+                    }
                 } else {
                     Locate::Search
                 }
             }
-            (Region::Sector { center, u, v, r0, r1, th0, th1 }, Some(Region::Sector { th0: f0, th1: f1, .. })) => {
+            (
+                Region::Sector {
+                    center,
+                    u,
+                    v,
+                    r0,
+                    r1,
+                    th0,
+                    th1,
+                },
+                Some(Region::Sector {
+                    th0: f0, th1: f1, ..
+                }),
+            ) => {
                 let sectors = ((th1 - th0) / (f1 - f0)).round().max(1.0) as usize;
                 if n % sectors == 0 {
                     let rings = n / sectors;
@@ -328,9 +400,14 @@ impl PartPatches {
             // Check the guessed layout against every patch (centroid and a few interior points).
             let ok = pp.ids.iter().enumerate().all(|(k, &i)| {
                 let r = &scene.patches[i].region;
-                [r.centroid(), r.point(0.1, 0.2), r.point(0.9, 0.8), r.point(0.95, 0.05)]
-                    .iter()
-                    .all(|&p| pp.locate(p, scene) == k)
+                [
+                    r.centroid(),
+                    r.point(0.1, 0.2),
+                    r.point(0.9, 0.8),
+                    r.point(0.95, 0.05),
+                ]
+                .iter()
+                .all(|&p| pp.locate(p, scene) == k)
             });
             if !ok {
                 pp.locate = Locate::Search;
@@ -346,7 +423,11 @@ impl PartPatches {
 fn luminaire_point_clear(scene: &Scene, li: usize, d: usize, eps: f64) -> bool {
     let l = &scene.luminaires[li];
     let det = &scene.detectors[d];
-    let point = Region::Triangle { v0: det.position, e1: DVec3::ZERO, e2: DVec3::ZERO };
+    let point = Region::Triangle {
+        v0: det.position,
+        e1: DVec3::ZERO,
+        e2: DVec3::ZERO,
+    };
     scene.parts.iter().enumerate().all(|(c, part)| {
         if det.on_parts.contains(&c) || l.on_parts.contains(&c) {
             return true;
@@ -364,10 +445,17 @@ fn luminaire_point_clear(scene: &Scene, li: usize, d: usize, eps: f64) -> bool {
 
 fn scene_scale(scene: &Scene) -> f64 {
     let mut m: f64 = 1e-300;
-    let regions = scene.parts.iter().map(|p| &p.region).chain(scene.luminaires.iter().map(|l| &l.region));
+    let regions = scene
+        .parts
+        .iter()
+        .map(|p| &p.region)
+        .chain(scene.luminaires.iter().map(|l| &l.region));
     for r in regions {
         let (lo, hi) = r.bounds();
-        m = m.max(lo.abs().max_element()).max(hi.abs().max_element()).max((hi - lo).max_element());
+        m = m
+            .max(lo.abs().max_element())
+            .max(hi.abs().max_element())
+            .max((hi - lo).max_element());
     }
     for d in &scene.detectors {
         m = m.max(d.position.abs().max_element());
@@ -404,7 +492,12 @@ impl<'a> Ctx<'a> {
         let detectors: Vec<SurfacePoint<'a>> = scene
             .detectors
             .iter()
-            .map(|d| SurfacePoint { position: d.position, normal: d.normal, tangent: d.tangent, on: &d.on_parts })
+            .map(|d| SurfacePoint {
+                position: d.position,
+                normal: d.normal,
+                tangent: d.tangent,
+                on: &d.on_parts,
+            })
             .collect();
         let eps = 1e-9 * scene_scale(scene);
         let keys = np + scene.luminaires.len();
@@ -420,7 +513,11 @@ impl<'a> Ctx<'a> {
                 }
             })
             .collect();
-        let part_material: Vec<usize> = scene.parts.iter().map(|p| scene.surfaces[p.surface].material).collect();
+        let part_material: Vec<usize> = scene
+            .parts
+            .iter()
+            .map(|p| scene.surfaces[p.surface].material)
+            .collect();
         let mut ids: Vec<Vec<usize>> = vec![Vec::new(); np];
         for (i, p) in scene.patches.iter().enumerate() {
             ids[p.part].push(i);
@@ -444,7 +541,11 @@ impl<'a> Ctx<'a> {
                 acc += l.flux;
                 sources.push(SourceRef::Luminaire(i));
                 cdf.push(acc);
-                source_state.push(if opts.scalar { unpolarized } else { l.stokes / l.stokes[0] });
+                source_state.push(if opts.scalar {
+                    unpolarized
+                } else {
+                    l.stokes / l.stokes[0]
+                });
             }
         }
         for (i, p) in scene.patches.iter().enumerate() {
@@ -504,7 +605,10 @@ fn block_rng(seed: u64, b: u64) -> Pcg64 {
     let k2 = splitmix(k1 ^ 0x5851_F42D_4C95_7F2D);
     let k3 = splitmix(k2 ^ b);
     let k4 = splitmix(k3 ^ seed.rotate_left(17));
-    Pcg64::new(((k1 as u128) << 64) | k2 as u128, ((k3 as u128) << 64) | k4 as u128)
+    Pcg64::new(
+        ((k1 as u128) << 64) | k2 as u128,
+        ((k3 as u128) << 64) | k4 as u128,
+    )
 }
 
 /// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n).
@@ -541,7 +645,11 @@ impl<'a> Ctx<'a> {
         let src = &node.point;
         for ((det, a), &clr) in self.detectors.iter().zip(acc.iter_mut()).zip(clear) {
             if let Some(l) = link(det, src) {
-                if !clr && !self.geom.visible(det.position, det.on, src.position, src.on) {
+                if !clr
+                    && !self
+                        .geom
+                        .visible(det.position, det.on, src.position, src.on)
+                {
                     continue;
                 }
                 *a += detector_response(self.scalar, &l, q);
@@ -553,21 +661,34 @@ impl<'a> Ctx<'a> {
     #[inline]
     fn start(&self, rng: &mut Pcg64) -> (Node<'_>, Stokes) {
         let u = uniform(rng) * self.total_flux;
-        let k = self.cdf.partition_point(|&c| c <= u).min(self.sources.len() - 1);
+        let k = self
+            .cdf
+            .partition_point(|&c| c <= u)
+            .min(self.sources.len() - 1);
         let (s, t) = (uniform(rng), uniform(rng));
         let scene = self.scene;
         let node = match self.sources[k] {
             SourceRef::Luminaire(i) => {
                 let l = &scene.luminaires[i];
                 Node {
-                    point: SurfacePoint { position: l.region.point(s, t), normal: l.normal, tangent: l.tangent, on: &l.on_parts },
+                    point: SurfacePoint {
+                        position: l.region.point(s, t),
+                        normal: l.normal,
+                        tangent: l.tangent,
+                        on: &l.on_parts,
+                    },
                     key: scene.parts.len() + i,
                 }
             }
             SourceRef::Patch(i) => {
                 let p = &scene.patches[i];
                 Node {
-                    point: SurfacePoint { position: p.region.point(s, t), normal: p.normal, tangent: p.tangent, on: &self.part_on[p.part] },
+                    point: SurfacePoint {
+                        position: p.region.point(s, t),
+                        normal: p.normal,
+                        tangent: p.tangent,
+                        on: &self.part_on[p.part],
+                    },
                     key: p.part,
                 }
             }
@@ -590,13 +711,21 @@ impl<'a> Ctx<'a> {
                 self.score(&node, &q, &mut acc);
                 nodes += 1;
                 let dir = cosine_direction(node.point.normal, node.point.tangent, &mut rng);
-                let Some(hit) = self.geom.closest_hit(node.point.position, dir, node.point.on) else {
+                let Some(hit) = self
+                    .geom
+                    .closest_hit(node.point.position, dir, node.point.on)
+                else {
                     break; // escaped
                 };
                 let part = &scene.parts[hit.part];
                 // Put the hit back onto the part's plane (the ray parameter carries rounding).
                 let point = hit.point - part.normal * part.region.plane_distance(hit.point);
-                let recv = SurfacePoint { position: point, normal: part.normal, tangent: part.tangent, on: &self.part_on[hit.part] };
+                let recv = SurfacePoint {
+                    position: point,
+                    normal: part.normal,
+                    tangent: part.tangent,
+                    on: &self.part_on[hit.part],
+                };
                 let Some(l) = link(&recv, &node.point) else {
                     break; // the back of a surface: absorbed (k = 0)
                 };
@@ -610,7 +739,10 @@ impl<'a> Ctx<'a> {
                     }
                     q /= survive;
                 }
-                node = Node { point: recv, key: hit.part };
+                node = Node {
+                    point: recv,
+                    key: hit.part,
+                };
                 if self.patches_mode {
                     let pp = &self.part_patches[hit.part];
                     let k = pp.locate(point, scene);
@@ -618,14 +750,22 @@ impl<'a> Ctx<'a> {
                     node.point.position = patch.region.point(uniform(&mut rng), uniform(&mut rng));
                 }
             }
-            for ((a, s), s2) in acc.iter_mut().zip(tally.sum.iter_mut()).zip(tally.sum_sq.iter_mut()) {
+            for ((a, s), s2) in acc
+                .iter_mut()
+                .zip(tally.sum.iter_mut())
+                .zip(tally.sum_sq.iter_mut())
+            {
                 *s += *a;
                 *s2 += a.component_mul(a);
                 *a = Stokes::zeros();
             }
         }
         tally.count = n;
-        BlockTally { tally, collisions: nodes - n, local_estimates: nodes * nd as u64 }
+        BlockTally {
+            tally,
+            collisions: nodes - n,
+            local_estimates: nodes * nd as u64,
+        }
     }
 }
 
@@ -633,7 +773,9 @@ impl<'a> Ctx<'a> {
 /// standard errors.
 pub fn run(scene: &Scene, opts: &McOptions) -> Result<McResult> {
     if opts.walks == 0 {
-        return Err(Error::input("the number of Monte Carlo walks must be at least 1"));
+        return Err(Error::input(
+            "the number of Monte Carlo walks must be at least 1",
+        ));
     }
     if opts.threads == Some(0) {
         return Err(Error::input("the number of threads must be at least 1"));
@@ -650,7 +792,13 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
     let ctx = Ctx::new(scene, opts)?;
     let nd = scene.detectors.len();
     let blocks = opts.walks.div_ceil(BLOCK_WALKS);
-    let walks_of = |b: u64| if b + 1 == blocks { opts.walks - b * BLOCK_WALKS } else { BLOCK_WALKS };
+    let walks_of = |b: u64| {
+        if b + 1 == blocks {
+            opts.walks - b * BLOCK_WALKS
+        } else {
+            BLOCK_WALKS
+        }
+    };
     let threads = rayon::current_num_threads() as u64;
     // Blocks run a window at a time; the window only bounds memory (and paces the
     // progress bar): the tallies are summed in block order, whatever ran where.
@@ -664,7 +812,11 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
     while next < blocks {
         // The first window is a single round of blocks, to time the run before deciding
         // on a progress bar.
-        let size = if next == 0 { threads.min(blocks) } else { window.min(blocks - next) };
+        let size = if next == 0 {
+            threads.min(blocks)
+        } else {
+            window.min(blocks - next)
+        };
         let results: Vec<BlockTally> = (next..next + size)
             .into_par_iter()
             .map(|b| {
@@ -685,7 +837,10 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
             let elapsed = run_started.elapsed().as_secs_f64();
             let expected = elapsed * blocks as f64 / next as f64;
             if expected > 1.0 {
-                let pb = indicatif::ProgressBar::with_draw_target(Some(opts.walks), indicatif::ProgressDrawTarget::stderr());
+                let pb = indicatif::ProgressBar::with_draw_target(
+                    Some(opts.walks),
+                    indicatif::ProgressDrawTarget::stderr(),
+                );
                 if let Ok(style) = indicatif::ProgressStyle::with_template(
                     "mc {bar:40} {pos}/{len} walks  {per_sec}  eta {eta}",
                 ) {
@@ -699,7 +854,12 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
     if let Some(pb) = &bar {
         pb.finish_and_clear();
     }
-    Ok(McResult::from_tally(total, collisions, local_estimates, t0.elapsed().as_secs_f64()))
+    Ok(McResult::from_tally(
+        total,
+        collisions,
+        local_estimates,
+        t0.elapsed().as_secs_f64(),
+    ))
 }
 
 #[cfg(test)]
