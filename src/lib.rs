@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod material;
 pub mod montecarlo;
 pub mod output;
+pub mod paper;
 pub mod patches;
 pub mod plot;
 pub mod quadrature;

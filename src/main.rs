@@ -39,6 +39,25 @@ enum Command {
     Mc(McArgs),
     /// Step one scene value and solve at each: writes sweep.csv and sweep.svg.
     Sweep(SweepArgs),
+    /// The seed paper's experiment on scenes/paper_room.toml: a = 0…1, polarized and
+    /// scalar, a Monte Carlo check, paper.csv, figures (SVG and PNG) and a table.
+    Paper(PaperArgs),
+}
+
+#[derive(Args)]
+struct PaperArgs {
+    /// Output directory.
+    #[arg(long, default_value = "results/paper")]
+    out: PathBuf,
+    /// The room (default: the bundled scenes/paper_room.toml).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Walks of each Monte Carlo check (a = 0, 0.2, 0.6, 1).
+    #[arg(long, default_value_t = 1_000_000)]
+    walks: u64,
+    /// Seed of the Monte Carlo checks.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Args)]
@@ -165,6 +184,7 @@ fn main() {
         Command::Solve(a) => cmd_solve(&a),
         Command::Mc(a) => cmd_mc(&a),
         Command::Sweep(a) => cmd_sweep(&a),
+        Command::Paper(a) => cmd_paper(&a),
     };
     if let Err(e) = res {
         eprintln!("error: {e}");
@@ -496,5 +516,30 @@ fn cmd_mc(a: &McArgs) -> Result<()> {
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
     println!("wrote {}/{{detectors.csv, summary.json}}", out.display());
+    Ok(())
+}
+
+fn cmd_paper(a: &PaperArgs) -> Result<()> {
+    use polarad::paper;
+    if a.walks == 0 {
+        return Err(Error::input("--walks must be at least 1"));
+    }
+    let opts = paper::PaperOptions {
+        scene: a.scene.clone().unwrap_or_else(paper::default_scene),
+        out: a.out.clone(),
+        walks: a.walks,
+        seed: a.seed,
+    };
+    let r = paper::run(&opts)?;
+    println!(
+        "The seed paper's room ({}, {} patches): floor-centre illuminance against the Fresnel fraction a",
+        opts.scene.display(),
+        r.patches
+    );
+    print!("{}", paper::table_text(&r.rows));
+    println!("finished in {:.1} s; wrote:", r.seconds);
+    for f in &r.files {
+        println!("  {}", f.display());
+    }
     Ok(())
 }

@@ -125,7 +125,9 @@ pub fn line_chart(
         x1 = x0 + 1.0;
     }
     let pad = 0.06 * (y1 - y0).max(1e-12 * y1.abs().max(1e-300));
-    let (y0, y1) = (y0 - pad, y1 + pad);
+    // Room at the top for the legend (about one line per series).
+    let legend = pad * (1.0 + 0.9 * series.len() as f64);
+    let (y0, y1) = (y0 - pad, y1 + legend);
     macro_rules! body {
         ($root:expr) => {{
             let root = $root;
@@ -182,7 +184,7 @@ pub fn line_chart(
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::LowerRight)
+                .position(SeriesLabelPosition::UpperRight)
                 .draw()
                 .map_err(perr(p))?;
             Ok(())

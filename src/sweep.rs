@@ -83,6 +83,8 @@ pub struct SweepPoint {
     pub method: &'static str,
     pub irradiance: Vec<Stokes>,
     pub std_error: Option<Vec<Stokes>>,
+    /// Patch radiosity (deterministic solves only).
+    pub radiosity: Option<Vec<Stokes>>,
 }
 
 /// Loads the scene at one sweep value.
@@ -135,6 +137,7 @@ pub fn sweep_solve(
                 method: "solve",
                 irradiance: sol.detectors,
                 std_error: None,
+                radiosity: Some(sol.radiosity),
             });
         }
     }
@@ -153,6 +156,13 @@ pub fn mode_name(scalar: bool) -> &'static str {
 /// has standard errors); with `with_method`, a leading `method` column (paper.csv).
 pub fn sweep_csv(scene: &Scene, points: &[SweepPoint], with_method: bool) -> Result<Vec<u8>> {
     let with_se = points.iter().any(|p| p.std_error.is_some());
+    csv_bytes(
+        &sweep_header(with_method, with_se),
+        sweep_rows(scene, points, with_method, with_se).into_iter(),
+    )
+}
+
+pub fn sweep_header(with_method: bool, with_se: bool) -> Vec<&'static str> {
     let mut header: Vec<&str> = Vec::new();
     if with_method {
         header.push("method");
@@ -163,6 +173,16 @@ pub fn sweep_csv(scene: &Scene, points: &[SweepPoint], with_method: bool) -> Res
     if with_se {
         header.extend(["I_se", "Q_se", "U_se", "V_se"]);
     }
+    header
+}
+
+/// The rows of sweep.csv for `points`, all solved on `scene`'s detectors.
+pub fn sweep_rows(
+    scene: &Scene,
+    points: &[SweepPoint],
+    with_method: bool,
+    with_se: bool,
+) -> Vec<Vec<String>> {
     let mut rows = Vec::new();
     for p in points {
         for (i, d) in scene.detectors.iter().enumerate() {
@@ -189,7 +209,7 @@ pub fn sweep_csv(scene: &Scene, points: &[SweepPoint], with_method: bool) -> Res
             rows.push(r);
         }
     }
-    csv_bytes(&header, rows.into_iter())
+    rows
 }
 
 /// Series for sweep.svg: each detector of sets with at most 12 points, and the average of
