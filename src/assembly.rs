@@ -16,7 +16,7 @@ use crate::geometry::Geometry;
 use crate::material::Material;
 use crate::shapes::Region;
 use crate::stokes::Mueller;
-use crate::transport::{detector_transfer, link, surface_transfer, SurfacePoint};
+use crate::transport::{detector_transfer, kernel, link, surface_transfer, SurfacePoint};
 use glam::DVec3;
 
 /// The source side of an integral: a patch or a luminaire.
@@ -194,6 +194,34 @@ fn inner(
             }
             return;
         }
+    }
+    // Where only the intensity can travel (scalar transport, or a receiver without a
+    // Fresnel part: T = ρ_d·k·E11 since E11·R(φ) = E11), frames are not needed.
+    let intensity_only =
+        scalar || matches!(response, Response::Surface(m) if m.fresnel_fraction == 0.0);
+    if intensity_only {
+        let mut acc00 = 0.0;
+        region.for_each_gauss(order, |p, w| {
+            let sp = SurfacePoint {
+                position: p,
+                normal: src.normal,
+                tangent: src.tangent,
+                on: src.on,
+            };
+            let Some((k, cos_i)) = kernel(recv, &sp) else {
+                return;
+            };
+            if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
+                return;
+            }
+            let rho = match response {
+                Response::Surface(m) => m.reflectance_scalar(cos_i),
+                Response::Detector => 1.0,
+            };
+            acc00 += rho * k * w;
+        });
+        sum[(0, 0)] += acc00;
+        return;
     }
     region.for_each_gauss(order, |p, w| {
         let sp = SurfacePoint {

@@ -50,11 +50,11 @@ pub struct Solution {
     pub matrix_bytes: u64,
 }
 
-/// Bytes the chosen solver holds: the matrix, plus a copy for LU and Gauss–Seidel.
+/// Bytes the chosen solver holds: the matrix, plus the factors for LU.
 pub fn memory_needed(n_patches: usize, solver: SolverKind) -> u64 {
     let n = 4 * n_patches as u64;
     let copies = match solver {
-        SolverKind::Lu | SolverKind::GaussSeidel => 2,
+        SolverKind::Lu => 2,
         _ => 1,
     };
     copies * n * n * 8

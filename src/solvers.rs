@@ -132,31 +132,24 @@ impl System {
         })
     }
 
-    /// Block Gauss–Seidel on 4×4 blocks: for each patch i in turn,
-    /// A_ii x_i = b_i − Σ_{j≠i} A_ij x_j with the newest x_j.
+    /// Block Gauss–Seidel on 4×4 blocks, in its column form: keep the residual
+    /// r = b − A x exact; for each patch i in turn, δ = A_ii⁻¹ r_i, x_i += δ and
+    /// r −= A[:, i] δ. This is the classical forward sweep (each update sees the newest
+    /// x_j), reads the column-major matrix contiguously and gives the residual for free.
     fn gauss_seidel(&self, tol: f64, iterations: &mut usize) -> Result<Vec<f64>> {
         let n = self.n;
         let nb = n / 4;
-        // Row-major copy so that each row block is contiguous.
-        let at: Vec<f64> = {
-            let mut t = vec![0.0; n * n];
-            for c in 0..n {
-                for r in 0..n {
-                    t[r * n + c] = self.a[c * n + r];
-                }
-            }
-            t
-        };
         let inv_diag: Vec<nalgebra::Matrix4<f64>> = (0..nb)
             .map(|i| {
-                let m = nalgebra::Matrix4::from_fn(|r, c| at[(4 * i + r) * n + 4 * i + c]);
+                let m = nalgebra::Matrix4::from_fn(|r, c| self.a[(4 * i + c) * n + 4 * i + r]);
                 m.try_inverse().unwrap_or_else(nalgebra::Matrix4::identity)
             })
             .collect();
-        let mut x = self.b.clone();
+        let mut x = vec![0.0; n];
+        let mut r = self.b.clone();
         let bn = norm(&self.b).max(f64::MIN_POSITIVE);
         loop {
-            let res = self.relative_residual_with(&at, &x) / bn;
+            let res = norm(&r) / bn;
             if res <= tol {
                 return Ok(x);
             }
@@ -164,19 +157,17 @@ impl System {
                 return Err(no_convergence(SolverKind::GaussSeidel, res));
             }
             for i in 0..nb {
-                let mut rhs = nalgebra::Vector4::zeros();
-                for r in 0..4 {
-                    let row = &at[(4 * i + r) * n..(4 * i + r + 1) * n];
-                    let mut s = self.b[4 * i + r];
-                    s -= dot(row, &x);
-                    // add back the diagonal block's own contribution
-                    for c in 0..4 {
-                        s += row[4 * i + c] * x[4 * i + c];
+                let ri = nalgebra::Vector4::new(r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]);
+                let d = inv_diag[i] * ri;
+                for c in 0..4 {
+                    x[4 * i + c] += d[c];
+                    if d[c] != 0.0 {
+                        let col = &self.a[(4 * i + c) * n..(4 * i + c + 1) * n];
+                        for (rv, av) in r.iter_mut().zip(col) {
+                            *rv -= av * d[c];
+                        }
                     }
-                    rhs[r] = s;
                 }
-                let xi = inv_diag[i] * rhs;
-                x[4 * i..4 * i + 4].copy_from_slice(xi.as_slice());
             }
             *iterations += 1;
         }
@@ -227,19 +218,6 @@ impl System {
             *iterations += 1;
         }
         Ok(x)
-    }
-
-    fn relative_residual_with(&self, at: &[f64], x: &[f64]) -> f64 {
-        use rayon::prelude::*;
-        let n = self.n;
-        let s: f64 = (0..n)
-            .into_par_iter()
-            .map(|r| {
-                let v = self.b[r] - dot(&at[r * n..(r + 1) * n], x);
-                v * v
-            })
-            .sum();
-        s.sqrt()
     }
 }
 

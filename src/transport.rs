@@ -37,9 +37,10 @@ pub struct Link {
     pub rotation: Rotator,
 }
 
-/// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
+/// The kernel k(r, r') without Θ and the incidence cosine at r, or None when either
+/// point lies behind the other (k = 0). Enough where only intensities travel (E11·R = E11).
 #[inline]
-pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
+pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
     let d = recv.position - src.position;
     let cos_src = src.normal.dot(d);
     let cos_recv = -recv.normal.dot(d);
@@ -47,13 +48,22 @@ pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
         return None;
     }
     let r2 = d.length_squared();
-    let len = r2.sqrt();
-    let dir = d / len;
+    Some((
+        cos_src * cos_recv * FRAC_1_PI / (r2 * r2),
+        cos_recv / r2.sqrt(),
+    ))
+}
+
+/// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
+#[inline]
+pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
+    let (k, cos_incidence) = kernel(recv, src)?;
+    let dir = (recv.position - src.position).normalize();
     let x_out = meridian_s(src.normal, dir, src.tangent);
     let x_in = meridian_s(recv.normal, dir, recv.tangent);
     Some(Link {
-        kernel: cos_src * cos_recv * FRAC_1_PI / (r2 * r2),
-        cos_incidence: cos_recv / len,
+        kernel: k,
+        cos_incidence,
         rotation: rotation_between(x_out, x_in, dir),
     })
 }

@@ -18,7 +18,15 @@ fn sweep_spec_parsing() {
     assert_eq!(s.values.len(), 11);
     assert_eq!(s.values[3], 0.3);
     assert_eq!(*s.values.last().unwrap(), 1.0);
-    for bad in ["x=0:1", "x=1:0:0.1", "x=0:1:0", "x=0:1:-1", "x=a:1:0.1", "=0:1:0.5", "x=0:1:1e-9"] {
+    for bad in [
+        "x=0:1",
+        "x=1:0:0.1",
+        "x=0:1:0",
+        "x=0:1:-1",
+        "x=a:1:0.1",
+        "=0:1:0.5",
+        "x=0:1:1e-9",
+    ] {
         assert!(SweepSpec::parse(bad).is_err(), "{bad} should be rejected");
     }
 }
@@ -28,9 +36,18 @@ fn sweep_values_equal_separate_solves() {
     // Sweeping lambert and fresnel_fraction reuses one material basis; each value must
     // give what a separate solve of that scene gives. Both use LU, so they differ only by
     // rounding in forming the matrix (~1e-15 relative) times the condition number (~2).
-    let base = vec!["mesh.divisions=4".to_string(), "materials.wall.ior=1.7".to_string()];
-    let opts = Options { solver: SolverKind::Lu, ..Default::default() };
-    for spec in ["materials.wall.fresnel_fraction=0:1:0.5", "materials.wall.lambert=0.2:0.8:0.3"] {
+    let base = vec![
+        "mesh.divisions=4".to_string(),
+        "materials.wall.ior=1.7".to_string(),
+    ];
+    let opts = Options {
+        solver: SolverKind::Lu,
+        ..Default::default()
+    };
+    for spec in [
+        "materials.wall.fresnel_fraction=0:1:0.5",
+        "materials.wall.lambert=0.2:0.8:0.3",
+    ] {
         let spec = SweepSpec::parse(spec).unwrap();
         let pts = sweep_solve(&paper_scene(), &base, &spec, &[false, true], &opts).unwrap();
         assert_eq!(pts.len(), 2 * spec.values.len());
@@ -38,10 +55,23 @@ fn sweep_values_equal_separate_solves() {
             let mut o = base.clone();
             o.push(spec.override_at(p.value));
             let scene = Scene::load(&paper_scene(), &o).unwrap();
-            let sol = solve(&scene, &Options { scalar: p.scalar, ..opts.clone() }).unwrap();
+            let sol = solve(
+                &scene,
+                &Options {
+                    scalar: p.scalar,
+                    ..opts.clone()
+                },
+            )
+            .unwrap();
             for (a, b) in p.irradiance.iter().zip(&sol.detectors) {
                 for c in 0..4 {
-                    assert!((a[c] - b[c]).abs() <= 1e-11 * b[0], "{} = {} ({}): {a:?} vs {b:?}", spec.path, p.value, p.scalar);
+                    assert!(
+                        (a[c] - b[c]).abs() <= 1e-11 * b[0],
+                        "{} = {} ({}): {a:?} vs {b:?}",
+                        spec.path,
+                        p.value,
+                        p.scalar
+                    );
                 }
             }
         }
@@ -52,35 +82,62 @@ fn sweep_values_equal_separate_solves() {
 fn sweep_over_geometry_reassembles() {
     // A geometric parameter cannot use the basis; the values must still match solves.
     let spec = SweepSpec::parse("luminaires.0.radius=0.05:0.15:0.1").unwrap();
-    let base = vec!["mesh.divisions=3".to_string(), "materials.wall.fresnel_fraction=0.5".to_string()];
-    let opts = Options { solver: SolverKind::Lu, ..Default::default() };
+    let base = vec![
+        "mesh.divisions=3".to_string(),
+        "materials.wall.fresnel_fraction=0.5".to_string(),
+    ];
+    let opts = Options {
+        solver: SolverKind::Lu,
+        ..Default::default()
+    };
     let pts = sweep_solve(&paper_scene(), &base, &spec, &[false], &opts).unwrap();
     assert_eq!(pts.len(), 2);
     assert!(pts[0].irradiance[10][0] != pts[1].irradiance[10][0]);
     let mut o = base.clone();
     o.push(spec.override_at(0.15));
     let sol = solve(&Scene::load(&paper_scene(), &o).unwrap(), &opts).unwrap();
-    assert!((pts[1].irradiance[10][0] - sol.detectors[10][0]).abs() <= 1e-12 * sol.detectors[10][0]);
+    assert!(
+        (pts[1].irradiance[10][0] - sol.detectors[10][0]).abs() <= 1e-12 * sol.detectors[10][0]
+    );
 }
 
 #[test]
 fn paper_experiment_files_and_claims() {
     let out = std::env::temp_dir().join(format!("polarad-paper-{}", std::process::id()));
-    let report = paper::run(&PaperOptions { scene: paper_scene(), out: out.clone(), walks: 300_000, seed: 7 }).unwrap();
+    let report = paper::run(&PaperOptions {
+        scene: paper_scene(),
+        out: out.clone(),
+        walks: 300_000,
+        seed: 7,
+    })
+    .unwrap();
     // Files exist and parse.
     let text = std::fs::read_to_string(out.join("paper.csv")).unwrap();
     let mut rd = csv::Reader::from_reader(text.as_bytes());
     let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
-    assert_eq!(&header[..12], &["method", "value", "mode", "detector", "name", "x", "y", "z", "I", "Q", "U", "V"]);
+    assert_eq!(
+        &header[..12],
+        &["method", "value", "mode", "detector", "name", "x", "y", "z", "I", "Q", "U", "V"]
+    );
     let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
     let scene = Scene::load(&paper_scene(), &[]).unwrap();
-    let line = scene.detector_sets.iter().find(|s| s.name == "floor_line").unwrap().range.len();
+    let line = scene
+        .detector_sets
+        .iter()
+        .find(|s| s.name == "floor_line")
+        .unwrap()
+        .range
+        .len();
     assert_eq!(rows.len(), 11 * 2 * scene.detectors.len() + 4 * line);
     for f in &report.files {
         let bytes = std::fs::read(f).unwrap();
         match f.extension().and_then(|e| e.to_str()) {
             Some("png") => assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", f.display()),
-            Some("svg") => assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{}", f.display()),
+            Some("svg") => assert!(
+                String::from_utf8_lossy(&bytes).contains("<svg"),
+                "{}",
+                f.display()
+            ),
             _ => {}
         }
     }
@@ -97,13 +154,30 @@ fn paper_experiment_files_and_claims() {
         let d_det = r.polarized / r0.polarized - 1.0;
         let d_mc = m / m0 - 1.0;
         let se = (m / m0) * ((s / m).powi(2) + (s0 / m0).powi(2)).sqrt();
-        println!("a = {a}: deterministic {:.3}%, Monte Carlo {:.3}% ± {:.3}%", 100.0 * d_det, 100.0 * d_mc, 100.0 * se);
-        assert!((d_det - d_mc).abs() < 4.0 * se + 1e-3, "a = {a}: {d_det} vs {d_mc} ± {se}");
+        println!(
+            "a = {a}: deterministic {:.3}%, Monte Carlo {:.3}% ± {:.3}%",
+            100.0 * d_det,
+            100.0 * d_mc,
+            100.0 * se
+        );
+        assert!(
+            (d_det - d_mc).abs() < 4.0 * se + 1e-3,
+            "a = {a}: {d_det} vs {d_mc} ± {se}"
+        );
         // Polarization itself changes the result far less than the Fresnel reflectance.
         assert!((r.polarized / r.scalar - 1.0).abs() < 0.05 * d_det.abs());
     }
     // MODEL.md §8: about 10% below a = 0 at a = 0.2, more than 20% below at a = 0.6.
-    let d = |a: f64| report.rows.iter().find(|r| (r.a - a).abs() < 1e-9).unwrap().polarized / r0.polarized - 1.0;
+    let d = |a: f64| {
+        report
+            .rows
+            .iter()
+            .find(|r| (r.a - a).abs() < 1e-9)
+            .unwrap()
+            .polarized
+            / r0.polarized
+            - 1.0
+    };
     assert!(d(0.2) < -0.07 && d(0.2) > -0.13, "{}", d(0.2));
     assert!(d(0.6) < -0.20, "{}", d(0.6));
     let _ = std::fs::remove_dir_all(&out);
