@@ -40,6 +40,33 @@ pub fn rotation_between(x1: DVec3, x2: DVec3, d: DVec3) -> Rotator {
     }
 }
 
+/// The rotation from the meridian frame of direction `d` at a surface (n1, t1) to the
+/// meridian frame of the same direction at a surface (n2, t2): for a transfer, the exit
+/// frame at r' (n1) to the incidence frame at r (n2), with d = r − r' (any length).
+///
+/// Equal to `rotation_between(meridian_s(n1, d̂, t1), meridian_s(n2, d̂, t2), d̂)`, but
+/// without square roots: with s1 ∝ n1 × d and s2 ∝ n2 × d,
+/// c ∝ s1·s2 = (n1·n2)|d|² − (n1·d)(n2·d) and s ∝ (s1 × s2)·d̂ = −|d| (n1 × d)·n2, and
+/// the common positive factor cancels in cos 2φ = (c² − s²)/(c² + s²), sin 2φ = 2cs/(c² + s²).
+#[inline]
+pub fn meridian_rotation(n1: DVec3, t1: DVec3, n2: DVec3, t2: DVec3, d: DVec3) -> Rotator {
+    let dd = d.length_squared();
+    let lim = DEGENERATE_CROSS * DEGENERATE_CROSS * dd;
+    let c1 = n1.cross(d);
+    if c1.length_squared() < lim || n2.cross(d).length_squared() < lim {
+        // A direction along a normal: the tangent fallback.
+        let dir = d / dd.sqrt();
+        return rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir);
+    }
+    let c = n1.dot(n2) * dd - n1.dot(d) * n2.dot(d);
+    let s = -dd.sqrt() * c1.dot(n2);
+    let n = c * c + s * s;
+    Rotator {
+        cos2: (c * c - s * s) / n,
+        sin2: 2.0 * c * s / n,
+    }
+}
+
 /// Any unit vector perpendicular to `n` (used as a default tangent).
 pub fn any_perpendicular(n: DVec3) -> DVec3 {
     let a = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
@@ -62,6 +89,35 @@ mod tests {
             let e = Rotator::from_angle(phi);
             assert_relative_eq!(r.cos2, e.cos2, epsilon = 1e-12);
             assert_relative_eq!(r.sin2, e.sin2, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn meridian_rotation_equals_the_frame_construction() {
+        let mut seed = 12345u64;
+        let mut r = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for i in 0..2000 {
+            let n1 = DVec3::new(r(), r(), r()).normalize();
+            let n2 = DVec3::new(r(), r(), r()).normalize();
+            // Every tenth direction lies along a normal (the fallback).
+            let d = if i % 10 == 0 {
+                n1 * 0.7
+            } else {
+                DVec3::new(r(), r(), r()) * 3.0
+            };
+            let (t1, t2) = (any_perpendicular(n1), any_perpendicular(n2));
+            let dir = d.normalize();
+            let want = rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir);
+            let got = meridian_rotation(n1, t1, n2, t2, d);
+            assert!(
+                (got.cos2 - want.cos2).abs() < 1e-9 && (got.sin2 - want.sin2).abs() < 1e-9,
+                "{got:?} vs {want:?}"
+            );
         }
     }
 

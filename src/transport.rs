@@ -11,7 +11,7 @@
 //! business through [`crate::geometry::Geometry::visible`], so that a solver may skip
 //! it where it is known to be 1.
 
-use crate::frames::{meridian_s, rotation_between};
+use crate::frames::meridian_rotation;
 use crate::material::Material;
 use crate::stokes::{Mueller, Rotator, Stokes};
 use glam::DVec3;
@@ -58,13 +58,12 @@ pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
 #[inline]
 pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
     let (k, cos_incidence) = kernel(recv, src)?;
-    let dir = (recv.position - src.position).normalize();
-    let x_out = meridian_s(src.normal, dir, src.tangent);
-    let x_in = meridian_s(recv.normal, dir, recv.tangent);
+    let d = recv.position - src.position;
     Some(Link {
         kernel: k,
         cos_incidence,
-        rotation: rotation_between(x_out, x_in, dir),
+        // Exit frame at r' → incidence frame at r.
+        rotation: meridian_rotation(src.normal, src.tangent, recv.normal, recv.tangent, d),
     })
 }
 
