@@ -136,26 +136,26 @@ fn inner(
     } else {
         gap(recv.position, c, d) / d
     };
+    let split = |sum: &mut Mueller| {
+        for sub in region.split4() {
+            inner(
+                recv,
+                response,
+                scalar,
+                src,
+                &sub,
+                geometry,
+                check_visibility,
+                acc,
+                depth + 1,
+                sum,
+            );
+        }
+    };
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
         None if depth >= acc.max_inner_depth => 6,
-        None => {
-            for sub in region.split4() {
-                inner(
-                    recv,
-                    response,
-                    scalar,
-                    src,
-                    &sub,
-                    geometry,
-                    check_visibility,
-                    acc,
-                    depth + 1,
-                    sum,
-                );
-            }
-            return;
-        }
+        None => return split(sum),
     };
     if check_visibility && depth < acc.max_shadow_depth {
         // A shadow edge crossing the cell: refine where the visibility changes, since a
@@ -178,21 +178,7 @@ fn inner(
             return;
         }
         if hidden {
-            for sub in region.split4() {
-                inner(
-                    recv,
-                    response,
-                    scalar,
-                    src,
-                    &sub,
-                    geometry,
-                    check_visibility,
-                    acc,
-                    depth + 1,
-                    sum,
-                );
-            }
-            return;
+            return split(sum);
         }
     }
     // Where only the intensity can travel (scalar transport, or a receiver without a

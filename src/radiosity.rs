@@ -286,27 +286,14 @@ fn luminaire_clear_of_point(
 
 /// Assemble, solve and gather.
 pub fn solve(scene: &Scene, opts: &Options) -> Result<Solution> {
-    let matrix_bytes = check_memory(scene, opts)?;
+    check_memory(scene, opts)?;
     let t0 = Instant::now();
     let system = assemble(scene, opts.scalar, &opts.accuracy);
     let assembly_seconds = t0.elapsed().as_secs_f64();
-    let report = system.solve(opts.solver, opts.tol)?;
-    drop(system);
-    let radiosity: Vec<Stokes> = report
-        .x
-        .chunks_exact(4)
-        .map(Stokes::from_column_slice)
-        .collect();
-    let t1 = Instant::now();
-    let detectors = gather(scene, &radiosity, opts.scalar, &opts.accuracy);
-    let gather_seconds = t1.elapsed().as_secs_f64();
+    let sol = solve_system(scene, &system, opts)?;
     Ok(Solution {
-        radiosity,
-        detectors,
-        report,
         assembly_seconds,
-        gather_seconds,
-        matrix_bytes,
+        ..sol
     })
 }
 
