@@ -20,6 +20,16 @@ fn paper_room(floor_line_only: bool) -> Scene {
     s
 }
 
+/// CPU seconds used by this process so far (user + system, from /proc/self/stat), so
+/// that per-core rates can be told apart from a busy machine's wall-clock rates.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn opts(walks: u64, threads: usize) -> McOptions {
     McOptions {
         walks,
@@ -35,12 +45,18 @@ fn bench(c: &mut Criterion) {
     for (label, only) in [("411 detectors", false), ("floor line (11)", true)] {
         let scene = paper_room(only);
         for threads in [1, 2] {
-            let r = montecarlo::run(&scene, &opts(400_000, threads)).unwrap();
+            let walks = if only { 2_000_000 } else { 100_000 };
+            let c0 = cpu_seconds();
+            let r = montecarlo::run(&scene, &opts(walks, threads)).unwrap();
+            let cpu = c0.zip(cpu_seconds()).map(|(a, b)| b - a).unwrap_or(f64::NAN);
             eprintln!(
-                "paper_room, {label}, {threads} thread(s): {:.3e} walks/s, {:.3e} collisions/s, {:.3e} local estimates/s",
+                "paper_room, {label}, {threads} thread(s): {:.3e} walks/s, {:.3e} collisions/s, {:.3e} local estimates/s \
+                 (wall clock); per CPU second: {:.3e} collisions, {:.3e} local estimates",
                 r.walks as f64 / r.seconds,
                 r.collisions as f64 / r.seconds,
-                r.local_estimates as f64 / r.seconds
+                r.local_estimates as f64 / r.seconds,
+                r.collisions as f64 / cpu,
+                r.local_estimates as f64 / cpu
             );
         }
         let mut g = c.benchmark_group(format!("mc paper_room {label}"));

@@ -153,7 +153,9 @@ pub struct McResult {
     pub walks: u64,
     /// Surface collisions (walk nodes after the start).
     pub collisions: u64,
-    /// Local estimates made: nodes × detectors (pairs that face away count too).
+    /// Local estimates made: node–detector links evaluated. Pairs that the set-up proved
+    /// to give k = 0 (the detector faces away from the node's whole part, or the part
+    /// from the detector) are skipped and not counted.
     pub local_estimates: u64,
     pub seconds: f64,
 }
@@ -382,9 +384,13 @@ struct Ctx<'a> {
     scalar: bool,
     patches_mode: bool,
     detectors: Vec<SurfacePoint<'a>>,
-    /// clear[key · nd + d]: the node key (part p, or nparts + luminaire) never is
-    /// hidden from detector d, so Θ needs no ray.
-    clear: Vec<bool>,
+    /// For each node key (part p, or nparts + luminaire index): the detectors that may
+    /// see some point of it, `seen[seen_at[key]..seen_at[key + 1]]`, each with a flag
+    /// saying that no part ever hides the key from it (then Θ = 1 needs no ray).
+    /// Detectors that face away from the whole part (or that it faces away from, e.g.
+    /// coplanar ones) are left out: their local estimates are all zero.
+    seen: Vec<(u32, bool)>,
+    seen_at: Vec<usize>,
     part_on: Vec<[usize; 1]>,
     part_material: Vec<usize>,
     part_patches: Vec<PartPatches>,
@@ -408,18 +414,41 @@ impl<'a> Ctx<'a> {
             .collect();
         let eps = 1e-9 * scene_scale(scene);
         let keys = np + scene.luminaires.len();
-        let clear: Vec<bool> = (0..keys * nd)
+        let per_key: Vec<Vec<(u32, bool)>> = (0..keys)
             .into_par_iter()
-            .map(|kd| {
-                let (key, d) = (kd / nd, kd % nd);
-                let det = &scene.detectors[d];
-                if key < np {
-                    geom.point_part_clear(det.position, det.normal, &det.on_parts, key)
+            .map(|key| {
+                let (region, normal) = if key < np {
+                    (&scene.parts[key].region, scene.parts[key].normal)
                 } else {
-                    luminaire_point_clear(scene, key - np, d, eps)
-                }
+                    let l = &scene.luminaires[key - np];
+                    (&l.region, l.normal)
+                };
+                let anchor = region.anchor();
+                (0..nd)
+                    .filter(|&d| {
+                        // Some point of the key strictly in front of the detector, and the
+                        // detector strictly in front of the key's plane (else k = 0).
+                        let det = &scene.detectors[d];
+                        region.plane_extent(det.position, det.normal).1 > 0.0 && (det.position - anchor).dot(normal) > 0.0
+                    })
+                    .map(|d| {
+                        let det = &scene.detectors[d];
+                        let clear = if key < np {
+                            geom.point_part_clear(det.position, det.normal, &det.on_parts, key)
+                        } else {
+                            luminaire_point_clear(scene, key - np, d, eps)
+                        };
+                        (d as u32, clear)
+                    })
+                    .collect()
             })
             .collect();
+        let mut seen_at = vec![0];
+        let mut seen = Vec::new();
+        for v in per_key {
+            seen.extend(v);
+            seen_at.push(seen.len());
+        }
         let part_material: Vec<usize> = scene.parts.iter().map(|p| scene.surfaces[p.surface].material).collect();
         let mut ids: Vec<Vec<usize>> = vec![Vec::new(); np];
         for (i, p) in scene.patches.iter().enumerate() {
@@ -468,7 +497,8 @@ impl<'a> Ctx<'a> {
             scalar: opts.scalar,
             patches_mode: opts.mode == Mode::Patches,
             detectors,
-            clear,
+            seen,
+            seen_at,
             part_on: (0..np).map(|p| [p]).collect(),
             part_material,
             part_patches,
@@ -507,16 +537,21 @@ fn block_rng(seed: u64, b: u64) -> Pcg64 {
     Pcg64::new(((k1 as u128) << 64) | k2 as u128, ((k3 as u128) << 64) | k4 as u128)
 }
 
-/// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n).
+/// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n): a point uniform
+/// on the unit disk of the tangent plane (by rejection, no trigonometry) lifted onto the
+/// hemisphere (Malley's method).
 #[inline]
 fn cosine_direction(n: DVec3, t: DVec3, rng: &mut Pcg64) -> DVec3 {
-    let u1 = uniform(rng);
-    let u2 = uniform(rng);
-    let r = u1.sqrt();
-    let (s, c) = (2.0 * PI * u2).sin_cos();
+    let (x, y, r2) = loop {
+        let x = 2.0 * uniform(rng) - 1.0;
+        let y = 2.0 * uniform(rng) - 1.0;
+        let r2 = x * x + y * y;
+        if r2 < 1.0 {
+            break (x, y, r2);
+        }
+    };
     let b = n.cross(t);
-    let z = (1.0 - u1).max(0.0).sqrt();
-    (t * (r * c) + b * (r * s) + n * z).normalize()
+    t * x + b * y + n * (1.0 - r2).sqrt()
 }
 
 struct BlockTally {
@@ -535,18 +570,20 @@ struct Node<'a> {
 impl<'a> Ctx<'a> {
     /// Scores the local estimates of one node into `acc` (one entry per detector).
     #[inline]
-    fn score(&self, node: &Node, q: &Stokes, acc: &mut [Stokes]) {
-        let nd = self.detectors.len();
-        let clear = &self.clear[node.key * nd..(node.key + 1) * nd];
+    /// Returns the number of local estimates made (detector links evaluated).
+    fn score(&self, node: &Node, q: &Stokes, acc: &mut [Stokes]) -> u64 {
+        let seen = &self.seen[self.seen_at[node.key]..self.seen_at[node.key + 1]];
         let src = &node.point;
-        for ((det, a), &clr) in self.detectors.iter().zip(acc.iter_mut()).zip(clear) {
+        for &(d, clear) in seen {
+            let det = &self.detectors[d as usize];
             if let Some(l) = link(det, src) {
-                if !clr && !self.geom.visible(det.position, det.on, src.position, src.on) {
+                if !clear && !self.geom.visible(det.position, det.on, src.position, src.on) {
                     continue;
                 }
-                *a += detector_response(self.scalar, &l, q);
+                acc[d as usize] += detector_response(self.scalar, &l, q);
             }
         }
+        seen.len() as u64
     }
 
     /// The start of a walk: a source point and its weight Q_0 = Φ_total · s_e.
@@ -582,12 +619,13 @@ impl<'a> Ctx<'a> {
         let mut tally = Tally::new(nd);
         let mut acc = vec![Stokes::zeros(); nd];
         let mut nodes = 0u64;
+        let mut estimates = 0u64;
         let scene = self.scene;
         for _ in 0..n {
             let (mut node, mut q) = self.start(&mut rng);
             let threshold = ROULETTE * q[0];
             loop {
-                self.score(&node, &q, &mut acc);
+                estimates += self.score(&node, &q, &mut acc);
                 nodes += 1;
                 let dir = cosine_direction(node.point.normal, node.point.tangent, &mut rng);
                 let Some(hit) = self.geom.closest_hit(node.point.position, dir, node.point.on) else {
@@ -625,7 +663,7 @@ impl<'a> Ctx<'a> {
             }
         }
         tally.count = n;
-        BlockTally { tally, collisions: nodes - n, local_estimates: nodes * nd as u64 }
+        BlockTally { tally, collisions: nodes - n, local_estimates: estimates }
     }
 }
 
