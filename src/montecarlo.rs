@@ -42,6 +42,9 @@ use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::time::Instant;
 
+/// Largest (node key × detector) table of visibility shortcuts that is built (8 bytes each).
+pub const SEEN_TABLE_MAX_PAIRS: usize = 1 << 23;
+
 /// Walks per reproducibility block (each block has its own random stream).
 pub const BLOCK_WALKS: u64 = 4096;
 
@@ -346,6 +349,9 @@ impl PartPatches {
 /// (other than those the ends lie on) separates them — each part has both ends on one
 /// side of its plane, or lies behind one end's plane.
 fn luminaire_point_clear(scene: &Scene, li: usize, d: usize, eps: f64) -> bool {
+    if scene.parts.len() > 4 * crate::geometry::CLEAR_TABLE_MAX_PARTS {
+        return false; // as Geometry::set_part_clear: not worth it for large scenes
+    }
     let l = &scene.luminaires[li];
     let det = &scene.detectors[d];
     let point = Region::Triangle { v0: det.position, e1: DVec3::ZERO, e2: DVec3::ZERO };
@@ -391,6 +397,9 @@ struct Ctx<'a> {
     /// coplanar ones) are left out: their local estimates are all zero.
     seen: Vec<(u32, bool)>,
     seen_at: Vec<usize>,
+    /// False when the table was too large to build: `seen` then lists every detector
+    /// once, without clear flags, for all keys.
+    per_key: bool,
     part_on: Vec<[usize; 1]>,
     part_material: Vec<usize>,
     part_patches: Vec<PartPatches>,
@@ -414,6 +423,12 @@ impl<'a> Ctx<'a> {
             .collect();
         let eps = 1e-9 * scene_scale(scene);
         let keys = np + scene.luminaires.len();
+        // Past this many (key, detector) pairs the table would cost more memory than it
+        // saves time: every node then tries every detector, with a ray for Θ.
+        if keys.saturating_mul(nd) > SEEN_TABLE_MAX_PAIRS {
+            let all: Vec<(u32, bool)> = (0..nd as u32).map(|d| (d, false)).collect();
+            return Self::finish(scene, opts, detectors, all, vec![0; keys + 1], false);
+        }
         let per_key: Vec<Vec<(u32, bool)>> = (0..keys)
             .into_par_iter()
             .map(|key| {
@@ -449,6 +464,19 @@ impl<'a> Ctx<'a> {
             seen.extend(v);
             seen_at.push(seen.len());
         }
+        Self::finish(scene, opts, detectors, seen, seen_at, true)
+    }
+
+    fn finish(
+        scene: &'a Scene,
+        opts: &McOptions,
+        detectors: Vec<SurfacePoint<'a>>,
+        seen: Vec<(u32, bool)>,
+        seen_at: Vec<usize>,
+        per_key: bool,
+    ) -> Result<Ctx<'a>> {
+        let geom = &scene.geometry;
+        let np = scene.parts.len();
         let part_material: Vec<usize> = scene.parts.iter().map(|p| scene.surfaces[p.surface].material).collect();
         let mut ids: Vec<Vec<usize>> = vec![Vec::new(); np];
         for (i, p) in scene.patches.iter().enumerate() {
@@ -499,6 +527,7 @@ impl<'a> Ctx<'a> {
             detectors,
             seen,
             seen_at,
+            per_key,
             part_on: (0..np).map(|p| [p]).collect(),
             part_material,
             part_patches,
@@ -572,7 +601,7 @@ impl<'a> Ctx<'a> {
     #[inline]
     /// Returns the number of local estimates made (detector links evaluated).
     fn score(&self, node: &Node, q: &Stokes, acc: &mut [Stokes]) -> u64 {
-        let seen = &self.seen[self.seen_at[node.key]..self.seen_at[node.key + 1]];
+        let seen = if self.per_key { &self.seen[self.seen_at[node.key]..self.seen_at[node.key + 1]] } else { &self.seen[..] };
         let src = &node.point;
         for &(d, clear) in seen {
             let det = &self.detectors[d as usize];
@@ -758,6 +787,69 @@ mod tests {
         for _ in 0..1000 {
             let u = uniform(&mut r);
             assert!((0.0..1.0).contains(&u));
+        }
+    }
+
+    #[test]
+    fn patch_lookup_finds_the_containing_patch_on_every_shape() {
+        let text = r#"
+[mesh]
+divisions = 5
+
+[materials.m]
+lambert = 0.5
+
+[[surfaces]]
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [1.0, 0.2, 0.0]
+edge2 = [0.3, 0.0, 0.8]
+material = "m"
+
+[[surfaces]]
+type = "quad"
+origin = [0.0, 0.0, 2.0]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 1.0, 0.0]
+divisions = [3, 7]
+material = "m"
+
+[[surfaces]]
+type = "triangle"
+vertices = [[0.0, 0.0, 3.0], [1.0, 0.0, 3.0], [0.2, 0.9, 3.2]]
+material = "m"
+
+[[surfaces]]
+type = "disk"
+center = [0.0, 0.0, 5.0]
+normal = [0.2, 0.1, 1.0]
+radius = 0.5
+material = "m"
+
+[[luminaires]]
+type = "disk"
+center = [0.5, 0.5, 1.0]
+normal = [0.0, 0.0, -1.0]
+radius = 0.1
+flux = 1.0
+
+[[detectors]]
+name = "d"
+type = "points"
+normal = [0.0, 0.0, 1.0]
+points = [[0.5, 0.5, 0.5]]
+"#;
+        let scene = Scene::from_str(text, std::path::Path::new("t.toml"), &[]).unwrap();
+        let mut rng = block_rng(5, 5);
+        for (p, part) in scene.parts.iter().enumerate() {
+            let ids: Vec<usize> = (0..scene.patches.len()).filter(|&i| scene.patches[i].part == p).collect();
+            let pp = PartPatches::build(&part.region, ids, &scene);
+            assert!(!matches!(pp.locate, Locate::Search), "part {p}: no direct lookup");
+            for _ in 0..2000 {
+                let x = part.region.point(uniform(&mut rng), uniform(&mut rng));
+                let k = pp.locate(x, &scene);
+                assert!(scene.patches[pp.ids[k]].region.contains_planar(x, 1e-9), "part {p}: {x} not in patch {k}");
+            }
         }
     }
 

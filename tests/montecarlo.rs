@@ -240,6 +240,101 @@ fn patches_mode_matches_deterministic_polarized_luminaire() {
     assert!(r.irradiance.iter().zip(&r.std_error).all(|(e, _)| e[3] == 0.0), "a real index makes no V");
 }
 
+/// The room built of six quads, its ceiling an emitting surface with a polarized
+/// exitance (B_e) besides the luminaire: walks start on either, in proportion to flux.
+const QUAD_ROOM: &str = r#"
+[mesh]
+divisions = 4
+
+[materials.wall]
+lambert = 0.5
+fresnel_fraction = 0.6
+ior = [0.5, 2.0]
+
+[materials.ceiling]
+lambert = 0.3
+fresnel_fraction = 0.5
+ior = 1.5
+exitance = 0.5
+exitance_stokes = [1.0, 0.0, 0.5, 0.0]
+
+[[surfaces]]
+name = "floor"
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 1.0, 0.0]
+material = "wall"
+
+[[surfaces]]
+name = "ceiling"
+type = "quad"
+origin = [0.0, 0.0, 1.0]
+edge1 = [0.0, 1.0, 0.0]
+edge2 = [1.0, 0.0, 0.0]
+material = "ceiling"
+
+[[surfaces]]
+name = "x0"
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [0.0, 1.0, 0.0]
+edge2 = [0.0, 0.0, 1.0]
+material = "wall"
+
+[[surfaces]]
+name = "x1"
+type = "quad"
+origin = [1.0, 0.0, 0.0]
+edge1 = [0.0, 0.0, 1.0]
+edge2 = [0.0, 1.0, 0.0]
+material = "wall"
+
+[[surfaces]]
+name = "y0"
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [0.0, 0.0, 1.0]
+edge2 = [1.0, 0.0, 0.0]
+material = "wall"
+
+[[surfaces]]
+name = "y1"
+type = "quad"
+origin = [0.0, 1.0, 0.0]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 0.0, 1.0]
+material = "wall"
+
+[[luminaires]]
+name = "ceiling_disk"
+type = "disk"
+center = [0.5, 0.5, 1.0]
+normal = [0.0, 0.0, -1.0]
+radius = 0.05
+flux = 1.0
+
+[[detectors]]
+name = "floor"
+type = "points"
+normal = [0.0, 0.0, 1.0]
+points = [[0.05, 0.5, 0.0], [0.35, 0.5, 0.0], [0.5, 0.5, 0.0], [0.2, 0.3, 0.0], [0.7, 0.15, 0.0], [0.85, 0.6, 0.0]]
+
+[[detectors]]
+name = "wall"
+type = "points"
+normal = [1.0, 0.0, 0.0]
+points = [[0.0, 0.3, 0.6], [0.0, 0.8, 0.25]]
+"#;
+
+#[test]
+fn patches_mode_matches_deterministic_emitting_surface() {
+    let s = Scene::from_str(QUAD_ROOM, Path::new("x.toml"), &[]).expect("test scene");
+    let (_, r, _) = check_patches("emitting ceiling", &s, false, 500_000, 12);
+    // The ceiling's own U reaches the floor.
+    assert!(r.irradiance.iter().zip(&r.std_error).any(|(e, se)| e[2].abs() > 6.0 * se[2]));
+}
+
 /// The direct term alone (walls that absorb everything), with the floating cube casting
 /// partial shadows: continuous-mode MC against a brute-force midpoint rule over the
 /// luminaire built from the same `transport` and `geometry` functions. This checks the
