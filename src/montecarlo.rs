@@ -25,6 +25,12 @@
 //! [`Tally`] so that independent runs can be merged). This is the same as the brief
 //! "Q_0 = (Φ_total / N) · s_e, summed over walks" of MODEL.md §7.
 //!
+//! Cost: almost all the time goes into the local estimates (one `transport::link` per
+//! node and detector). Set-up work keeps them to what can be non-zero: for every part and
+//! luminaire, the detectors that can see some point of it (coplanar detectors and those
+//! facing away are dropped), each flagged when no part can ever come between them
+//! (`Geometry::point_part_clear`), so that Θ needs a ray only where it is in doubt.
+//!
 //! Reproducibility: the walks are cut into blocks of [`BLOCK_WALKS`]; block b draws from
 //! its own PCG stream keyed by (seed, b), and the block tallies are added in block order,
 //! so a result is bit-for-bit the same whatever the number of threads.
@@ -672,7 +678,7 @@ impl<'a> Ctx<'a> {
                 // Russian roulette on Q.I.
                 if q[0] < threshold {
                     let survive = q[0] / threshold;
-                    if !(survive > 0.0) || uniform(&mut rng) >= survive {
+                    if survive.is_nan() || survive <= 0.0 || uniform(&mut rng) >= survive {
                         break;
                     }
                     q /= survive;
@@ -754,11 +760,12 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
             if expected > 1.0 {
                 let pb = indicatif::ProgressBar::with_draw_target(Some(opts.walks), indicatif::ProgressDrawTarget::stderr());
                 if let Ok(style) = indicatif::ProgressStyle::with_template(
-                    "mc {bar:40} {pos}/{len} walks  {per_sec}  eta {eta}",
+                    "mc {bar:40} {human_pos}/{human_len} walks  elapsed {elapsed}  eta {eta}",
                 ) {
                     pb.set_style(style);
                 }
                 pb.set_position(total.count);
+                pb.reset_eta();
                 bar = Some(pb);
             }
         }

@@ -106,16 +106,22 @@ fn deterministic(scene: &Scene, scalar: bool) -> Vec<Stokes> {
 /// largest |diff| / se over all components of all detectors.
 ///
 /// Tolerance (MODEL.md §8): |E_mc − E_det| ≤ 4·se + 1e-4·|E_det.I| per component.
-/// Reasoning: in patches mode the walk estimates exactly the patch system (I − K)B = B_e
-/// + B_lum and the gather G (MODEL.md §7), so E_mc is an unbiased mean of N ≥ 10⁶ i.i.d.
-/// walk scores. The scores have finite variance here (k(r_d, ·) ≤ 1/(π r²) with r at
-/// least the detector's distance to the nearest non-coplanar wall, and Q.I is bounded by
-/// roulette), so by the central limit theorem E_mc − E_true is normal with the reported
-/// standard error se (itself estimated from the same 10⁶ scores, to ~0.1%). 4·se then
-/// bounds a fluctuation with two-sided probability 6·10⁻⁵ per component. The remaining
-/// 1e-4·|E.I| is the allowance for the deterministic side's quadrature error (its
-/// adaptive rules aim at ~1e-6 per piece; the form-factor tests hold them to ~1e-5), which
-/// is not a statistical quantity. The seeds are fixed, so the test is reproducible.
+///
+/// Reasoning: in patches mode the walk estimates exactly the patch system of MODEL.md §6
+/// ((I − K)B = B_e + B_lum and the gather G), so E_mc is an unbiased mean of N ≥ 4·10⁵
+/// i.i.d. walk scores. Their variance is finite: every local estimate is bounded
+/// (k(r_d, ·) ≤ 1/(π r²), r at least the distance from the detector to the nearest
+/// surface that is not coplanar with it; Q.I never exceeds Q_0.I), and the number of
+/// nodes per walk has a geometric tail. By the central limit theorem E_mc − E_det is then
+/// normal with the reported standard error se (estimated from the same scores, to a
+/// fraction of a percent at these N), and 4·se is exceeded with two-sided probability
+/// 6·10⁻⁵ per component — about 3% for the ~500 comparisons of this file together, were
+/// the seeds not fixed (they are, so the outcome is reproducible). The 1e-4·|E.I| term is
+/// the allowance for the deterministic side's quadrature error, which is not
+/// statistical. It holds for these scenes; it does not where the deterministic Gauss
+/// rules are known to be poor (penumbrae of small sources, a receiver whose normal points
+/// into a source: see `direct_term_matches_brute_force_integral`), so those are compared
+/// with a brute-force integral instead.
 fn check_patches(name: &str, scene: &Scene, scalar: bool, walks: u64, seed: u64) -> (f64, McResult, Vec<Stokes>) {
     let det = deterministic(scene, scalar);
     let r = mc(scene, walks, seed, Mode::Patches, scalar, None);
@@ -210,8 +216,8 @@ fn patches_mode_matches_deterministic_conductor_walls() {
     let best = (0..r.irradiance.len()).map(|d| r.irradiance[d][3].abs() / r.std_error[d][3]).fold(0.0, f64::max);
     println!("conductor, unpolarized luminaire: largest |V|/se = {best:.1}");
     // On the mirror plane y = 0.5 of the room, U and V vanish by symmetry.
-    for d in 0..11 {
-        assert!(det[d][3].abs() <= 1e-9 * det[d][0], "deterministic V on the mirror plane: {}", det[d][3]);
+    for e in &det[..11] {
+        assert!(e[3].abs() <= 1e-9 * e[0], "deterministic V on the mirror plane: {}", e[3]);
     }
 }
 
