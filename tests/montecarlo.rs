@@ -422,11 +422,15 @@ fn continuous_mode_gap_to_deterministic_falls_with_the_mesh() {
             let mut in_se: f64 = 0.0;
             let mut pol: f64 = 0.0;
             let mut pol_se: f64 = 0.0;
-            for (e, (m, se)) in det.iter().zip(r.irradiance.iter().zip(&r.std_error)) {
+            let mut pol_at = (0, 0);
+            for (d, (e, (m, se))) in det.iter().zip(r.irradiance.iter().zip(&r.std_error)).enumerate() {
                 rel = rel.max((m[0] - e[0]).abs() / e[0]);
                 in_se = in_se.max((m[0] - e[0]).abs() / se[0]);
                 for c in 1..4 {
-                    pol = pol.max((m[c] - e[c]).abs() / e[0]);
+                    if (m[c] - e[c]).abs() / e[0] > pol {
+                        pol = (m[c] - e[c]).abs() / e[0];
+                        pol_at = (d, c);
+                    }
                     if se[c] > 0.0 {
                         pol_se = pol_se.max((m[c] - e[c]).abs() / se[c]);
                     }
@@ -434,8 +438,10 @@ fn continuous_mode_gap_to_deterministic_falls_with_the_mesh() {
             }
             println!(
                 "continuous vs deterministic, a = {a}, divisions {div} ({} patches): max |ΔE.I|/E.I = {rel:.3e} ({in_se:.1} se), \
-                 max |ΔQ,U,V|/E.I = {pol:.3e} ({pol_se:.1} se)",
-                s.patches.len()
+                 max |ΔQ,U,V|/E.I = {pol:.3e} (detector {}, component {}; at most {pol_se:.1} se)",
+                s.patches.len(),
+                pol_at.0,
+                pol_at.1
             );
             gaps.push(rel);
         }
