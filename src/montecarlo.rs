@@ -25,6 +25,12 @@
 //! [`Tally`] so that independent runs can be merged). This is the same as the brief
 //! "Q_0 = (Φ_total / N) · s_e, summed over walks" of MODEL.md §7.
 //!
+//! Cost: almost all the time goes into the local estimates (one `transport::link` per
+//! node and detector). Set-up work keeps them to what can be non-zero: for every part and
+//! luminaire, the detectors that can see some point of it (coplanar detectors and those
+//! facing away are dropped), each flagged when no part can ever come between them
+//! (`Geometry::point_part_clear`), so that Θ needs a ray only where it is in doubt.
+//!
 //! Reproducibility: the walks are cut into blocks of [`BLOCK_WALKS`]; block b draws from
 //! its own PCG stream keyed by (seed, b), and the block tallies are added in block order,
 //! so a result is bit-for-bit the same whatever the number of threads.
@@ -41,6 +47,9 @@ use rand_pcg::Pcg64;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::time::Instant;
+
+/// Largest (node key × detector) table of visibility shortcuts that is built (8 bytes each).
+pub const SEEN_TABLE_MAX_PAIRS: usize = 1 << 23;
 
 /// Walks per reproducibility block (each block has its own random stream).
 pub const BLOCK_WALKS: u64 = 4096;
@@ -157,7 +166,9 @@ pub struct McResult {
     pub walks: u64,
     /// Surface collisions (walk nodes after the start).
     pub collisions: u64,
-    /// Local estimates made: nodes × detectors (pairs that face away count too).
+    /// Local estimates made: node–detector links evaluated. Pairs that the set-up proved
+    /// to give k = 0 (the detector faces away from the node's whole part, or the part
+    /// from the detector) are skipped and not counted.
     pub local_estimates: u64,
     pub seconds: f64,
 }
@@ -421,6 +432,9 @@ impl PartPatches {
 /// (other than those the ends lie on) separates them — each part has both ends on one
 /// side of its plane, or lies behind one end's plane.
 fn luminaire_point_clear(scene: &Scene, li: usize, d: usize, eps: f64) -> bool {
+    if scene.parts.len() > 4 * crate::geometry::CLEAR_TABLE_MAX_PARTS {
+        return false; // as Geometry::set_part_clear: not worth it for large scenes
+    }
     let l = &scene.luminaires[li];
     let det = &scene.detectors[d];
     let point = Region::Triangle {
@@ -470,9 +484,16 @@ struct Ctx<'a> {
     scalar: bool,
     patches_mode: bool,
     detectors: Vec<SurfacePoint<'a>>,
-    /// clear[key · nd + d]: the node key (part p, or nparts + luminaire) never is
-    /// hidden from detector d, so Θ needs no ray.
-    clear: Vec<bool>,
+    /// For each node key (part p, or nparts + luminaire index): the detectors that may
+    /// see some point of it, `seen[seen_at[key]..seen_at[key + 1]]`, each with a flag
+    /// saying that no part ever hides the key from it (then Θ = 1 needs no ray).
+    /// Detectors that face away from the whole part (or that it faces away from, e.g.
+    /// coplanar ones) are left out: their local estimates are all zero.
+    seen: Vec<(u32, bool)>,
+    seen_at: Vec<usize>,
+    /// False when the table was too large to build: `seen` then lists every detector
+    /// once, without clear flags, for all keys.
+    per_key: bool,
     part_on: Vec<[usize; 1]>,
     part_material: Vec<usize>,
     part_patches: Vec<PartPatches>,
@@ -501,18 +522,61 @@ impl<'a> Ctx<'a> {
             .collect();
         let eps = 1e-9 * scene_scale(scene);
         let keys = np + scene.luminaires.len();
-        let clear: Vec<bool> = (0..keys * nd)
+        // Past this many (key, detector) pairs the table would cost more memory than it
+        // saves time: every node then tries every detector, with a ray for Θ.
+        if keys.saturating_mul(nd) > SEEN_TABLE_MAX_PAIRS {
+            let all: Vec<(u32, bool)> = (0..nd as u32).map(|d| (d, false)).collect();
+            return Self::finish(scene, opts, detectors, all, vec![0; keys + 1], false);
+        }
+        let per_key: Vec<Vec<(u32, bool)>> = (0..keys)
             .into_par_iter()
-            .map(|kd| {
-                let (key, d) = (kd / nd, kd % nd);
-                let det = &scene.detectors[d];
-                if key < np {
-                    geom.point_part_clear(det.position, det.normal, &det.on_parts, key)
+            .map(|key| {
+                let (region, normal) = if key < np {
+                    (&scene.parts[key].region, scene.parts[key].normal)
                 } else {
-                    luminaire_point_clear(scene, key - np, d, eps)
-                }
+                    let l = &scene.luminaires[key - np];
+                    (&l.region, l.normal)
+                };
+                let anchor = region.anchor();
+                (0..nd)
+                    .filter(|&d| {
+                        // Some point of the key strictly in front of the detector, and the
+                        // detector strictly in front of the key's plane (else k = 0).
+                        let det = &scene.detectors[d];
+                        region.plane_extent(det.position, det.normal).1 > 0.0
+                            && (det.position - anchor).dot(normal) > 0.0
+                    })
+                    .map(|d| {
+                        let det = &scene.detectors[d];
+                        let clear = if key < np {
+                            geom.point_part_clear(det.position, det.normal, &det.on_parts, key)
+                        } else {
+                            luminaire_point_clear(scene, key - np, d, eps)
+                        };
+                        (d as u32, clear)
+                    })
+                    .collect()
             })
             .collect();
+        let mut seen_at = vec![0];
+        let mut seen = Vec::new();
+        for v in per_key {
+            seen.extend(v);
+            seen_at.push(seen.len());
+        }
+        Self::finish(scene, opts, detectors, seen, seen_at, true)
+    }
+
+    fn finish(
+        scene: &'a Scene,
+        opts: &McOptions,
+        detectors: Vec<SurfacePoint<'a>>,
+        seen: Vec<(u32, bool)>,
+        seen_at: Vec<usize>,
+        per_key: bool,
+    ) -> Result<Ctx<'a>> {
+        let geom = &scene.geometry;
+        let np = scene.parts.len();
         let part_material: Vec<usize> = scene
             .parts
             .iter()
@@ -569,7 +633,9 @@ impl<'a> Ctx<'a> {
             scalar: opts.scalar,
             patches_mode: opts.mode == Mode::Patches,
             detectors,
-            clear,
+            seen,
+            seen_at,
+            per_key,
             part_on: (0..np).map(|p| [p]).collect(),
             part_material,
             part_patches,
@@ -611,16 +677,21 @@ fn block_rng(seed: u64, b: u64) -> Pcg64 {
     )
 }
 
-/// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n).
+/// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n): a point uniform
+/// on the unit disk of the tangent plane (by rejection, no trigonometry) lifted onto the
+/// hemisphere (Malley's method).
 #[inline]
 fn cosine_direction(n: DVec3, t: DVec3, rng: &mut Pcg64) -> DVec3 {
-    let u1 = uniform(rng);
-    let u2 = uniform(rng);
-    let r = u1.sqrt();
-    let (s, c) = (2.0 * PI * u2).sin_cos();
+    let (x, y, r2) = loop {
+        let x = 2.0 * uniform(rng) - 1.0;
+        let y = 2.0 * uniform(rng) - 1.0;
+        let r2 = x * x + y * y;
+        if r2 < 1.0 {
+            break (x, y, r2);
+        }
+    };
     let b = n.cross(t);
-    let z = (1.0 - u1).max(0.0).sqrt();
-    (t * (r * c) + b * (r * s) + n * z).normalize()
+    t * x + b * y + n * (1.0 - r2).sqrt()
 }
 
 struct BlockTally {
@@ -639,22 +710,28 @@ struct Node<'a> {
 impl<'a> Ctx<'a> {
     /// Scores the local estimates of one node into `acc` (one entry per detector).
     #[inline]
-    fn score(&self, node: &Node, q: &Stokes, acc: &mut [Stokes]) {
-        let nd = self.detectors.len();
-        let clear = &self.clear[node.key * nd..(node.key + 1) * nd];
+    /// Returns the number of local estimates made (detector links evaluated).
+    fn score(&self, node: &Node, q: &Stokes, acc: &mut [Stokes]) -> u64 {
+        let seen = if self.per_key {
+            &self.seen[self.seen_at[node.key]..self.seen_at[node.key + 1]]
+        } else {
+            &self.seen[..]
+        };
         let src = &node.point;
-        for ((det, a), &clr) in self.detectors.iter().zip(acc.iter_mut()).zip(clear) {
+        for &(d, clear) in seen {
+            let det = &self.detectors[d as usize];
             if let Some(l) = link(det, src) {
-                if !clr
+                if !clear
                     && !self
                         .geom
                         .visible(det.position, det.on, src.position, src.on)
                 {
                     continue;
                 }
-                *a += detector_response(self.scalar, &l, q);
+                acc[d as usize] += detector_response(self.scalar, &l, q);
             }
         }
+        seen.len() as u64
     }
 
     /// The start of a walk: a source point and its weight Q_0 = Φ_total · s_e.
@@ -703,12 +780,13 @@ impl<'a> Ctx<'a> {
         let mut tally = Tally::new(nd);
         let mut acc = vec![Stokes::zeros(); nd];
         let mut nodes = 0u64;
+        let mut estimates = 0u64;
         let scene = self.scene;
         for _ in 0..n {
             let (mut node, mut q) = self.start(&mut rng);
             let threshold = ROULETTE * q[0];
             loop {
-                self.score(&node, &q, &mut acc);
+                estimates += self.score(&node, &q, &mut acc);
                 nodes += 1;
                 let dir = cosine_direction(node.point.normal, node.point.tangent, &mut rng);
                 let Some(hit) = self
@@ -734,7 +812,7 @@ impl<'a> Ctx<'a> {
                 // Russian roulette on Q.I.
                 if q[0] < threshold {
                     let survive = q[0] / threshold;
-                    if !(survive > 0.0) || uniform(&mut rng) >= survive {
+                    if survive.is_nan() || survive <= 0.0 || uniform(&mut rng) >= survive {
                         break;
                     }
                     q /= survive;
@@ -764,7 +842,7 @@ impl<'a> Ctx<'a> {
         BlockTally {
             tally,
             collisions: nodes - n,
-            local_estimates: nodes * nd as u64,
+            local_estimates: estimates,
         }
     }
 }
@@ -842,11 +920,12 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
                     indicatif::ProgressDrawTarget::stderr(),
                 );
                 if let Ok(style) = indicatif::ProgressStyle::with_template(
-                    "mc {bar:40} {pos}/{len} walks  {per_sec}  eta {eta}",
+                    "mc {bar:40} {human_pos}/{human_len} walks  elapsed {elapsed}  eta {eta}",
                 ) {
                     pb.set_style(style);
                 }
                 pb.set_position(total.count);
+                pb.reset_eta();
                 bar = Some(pb);
             }
         }
@@ -880,6 +959,77 @@ mod tests {
         for _ in 0..1000 {
             let u = uniform(&mut r);
             assert!((0.0..1.0).contains(&u));
+        }
+    }
+
+    #[test]
+    fn patch_lookup_finds_the_containing_patch_on_every_shape() {
+        let text = r#"
+[mesh]
+divisions = 5
+
+[materials.m]
+lambert = 0.5
+
+[[surfaces]]
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [1.0, 0.2, 0.0]
+edge2 = [0.3, 0.0, 0.8]
+material = "m"
+
+[[surfaces]]
+type = "quad"
+origin = [0.0, 0.0, 2.0]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 1.0, 0.0]
+divisions = [3, 7]
+material = "m"
+
+[[surfaces]]
+type = "triangle"
+vertices = [[0.0, 0.0, 3.0], [1.0, 0.0, 3.0], [0.2, 0.9, 3.2]]
+material = "m"
+
+[[surfaces]]
+type = "disk"
+center = [0.0, 0.0, 5.0]
+normal = [0.2, 0.1, 1.0]
+radius = 0.5
+material = "m"
+
+[[luminaires]]
+type = "disk"
+center = [0.5, 0.5, 1.0]
+normal = [0.0, 0.0, -1.0]
+radius = 0.1
+flux = 1.0
+
+[[detectors]]
+name = "d"
+type = "points"
+normal = [0.0, 0.0, 1.0]
+points = [[0.5, 0.5, 0.5]]
+"#;
+        let scene = Scene::from_str(text, std::path::Path::new("t.toml"), &[]).unwrap();
+        let mut rng = block_rng(5, 5);
+        for (p, part) in scene.parts.iter().enumerate() {
+            let ids: Vec<usize> = (0..scene.patches.len())
+                .filter(|&i| scene.patches[i].part == p)
+                .collect();
+            let pp = PartPatches::build(&part.region, ids, &scene);
+            assert!(
+                !matches!(pp.locate, Locate::Search),
+                "part {p}: no direct lookup"
+            );
+            for _ in 0..2000 {
+                let x = part.region.point(uniform(&mut rng), uniform(&mut rng));
+                let k = pp.locate(x, &scene);
+                assert!(
+                    scene.patches[pp.ids[k]].region.contains_planar(x, 1e-9),
+                    "part {p}: {x} not in patch {k}"
+                );
+            }
         }
     }
 
