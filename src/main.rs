@@ -411,10 +411,7 @@ fn cmd_sweep(a: &SweepArgs) -> Result<()> {
         "illuminance E.I",
         &series,
     )?;
-    println!(
-        "{:>10} {:>10} {}",
-        "value", "mode", "E.I at the first detectors"
-    );
+    println!("{:>10} {:>10} E.I at the first detectors", "value", "mode");
     for p in &points {
         let row: Vec<String> = p
             .irradiance
