@@ -47,9 +47,23 @@ pub struct Accuracy {
     pub outer_leaf_order: usize,
     /// Largest depth to which cells crossed by a shadow edge are split.
     pub max_shadow_depth: u32,
+    /// Depth to which a source whose visibility is in doubt is always split before its
+    /// cells are tested for shadow edges (so small shadows are not missed).
+    pub min_shadow_depth: u32,
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
     /// last one a region is split.
     pub thresholds: [f64; 4],
+}
+
+impl Accuracy {
+    /// The rules for luminaires: small, bright and often partly shadowed, so their
+    /// visibility is tested on at least 4⁴ = 256 cells.
+    pub fn for_luminaires(&self) -> Accuracy {
+        Accuracy {
+            min_shadow_depth: self.min_shadow_depth.max(4),
+            ..*self
+        }
+    }
 }
 
 impl Default for Accuracy {
@@ -59,6 +73,7 @@ impl Default for Accuracy {
             max_outer_depth: 2,
             outer_leaf_order: 8,
             max_shadow_depth: 9,
+            min_shadow_depth: 0,
             thresholds: [3.0, 1.5, 0.75, 0.4],
         }
     }
@@ -131,7 +146,12 @@ fn inner(
 ) {
     let c = region.centroid();
     let d = region.diameter();
-    let ratio = if region.too_wide() {
+    let polarized =
+        !(scalar || matches!(response, Response::Surface(m) if m.fresnel_fraction == 0.0));
+    let ratio = if region.too_wide()
+        || (check_visibility && depth < acc.min_shadow_depth)
+        || (polarized && depth < acc.max_inner_depth && holds_frame_pole(recv, src, region, c, d))
+    {
         0.0
     } else {
         gap(recv.position, c, d) / d
@@ -226,6 +246,32 @@ fn inner(
         };
         *sum += block * w;
     });
+}
+
+/// Whether the cell holds (or nearly holds) a pole of the meridian frames: the point where
+/// the receiver's normal line meets the source plane (d ∥ N: the incidence frame turns
+/// through 2π around it), or the foot of the receiver on the source plane (d ∥ N': the
+/// exit frame does). R(φ) is bounded there but not smooth, so Gauss rules cannot resolve
+/// it: such cells are split to the largest depth, which confines the error to cells of
+/// size 2^-depth.
+fn holds_frame_pole(recv: &SurfacePoint, src: &Source, region: &Region, c: DVec3, d: f64) -> bool {
+    let o = region.anchor();
+    let h = (recv.position - o).dot(src.normal);
+    // Foot of the perpendicular from the receiver to the source plane.
+    let foot = recv.position - src.normal * h;
+    let near = |p: DVec3| (p - c).length() <= 0.75 * d;
+    if near(foot) {
+        return true;
+    }
+    let denom = recv.normal.dot(src.normal);
+    if denom.abs() > 1e-12 {
+        // recv + t·N on the plane: (recv + t N − o)·N' = 0.
+        let t = -h / denom;
+        if near(recv.position + recv.normal * t) {
+            return true;
+        }
+    }
+    false
 }
 
 /// The receiving side of a patch integral.

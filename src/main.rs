@@ -170,6 +170,11 @@ struct SolveArgs {
 }
 
 fn main() {
+    // Die quietly on a closed pipe (`polarad … | head`) instead of panicking in println!.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

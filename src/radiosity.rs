@@ -194,7 +194,14 @@ fn source_term_with(
                     tangent: l.tangent,
                     on: &l.on_parts,
                 };
-                let k = region_from_source(&recv, scalar, &src, geom, !lum_clear[li][p.part], acc);
+                let k = region_from_source(
+                    &recv,
+                    scalar,
+                    &src,
+                    geom,
+                    !lum_clear[li][p.part],
+                    &acc.for_luminaires(),
+                );
                 b += k * l.exitance();
             }
             b
@@ -228,8 +235,15 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                     on: &l.on_parts,
                 };
                 let check = !luminaire_clear_of_point(scene, l, d);
-                let g =
-                    point_from_source(&recv, Response::Detector, scalar, &src, geom, check, acc);
+                let g = point_from_source(
+                    &recv,
+                    Response::Detector,
+                    scalar,
+                    &src,
+                    geom,
+                    check,
+                    &acc.for_luminaires(),
+                );
                 e += g * l.exitance();
             }
             for (j, p) in scene.patches.iter().enumerate() {
