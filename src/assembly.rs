@@ -146,11 +146,12 @@ fn inner(
 ) {
     let c = region.centroid();
     let d = region.diameter();
-    let polarized =
-        !(scalar || matches!(response, Response::Surface(m) if m.fresnel_fraction == 0.0));
+    // The cells split near frame poles do not depend on the material or the mode, so that
+    // every transport mode and every material integrates at the same points (a sweep's
+    // basis then reproduces separate solves to rounding).
     let ratio = if region.too_wide()
         || (check_visibility && depth < acc.min_shadow_depth)
-        || (polarized && depth < acc.max_inner_depth && holds_frame_pole(recv, src, region, c, d))
+        || (depth < acc.max_inner_depth && holds_frame_pole(recv, src, region, c, d))
     {
         0.0
     } else {

@@ -51,15 +51,29 @@ pub fn rotation_between(x1: DVec3, x2: DVec3, d: DVec3) -> Rotator {
 #[inline]
 pub fn meridian_rotation(n1: DVec3, t1: DVec3, n2: DVec3, t2: DVec3, d: DVec3) -> Rotator {
     let dd = d.length_squared();
+    meridian_rotation_with(n1, t1, n2, t2, d, dd, dd.sqrt())
+}
+
+/// [`meridian_rotation`] with |d|² and |d| already known.
+#[inline]
+pub fn meridian_rotation_with(
+    n1: DVec3,
+    t1: DVec3,
+    n2: DVec3,
+    t2: DVec3,
+    d: DVec3,
+    dd: f64,
+    len: f64,
+) -> Rotator {
     let lim = DEGENERATE_CROSS * DEGENERATE_CROSS * dd;
     let c1 = n1.cross(d);
     if c1.length_squared() < lim || n2.cross(d).length_squared() < lim {
         // A direction along a normal: the tangent fallback.
-        let dir = d / dd.sqrt();
+        let dir = d / len;
         return rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir);
     }
     let c = n1.dot(n2) * dd - n1.dot(d) * n2.dot(d);
-    let s = -dd.sqrt() * c1.dot(n2);
+    let s = -len * c1.dot(n2);
     let n = c * c + s * s;
     Rotator {
         cos2: (c * c - s * s) / n,

@@ -33,6 +33,9 @@ pub struct Geometry {
 /// Up to this many parts the part-pair table of [`Geometry::parts_clear`] is built.
 pub const CLEAR_TABLE_MAX_PARTS: usize = 128;
 
+/// Up to this many parts, rays test every part instead of traversing the BVH.
+pub const BRUTE_FORCE_PARTS: usize = 8;
+
 /// Tolerance, relative to the scene size, of the plane-side tests.
 const SIDE_EPS: f64 = 1e-9;
 
@@ -226,6 +229,26 @@ impl Geometry {
         if self.prims.is_empty() {
             return None;
         }
+        if self.prims.len() <= BRUTE_FORCE_PARTS {
+            // A handful of parts: testing them all beats walking the tree.
+            let (mut best, mut best_part) = (f64::INFINITY, usize::MAX);
+            for (region, part) in &self.prims {
+                if skip.contains(part) {
+                    continue;
+                }
+                if let Some(t) = region.intersect(origin, dir) {
+                    if t > 0.0 && t < best {
+                        best = t;
+                        best_part = *part;
+                    }
+                }
+            }
+            return (best_part != usize::MAX).then(|| Hit {
+                t: best,
+                point: origin + dir * best,
+                part: best_part,
+            });
+        }
         let ray = Ray::new(f32v(origin), f32v(dir), 0.0, f32::INFINITY);
         let mut best = f64::INFINITY;
         let mut best_part = usize::MAX;
@@ -266,15 +289,21 @@ impl Geometry {
         }
         let dir = d / len;
         let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
+        let blocks = |region: &Region, part: &usize| {
+            !p_on.contains(part)
+                && !q_on.contains(part)
+                && matches!(region.intersect(p, dir), Some(t) if t > t0 && t < t1)
+        };
+        if self.prims.len() <= BRUTE_FORCE_PARTS {
+            return !self.prims.iter().any(|(r, part)| blocks(r, part));
+        }
         let ray = Ray::new(f32v(p), f32v(dir), 0.0, (len * (1.0 + 1e-5)) as f32);
         self.bvh.ray_traverse_miss(ray, |_, id| {
             let (region, part) = &self.prims[id];
-            if p_on.contains(part) || q_on.contains(part) {
-                return f32::INFINITY;
-            }
-            match region.intersect(p, dir) {
-                Some(t) if t > t0 && t < t1 => 0.0,
-                _ => f32::INFINITY,
+            if blocks(region, part) {
+                0.0
+            } else {
+                f32::INFINITY
             }
         })
     }

@@ -11,7 +11,7 @@
 //! business through [`crate::geometry::Geometry::visible`], so that a solver may skip
 //! it where it is known to be 1.
 
-use crate::frames::meridian_rotation;
+use crate::frames::meridian_rotation_with;
 use crate::material::Material;
 use crate::stokes::{Mueller, Rotator, Stokes};
 use glam::DVec3;
@@ -57,13 +57,27 @@ pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
 /// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
 #[inline]
 pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
-    let (k, cos_incidence) = kernel(recv, src)?;
     let d = recv.position - src.position;
+    let cos_src = src.normal.dot(d);
+    let cos_recv = -recv.normal.dot(d);
+    if cos_src <= 0.0 || cos_recv <= 0.0 {
+        return None;
+    }
+    let r2 = d.length_squared();
+    let len = r2.sqrt();
     Some(Link {
-        kernel: k,
-        cos_incidence,
+        kernel: cos_src * cos_recv * FRAC_1_PI / (r2 * r2),
+        cos_incidence: cos_recv / len,
         // Exit frame at r' → incidence frame at r.
-        rotation: meridian_rotation(src.normal, src.tangent, recv.normal, recv.tangent, d),
+        rotation: meridian_rotation_with(
+            src.normal,
+            src.tangent,
+            recv.normal,
+            recv.tangent,
+            d,
+            r2,
+            len,
+        ),
     })
 }
 

@@ -133,10 +133,8 @@ fn lambertian_walls_reduce_to_classical_radiosity() {
     }
     for (p, q) in pol.detectors.iter().zip(&sca.detectors) {
         assert_eq!((p[1], p[2], p[3]), (0.0, 0.0, 0.0));
-        // The polarized gather refines cells around the poles of the detector's frames
-        // (for Q and U), so its I uses other quadrature points: equal to the quadrature
-        // error, 1e-6..2e-5 (form_factors.rs), not to rounding.
-        assert!((p[0] - q[0]).abs() <= 2e-5 * q[0], "{} vs {}", p[0], q[0]);
+        // Both modes integrate at the same points: equal to rounding.
+        assert!((p[0] - q[0]).abs() <= 1e-12 * q[0], "{} vs {}", p[0], q[0]);
     }
     // The floor centre: direct part from ORACLES.md (0.317516) plus interreflection.
     let centre = s
