@@ -320,6 +320,14 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
     })
 }
 
+fn zero_rounding(x: f64) -> f64 {
+    if x.abs() < 1e-9 {
+        0.0
+    } else {
+        x
+    }
+}
+
 /// The printed table.
 pub fn table_text(rows: &[Row]) -> String {
     use std::fmt::Write;
@@ -341,7 +349,8 @@ pub fn table_text(rows: &[Row]) -> String {
             r.scalar,
             100.0 * (r.polarized / e0 - 1.0),
             100.0 * (r.scalar / s0 - 1.0),
-            100.0 * (r.polarized / r.scalar - 1.0),
+            // Identical transports differ by rounding only: print that as 0, not −0.0000%.
+            zero_rounding(100.0 * (r.polarized / r.scalar - 1.0)),
             mc
         );
     }
