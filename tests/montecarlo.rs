@@ -562,3 +562,12 @@ fn continuous_mode_gap_to_deterministic_falls_with_the_mesh() {
         );
     }
 }
+
+#[test]
+fn patches_mode_matches_deterministic_with_an_occluding_box() {
+    // A floating box shadows the floor and the walls: visibility is tested between most
+    // pairs of patches, and the deterministic rules refine the cells that shadow edges
+    // cross (assembly.rs). The box's own faces are patches too.
+    let s = scene(BLOCK, &["materials.wall.fresnel_fraction=0.5"]);
+    check_patches("room with a box, a=0.5", &s, false, 1_000_000, 11);
+}
