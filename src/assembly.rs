@@ -29,6 +29,28 @@ pub struct Source<'a> {
     pub on: &'a [usize],
 }
 
+impl<'a> Source<'a> {
+    /// A luminaire as a source (it lies on `on_parts`, e.g. the ceiling it is set in).
+    pub fn luminaire(l: &'a crate::scene::Luminaire) -> Self {
+        Source {
+            region: l.region,
+            normal: l.normal,
+            tangent: l.tangent,
+            on: &l.on_parts,
+        }
+    }
+
+    /// A patch as a source, lying on the parts `on` (its own part).
+    pub fn patch(p: &crate::patches::Patch, on: &'a [usize]) -> Self {
+        Source {
+            region: p.region,
+            normal: p.normal,
+            tangent: p.tangent,
+            on,
+        }
+    }
+}
+
 /// What receives: a surface point of a material (T = ρ R k) or a detector (R k).
 #[derive(Clone, Copy, Debug)]
 pub enum Response<'a> {

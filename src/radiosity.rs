@@ -115,12 +115,7 @@ pub fn assemble_with(
     // Column block j holds K_ij for every receiver i: the light leaving patch j.
     a.par_chunks_mut(4 * n).enumerate().for_each(|(j, cols)| {
         let pj = &scene.patches[j];
-        let src = Source {
-            region: pj.region,
-            normal: pj.normal,
-            tangent: pj.tangent,
-            on: &parts_on[j],
-        };
+        let src = Source::patch(pj, &parts_on[j]);
         for (i, pi) in scene.patches.iter().enumerate() {
             if pi.part == pj.part {
                 continue; // coplanar: k = 0
@@ -188,12 +183,7 @@ fn source_term_with(
                 material: mat,
             };
             for (li, l) in scene.luminaires.iter().enumerate() {
-                let src = Source {
-                    region: l.region,
-                    normal: l.normal,
-                    tangent: l.tangent,
-                    on: &l.on_parts,
-                };
+                let src = Source::luminaire(l);
                 let k = region_from_source(
                     &recv,
                     scalar,
@@ -228,12 +218,7 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                 .collect();
             let mut e = Stokes::zeros();
             for l in &scene.luminaires {
-                let src = Source {
-                    region: l.region,
-                    normal: l.normal,
-                    tangent: l.tangent,
-                    on: &l.on_parts,
-                };
+                let src = Source::luminaire(l);
                 let check = !luminaire_clear_of_point(scene, l, d);
                 let g = point_from_source(
                     &recv,
@@ -252,12 +237,7 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                     continue;
                 }
                 let on = [p.part];
-                let src = Source {
-                    region: p.region,
-                    normal: p.normal,
-                    tangent: p.tangent,
-                    on: &on,
-                };
+                let src = Source::patch(p, &on);
                 let g = point_from_source(
                     &recv,
                     Response::Detector,
