@@ -532,6 +532,9 @@ struct Builder<'a> {
     overrides: &'a [String],
 }
 
+/// Largest coordinate magnitude accepted (areas and kernels stay far from overflow).
+pub const MAX_COORDINATE: f64 = 1e12;
+
 /// Default divisions per edge when neither the surface nor `[mesh]` says.
 pub const DEFAULT_DIVISIONS: usize = 8;
 
@@ -568,10 +571,10 @@ impl<'a> Builder<'a> {
 
     fn vec3(&self, v: &Spanned<[f64; 3]>, what: &str) -> Result<DVec3> {
         let a = v.get_ref();
-        if a.iter().any(|x| !x.is_finite()) {
+        if a.iter().any(|x| !x.is_finite() || x.abs() > MAX_COORDINATE) {
             return self.err(
                 v.span(),
-                format!("{what} must be three finite numbers, got {a:?}"),
+                format!("{what} must be three finite numbers of magnitude at most {MAX_COORDINATE:e}, got {a:?}"),
             );
         }
         Ok(DVec3::from_array(*a))
@@ -769,8 +772,8 @@ impl<'a> Builder<'a> {
                         return self.err(v.span(), format!("a triangle needs exactly 3 vertices, got {}", v.get_ref().len()));
                     }
                     let p: Vec<DVec3> = v.get_ref().iter().map(|a| DVec3::from_array(*a)).collect();
-                    if p.iter().any(|x| !x.is_finite()) {
-                        return self.err(v.span(), "triangle vertices must be finite numbers");
+                    if p.iter().any(|x| !x.is_finite() || x.abs().max_element() > MAX_COORDINATE) {
+                        return self.err(v.span(), "triangle vertices must be finite numbers of magnitude at most 1e12");
                     }
                     let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
                     if is_degenerate(e1, e2) {
@@ -976,10 +979,13 @@ impl<'a> Builder<'a> {
                     }
                     let pts: Vec<DVec3> =
                         p.get_ref().iter().map(|a| DVec3::from_array(*a)).collect();
-                    if pts.iter().any(|x| !x.is_finite()) {
+                    if pts
+                        .iter()
+                        .any(|x| !x.is_finite() || x.abs().max_element() > MAX_COORDINATE)
+                    {
                         return self.err(
                             p.span(),
-                            format!("detector set '{name}': points must be finite numbers"),
+                            format!("detector set '{name}': points must be finite numbers of magnitude at most 1e12"),
                         );
                     }
                     (pts, None, None)
@@ -1295,7 +1301,7 @@ impl<'a> Builder<'a> {
             if part.region.plane_distance(p).abs() <= 1e-9 * scale
                 && part.region.contains_planar(p, 1e-9)
             {
-                if normal.dot(part.normal) <= 0.0 {
+                if normal.dot(part.normal) < -1e-9 {
                     return self.err(
                         span.clone(),
                         format!(

@@ -1211,3 +1211,35 @@ fn invalid_inserted_value_is_attributed_to_the_override() {
     );
     assert_mentions(&msg, &["--set", "fresnel_fractoin"]);
 }
+
+#[test]
+fn detector_on_the_edge_of_the_floor_is_allowed() {
+    // (0, 0.5, 0) lies on the floor and on the wall x = 0; its normal +z is perpendicular
+    // to the wall, so it faces neither into the floor nor into the wall.
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/paper_room.toml"
+    ))
+    .unwrap();
+    let text = text.replace("[0.05, 0.5, 0.0]", "[0.0, 0.5, 0.0]");
+    let s = polarad::scene::Scene::from_str(&text, std::path::Path::new("edge.toml"), &[])
+        .expect("edge detector loads");
+    assert_eq!(s.detectors[0].on_parts.len(), 2);
+}
+
+#[test]
+fn huge_coordinates_are_rejected_with_a_clear_message() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/paper_room.toml"
+    ))
+    .unwrap();
+    let text = text.replace("max = [1.0, 1.0, 1.0]", "max = [1e300, 1.0, 1.0]");
+    let e =
+        polarad::scene::Scene::from_str(&text, std::path::Path::new("huge.toml"), &[]).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.starts_with("huge.toml:") && msg.contains("magnitude at most"),
+        "{msg}"
+    );
+}
