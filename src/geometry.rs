@@ -28,6 +28,8 @@ pub struct Geometry {
     clear: Vec<bool>,
     /// The parts form a convex enclosure seen from inside: Θ = 1 between any two of them.
     all_clear: bool,
+    /// Tolerance of the plane-side tests (SIDE_EPS × the scene's size).
+    eps: f64,
 }
 
 /// Up to this many parts the part-pair table of [`Geometry::parts_clear`] is built.
@@ -60,6 +62,15 @@ struct PaddedBox(Aabb);
 impl Boundable for PaddedBox {
     fn aabb(&self) -> Aabb {
         self.0
+    }
+}
+
+/// A point as a region of zero size (for the plane-side tests).
+pub fn point_region(p: DVec3) -> Region {
+    Region::Triangle {
+        v0: p,
+        e1: DVec3::ZERO,
+        e2: DVec3::ZERO,
     }
 }
 
@@ -112,9 +123,10 @@ impl Geometry {
             parts: plain,
             clear: Vec::new(),
             all_clear: false,
+            eps: SIDE_EPS * mag,
         };
         let n = parts.len();
-        let eps = SIDE_EPS * mag;
+        let eps = g.eps;
         // A convex enclosure seen from inside (every part in front of every other part's
         // plane): no part can block any segment between two of them.
         g.all_clear = (0..n).all(|c| {
@@ -135,18 +147,6 @@ impl Geometry {
                 .collect();
         }
         g
-    }
-
-    fn scale(&self) -> f64 {
-        let mut m: f64 = 1e-300;
-        for (_, r) in &self.parts {
-            let (lo, hi) = r.bounds();
-            m = m
-                .max(lo.abs().max_element())
-                .max(hi.abs().max_element())
-                .max((hi - lo).max_element());
-        }
-        m
     }
 
     /// Whether part c can block no segment that joins two of the given sets and leaves
@@ -184,7 +184,7 @@ impl Geometry {
     /// luminaire, or a detector as a zero-size triangle) and every point of part b in
     /// front of it. Checked against every part: meant for set-up work.
     pub fn set_part_clear(&self, set: &Region, n: DVec3, on: &[usize], b: usize) -> bool {
-        let eps = SIDE_EPS * self.scale();
+        let eps = self.eps;
         if self.all_clear {
             // Inside a convex enclosure nothing blocks a set that lies inside it.
             return self
@@ -213,14 +213,23 @@ impl Geometry {
         })
     }
 
+    /// Θ = 1 between every point of set `a` and every point of set `b` (lying on the parts
+    /// `a_on`, `b_on`): every other part has both sets on one side of its plane.
+    pub fn sets_clear(&self, a: &Region, a_on: &[usize], b: &Region, b_on: &[usize]) -> bool {
+        self.parts.iter().enumerate().all(|(c, (nc, rc))| {
+            if a_on.contains(&c) || b_on.contains(&c) {
+                return true;
+            }
+            let o = rc.anchor();
+            let (a0, a1) = a.plane_extent(o, *nc);
+            let (b0, b1) = b.plane_extent(o, *nc);
+            a0.min(b0) >= -self.eps || a1.max(b1) <= self.eps
+        })
+    }
+
     /// [`Geometry::set_part_clear`] for a single point.
     pub fn point_part_clear(&self, p: DVec3, n: DVec3, on: &[usize], b: usize) -> bool {
-        let point = Region::Triangle {
-            v0: p,
-            e1: DVec3::ZERO,
-            e2: DVec3::ZERO,
-        };
-        self.set_part_clear(&point, n, on, b)
+        self.set_part_clear(&point_region(p), n, on, b)
     }
 
     /// The closest part hit by the ray origin + t·dir (dir unit), t > `t_min`, skipping

@@ -49,16 +49,8 @@ pub fn csv_bytes(header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Re
 
 /// Shortest round-trip representation of an f64.
 pub fn num(x: f64) -> String {
-    format!("{x:e}")
-        .parse::<f64>()
-        .map(|v| {
-            if v == x {
-                format!("{x}")
-            } else {
-                format!("{x:e}")
-            }
-        })
-        .unwrap_or_else(|_| format!("{x}"))
+    // Display prints the shortest string that parses back to the same f64.
+    format!("{x}")
 }
 
 pub const DETECTOR_COLUMNS: [&str; 9] = ["detector", "name", "x", "y", "z", "I", "Q", "U", "V"];

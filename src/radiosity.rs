@@ -5,6 +5,7 @@ use crate::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
 };
 use crate::error::{Error, Result};
+use crate::geometry::point_region;
 use crate::material::Material;
 use crate::scene::Scene;
 use crate::solvers::{SolveReport, SolverKind, System};
@@ -219,7 +220,12 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
             let mut e = Stokes::zeros();
             for l in &scene.luminaires {
                 let src = Source::luminaire(l);
-                let check = !luminaire_clear_of_point(scene, l, d);
+                let check = !geom.sets_clear(
+                    &point_region(d.position),
+                    &d.on_parts,
+                    &l.region,
+                    &l.on_parts,
+                );
                 let g = point_from_source(
                     &recv,
                     Response::Detector,
@@ -252,30 +258,6 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
             e
         })
         .collect()
-}
-
-/// Whether no part blocks the segments from a detector to a luminaire: every part is
-/// either one the ends lie on, or has both ends on one side of its plane.
-fn luminaire_clear_of_point(
-    scene: &Scene,
-    l: &crate::scene::Luminaire,
-    d: &crate::scene::Detector,
-) -> bool {
-    let point = crate::shapes::Region::Triangle {
-        v0: d.position,
-        e1: glam::DVec3::ZERO,
-        e2: glam::DVec3::ZERO,
-    };
-    scene.parts.iter().enumerate().all(|(c, part)| {
-        if d.on_parts.contains(&c) || l.on_parts.contains(&c) {
-            return true;
-        }
-        let o = part.region.anchor();
-        let (a0, a1) = point.plane_extent(o, part.normal);
-        let (b0, b1) = l.region.plane_extent(o, part.normal);
-        let eps = 1e-9 * part.region.diameter();
-        a0.min(b0) >= -eps || a1.max(b1) <= eps
-    })
 }
 
 /// Assemble, solve and gather.

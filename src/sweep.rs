@@ -216,13 +216,10 @@ pub fn sweep_rows(
 /// larger sets, in each mode; error bars of 2 standard errors where known.
 pub fn sweep_series(scene: &Scene, points: &[SweepPoint]) -> Vec<crate::plot::Series> {
     let mut series = Vec::new();
-    let modes: Vec<bool> = {
-        let mut m: Vec<bool> = points.iter().map(|p| p.scalar).collect();
-        m.dedup();
-        m.sort();
-        m.dedup();
-        m
-    };
+    let modes: Vec<bool> = [false, true]
+        .into_iter()
+        .filter(|&m| points.iter().any(|p| p.scalar == m))
+        .collect();
     for scalar in modes {
         let pts: Vec<&SweepPoint> = points.iter().filter(|p| p.scalar == scalar).collect();
         let suffix = if scalar { " (scalar)" } else { "" };
