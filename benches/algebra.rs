@@ -1,8 +1,8 @@
 //! Micro-benchmarks of the polarization algebra: material matrix and frame rotation.
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::DVec3;
-use polarad::frames::{meridian_s, rotation_between};
-use polarad::material::Material;
+use polarad::optics::frames::{meridian_s, rotation_between};
+use polarad::optics::material::Material;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {

@@ -3,7 +3,7 @@
 //! threads. Collisions/s and local estimates/s of one longer run are printed first.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use polarad::montecarlo::{self, McOptions, Mode};
+use polarad::mc::{self, McOptions, Mode};
 use polarad::scene::Scene;
 use std::hint::black_box;
 use std::path::Path;
@@ -47,7 +47,7 @@ fn bench(c: &mut Criterion) {
         for threads in [1, 2] {
             let walks = if only { 2_000_000 } else { 100_000 };
             let c0 = cpu_seconds();
-            let r = montecarlo::run(&scene, &opts(walks, threads)).unwrap();
+            let r = mc::run(&scene, &opts(walks, threads)).unwrap();
             let cpu = c0
                 .zip(cpu_seconds())
                 .map(|(a, b)| b - a)
@@ -68,7 +68,7 @@ fn bench(c: &mut Criterion) {
         g.throughput(Throughput::Elements(walks));
         for threads in [1, 2] {
             g.bench_function(format!("{threads} thread(s)"), |b| {
-                b.iter(|| black_box(montecarlo::run(&scene, &opts(walks, threads)).unwrap()))
+                b.iter(|| black_box(mc::run(&scene, &opts(walks, threads)).unwrap()))
             });
         }
         g.finish();

@@ -1,9 +1,9 @@
 //! Assembly and each linear solver on the paper room at two mesh sizes.
 use criterion::{criterion_group, criterion_main, Criterion};
-use polarad::assembly::Accuracy;
 use polarad::radiosity::assemble;
+use polarad::radiosity::assembly::Accuracy;
+use polarad::radiosity::solvers::SolverKind;
 use polarad::scene::Scene;
-use polarad::solvers::SolverKind;
 use std::path::Path;
 
 fn paper(div: usize) -> Scene {

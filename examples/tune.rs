@@ -1,7 +1,7 @@
 //! Tuning aid: closure and timing of the assembly for a closed box.
 //! THRESH="8,4,2,1" DIV=8 cargo run --release --example tune
-use polarad::assembly::Accuracy;
 use polarad::radiosity::assemble;
+use polarad::radiosity::assembly::Accuracy;
 use polarad::scene::Scene;
 use std::path::Path;
 

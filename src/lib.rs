@@ -2,27 +2,18 @@
 //!
 //! Light transport with full Stokes vectors between diffusely-reflecting surfaces whose
 //! reflection mixes Lambertian and Fresnel terms, solved two independent ways: a
-//! deterministic 4×4-block patch system and a Monte Carlo local-estimate scheme. The
-//! physics is specified in `docs/model.md`; ARCHITECTURE.md maps the modules.
+//! deterministic 4×4-block patch system ([`radiosity`]) and a Monte Carlo local-estimate
+//! scheme ([`mc`]). The physics, with numbered equations, is `docs/model.md`;
+//! ARCHITECTURE.md maps the folders and the rules between them.
 
-pub mod assembly;
+pub mod apps;
 pub mod error;
-pub mod frames;
-pub mod fresnel;
-pub mod geometry;
-pub mod material;
-pub mod montecarlo;
-pub mod output;
-pub mod paper;
-pub mod patches;
-pub mod plot;
-pub mod quadrature;
+pub mod geom;
+pub mod mc;
+pub mod optics;
 pub mod radiosity;
+pub mod report;
 pub mod scene;
-pub mod shapes;
-pub mod solvers;
-pub mod stokes;
-pub mod sweep;
 pub mod transport;
 
 pub use error::Error;

@@ -4,11 +4,11 @@
 
 use clap::{Args, Parser, Subcommand};
 use polarad::error::{Error, Result};
-use polarad::material::Material;
-use polarad::output;
+use polarad::optics::material::Material;
 use polarad::radiosity;
+use polarad::radiosity::solvers::SolverKind;
+use polarad::report::output;
 use polarad::scene::Scene;
-use polarad::solvers::SolverKind;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
@@ -248,7 +248,7 @@ fn cmd_mueller(a: &MuellerArgs) -> Result<()> {
     for &c in &a.cos {
         let m = match &material {
             Some(mat) => mat.reflection_matrix(c),
-            None => polarad::fresnel::mueller(c, a.eta, a.k),
+            None => polarad::optics::fresnel::mueller(c, a.eta, a.k),
         };
         out.push_str(&output::num(c));
         for r in 0..4 {
@@ -354,7 +354,7 @@ fn cmd_solve(a: &SolveArgs) -> Result<()> {
 }
 
 /// Splits --set values into the one sweep range and the fixed overrides.
-fn split_sweep(set: &[String]) -> Result<(polarad::sweep::SweepSpec, Vec<String>)> {
+fn split_sweep(set: &[String]) -> Result<(polarad::report::sweep::SweepSpec, Vec<String>)> {
     let (ranges, fixed): (Vec<&String>, Vec<&String>) = set
         .iter()
         .partition(|s| s.split_once('=').is_some_and(|(_, v)| v.contains(':')));
@@ -365,13 +365,13 @@ fn split_sweep(set: &[String]) -> Result<(polarad::sweep::SweepSpec, Vec<String>
         )));
     }
     Ok((
-        polarad::sweep::SweepSpec::parse(ranges[0])?,
+        polarad::report::sweep::SweepSpec::parse(ranges[0])?,
         fixed.into_iter().cloned().collect(),
     ))
 }
 
 fn cmd_sweep(a: &SweepArgs) -> Result<()> {
-    use polarad::sweep;
+    use polarad::report::sweep;
     let (spec, fixed) = split_sweep(&a.set)?;
     let modes: Vec<bool> = if a.both {
         vec![false, true]
@@ -408,7 +408,7 @@ fn cmd_sweep(a: &SweepArgs) -> Result<()> {
         &sweep::sweep_csv(&first, &points, false)?,
     )?;
     let series = sweep::sweep_series(&first, &points);
-    polarad::plot::line_chart(
+    polarad::report::plot::line_chart(
         &out.join("sweep"),
         &["svg"],
         &format!("Illuminance against {}", spec.path),
@@ -437,15 +437,15 @@ fn cmd_sweep(a: &SweepArgs) -> Result<()> {
 
 fn sweep_mc(
     _a: &SweepArgs,
-    _spec: &polarad::sweep::SweepSpec,
+    _spec: &polarad::report::sweep::SweepSpec,
     _fixed: &[String],
     _modes: &[bool],
-) -> Result<Vec<polarad::sweep::SweepPoint>> {
+) -> Result<Vec<polarad::report::sweep::SweepPoint>> {
     Err(Error::input("--method mc is not available in this build"))
 }
 
 fn cmd_mc(a: &McArgs) -> Result<()> {
-    use polarad::montecarlo::{self, McOptions, Mode};
+    use polarad::mc::{self, McOptions, Mode};
     let mode = match a.mode.as_str() {
         "continuous" => Mode::Continuous,
         "patches" => Mode::Patches,
@@ -475,7 +475,7 @@ fn cmd_mc(a: &McArgs) -> Result<()> {
         threads: a.threads,
         progress: true,
     };
-    let r = montecarlo::run(&scene, &opts)?;
+    let r = mc::run(&scene, &opts)?;
     let tallies: Vec<serde_json::Value> = (0..scene.detectors.len())
         .map(|i| {
             serde_json::json!({
@@ -522,7 +522,7 @@ fn cmd_mc(a: &McArgs) -> Result<()> {
 }
 
 fn cmd_paper(a: &PaperArgs) -> Result<()> {
-    use polarad::paper;
+    use polarad::apps::paper;
     if a.walks == 0 {
         return Err(Error::input("--walks must be at least 1"));
     }

@@ -8,12 +8,12 @@
 //!   k(r, r')  = |N·(r − r')| |N'·(r − r')| / (π |r − r'|⁴) · Θ(r, r')
 //!
 //! A detector takes R(φ)·k, with no reflection matrix. Θ (visibility) is the caller's
-//! business through [`crate::geometry::Geometry::visible`], so that a solver may skip
+//! business through [`crate::geom::bvh::Geometry::visible`], so that a solver may skip
 //! it where it is known to be 1.
 
-use crate::frames::meridian_rotation_with;
-use crate::material::Material;
-use crate::stokes::{Mueller, Rotator, Stokes};
+use crate::optics::frames::meridian_rotation_with;
+use crate::optics::material::Material;
+use crate::optics::stokes::{Mueller, Rotator, Stokes};
 use glam::DVec3;
 use std::f64::consts::FRAC_1_PI;
 
@@ -103,7 +103,7 @@ pub fn surface_transfer(material: &Material, scalar: bool, link: &Link) -> Muell
 #[inline]
 pub fn detector_transfer(scalar: bool, link: &Link) -> Mueller {
     let mut m = if scalar {
-        crate::stokes::e11()
+        crate::optics::stokes::e11()
     } else {
         link.rotation.matrix()
     };

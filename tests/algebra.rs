@@ -3,10 +3,10 @@
 
 use approx::assert_relative_eq;
 use glam::DVec3;
-use polarad::frames::{meridian_s, rotation_between};
-use polarad::fresnel;
-use polarad::material::Material;
-use polarad::stokes::{degree_of_polarization, Mueller, Rotator, Stokes};
+use polarad::optics::frames::{meridian_s, rotation_between};
+use polarad::optics::fresnel;
+use polarad::optics::material::Material;
+use polarad::optics::stokes::{degree_of_polarization, Mueller, Rotator, Stokes};
 use proptest::prelude::*;
 
 /// ORACLES.md "Fresnel Mueller matrices (Mitsuba 3.9)": (n, k, cos θi, A, B, C, S).
@@ -155,7 +155,8 @@ fn rotator_laws() {
 fn material_matrix_mixes_fresnel_and_lambert() {
     let m = Material::new("w", 0.5, 0.3, 1.5, 0.0);
     for &c in &[1.0, 0.5, 0.1] {
-        let want = fresnel::mueller(c, 1.5, 0.0) * 0.3 + polarad::stokes::e11() * (0.7 * 0.5);
+        let want =
+            fresnel::mueller(c, 1.5, 0.0) * 0.3 + polarad::optics::stokes::e11() * (0.7 * 0.5);
         assert_relative_eq!(m.reflection_matrix(c), want, epsilon = 1e-15);
         assert_relative_eq!(m.reflectance_scalar(c), want[(0, 0)], epsilon = 1e-15);
     }

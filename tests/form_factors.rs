@@ -2,12 +2,12 @@
 //! (Howell, "A Catalog of Radiation Heat Transfer Configuration Factors").
 
 use glam::DVec3;
-use polarad::assembly::{
+use polarad::geom::bvh::Geometry;
+use polarad::geom::region::{disk, Region};
+use polarad::optics::material::Material;
+use polarad::radiosity::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
 };
-use polarad::geometry::Geometry;
-use polarad::material::Material;
-use polarad::shapes::{disk, Region};
 use polarad::transport::SurfacePoint;
 
 fn white() -> Material {
@@ -48,7 +48,7 @@ fn point_factor(p: DVec3, n: DVec3, src: Region) -> f64 {
     let recv = SurfacePoint {
         position: p,
         normal: n,
-        tangent: polarad::frames::any_perpendicular(n),
+        tangent: polarad::optics::frames::any_perpendicular(n),
         on: &[],
     };
     let s = Source {

@@ -1,10 +1,10 @@
 //! The Monte Carlo solver against itself (reproducibility) and against the deterministic
 //! patch system (MODEL.md §8). Run in release: `cargo test --release --test montecarlo`.
 
-use polarad::montecarlo::{self, McOptions, McResult, Mode};
+use polarad::mc::{self, McOptions, McResult, Mode};
+use polarad::optics::stokes::Stokes;
 use polarad::radiosity;
 use polarad::scene::Scene;
-use polarad::stokes::Stokes;
 use std::path::Path;
 
 /// The seed paper's room (MODEL.md §8) with the floor line of scenes/paper_room.toml and a
@@ -98,7 +98,7 @@ fn mc(
         threads,
         progress: false,
     };
-    montecarlo::run(scene, &opts).expect("mc run")
+    mc::run(scene, &opts).expect("mc run")
 }
 
 fn deterministic(scene: &Scene, scalar: bool) -> Vec<Stokes> {
@@ -193,7 +193,7 @@ fn check_patches(
 fn same_seed_is_bit_identical_for_one_and_two_threads() {
     let s = scene(BLOCK, &["materials.wall.fresnel_fraction=0.6"]);
     // Not a multiple of the block size: the last block is short.
-    let walks = 3 * montecarlo::BLOCK_WALKS + 1234;
+    let walks = 3 * mc::BLOCK_WALKS + 1234;
     for mode in [Mode::Continuous, Mode::Patches] {
         let a = mc(&s, walks, 42, mode, false, Some(1));
         let b = mc(&s, walks, 42, mode, false, Some(2));

@@ -2,10 +2,10 @@
 //! ORACLES.md enclosures), solver agreement and occlusion.
 
 use glam::DVec3;
-use polarad::assembly::{point_from_source, Accuracy, Response, Source};
+use polarad::radiosity::assembly::{point_from_source, Accuracy, Response, Source};
+use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{assemble, solve, Options};
 use polarad::scene::Scene;
-use polarad::solvers::SolverKind;
 use polarad::transport::SurfacePoint;
 use std::f64::consts::PI;
 use std::path::Path;

@@ -1,10 +1,10 @@
 //! Sweeps and the paper experiment.
 
-use polarad::paper::{self, PaperOptions};
+use polarad::apps::paper::{self, PaperOptions};
+use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{solve, Options};
+use polarad::report::sweep::{sweep_solve, SweepSpec};
 use polarad::scene::Scene;
-use polarad::solvers::SolverKind;
-use polarad::sweep::{sweep_solve, SweepSpec};
 use std::path::{Path, PathBuf};
 
 fn paper_scene() -> PathBuf {

@@ -36,10 +36,10 @@
 //! so a result is bit-for-bit the same whatever the number of threads.
 
 use crate::error::{Error, Result};
-use crate::geometry::Geometry;
+use crate::geom::bvh::Geometry;
+use crate::geom::region::Region;
+use crate::optics::stokes::Stokes;
 use crate::scene::Scene;
-use crate::shapes::Region;
-use crate::stokes::Stokes;
 use crate::transport::{detector_response, link, reflection_block, SurfacePoint};
 use glam::DVec3;
 use rand::Rng;
@@ -432,7 +432,7 @@ impl PartPatches {
 /// (other than those the ends lie on) separates them — each part has both ends on one
 /// side of its plane, or lies behind one end's plane.
 fn luminaire_point_clear(scene: &Scene, li: usize, d: usize, eps: f64) -> bool {
-    if scene.parts.len() > 4 * crate::geometry::CLEAR_TABLE_MAX_PARTS {
+    if scene.parts.len() > 4 * crate::geom::bvh::CLEAR_TABLE_MAX_PARTS {
         return false; // as Geometry::set_part_clear: not worth it for large scenes
     }
     let l = &scene.luminaires[li];

@@ -2,8 +2,8 @@
 //! temporary file in the same directory and renamed, so it is whole or absent.
 
 use crate::error::{Error, Result};
+use crate::optics::stokes::{degree_of_polarization, Stokes};
 use crate::scene::Scene;
-use crate::stokes::{degree_of_polarization, Stokes};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 

@@ -4,13 +4,15 @@
 //! Every error names the file and the line and column of the offending value (or the
 //! offending item), and says what is allowed. The format is documented in README.md.
 
+pub mod patch;
+
 use crate::error::{at_span, line_col, Error, Result};
-use crate::frames::any_perpendicular;
-use crate::geometry::Geometry;
-use crate::material::Material;
-use crate::patches::Patch;
-use crate::shapes::{disk, Region};
-use crate::stokes::{degree_of_polarization, Stokes};
+use crate::geom::bvh::Geometry;
+use crate::geom::region::{disk, Region};
+use crate::optics::frames::any_perpendicular;
+use crate::optics::material::Material;
+use crate::optics::stokes::{degree_of_polarization, Stokes};
+use crate::scene::patch::Patch;
 use glam::{DMat3, DVec3};
 use serde::Deserialize;
 use std::collections::BTreeMap;

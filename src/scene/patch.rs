@@ -3,7 +3,7 @@
 //! Each patch is a [`Region`] of one part (planar primitive) of one surface, with a
 //! centroid, unit normal, tangent, area and a Gauss integration rule on itself.
 
-use crate::shapes::Region;
+use crate::geom::region::Region;
 use glam::DVec3;
 
 /// Order of the Gauss rule stored on each patch (n × n points).

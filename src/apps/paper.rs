@@ -3,13 +3,13 @@
 //! Monte Carlo check; the table, paper.csv, and the figures.
 
 use crate::error::{Error, Result};
-use crate::montecarlo::{self, McOptions, Mode};
-use crate::output::{csv_bytes, num, write_atomic};
-use crate::plot::{heat_map, line_chart, Series};
+use crate::mc::{self, McOptions, Mode};
+use crate::optics::stokes::degree_of_polarization;
 use crate::radiosity::Options;
+use crate::report::output::{csv_bytes, num, write_atomic};
+use crate::report::plot::{heat_map, line_chart, Series};
+use crate::report::sweep::{sweep_header, sweep_rows, sweep_solve, SweepPoint, SweepSpec};
 use crate::scene::Scene;
-use crate::stokes::degree_of_polarization;
-use crate::sweep::{sweep_header, sweep_rows, sweep_solve, SweepPoint, SweepSpec};
 use std::path::{Path, PathBuf};
 
 /// The swept value.
@@ -79,7 +79,7 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
         s.detectors.drain(..line.start);
         s.detector_sets.retain(|d| d.name == "floor_line");
         s.detector_sets[0].range = 0..s.detectors.len();
-        let r = montecarlo::run(
+        let r = mc::run(
             &s,
             &McOptions {
                 walks: opts.walks,

@@ -12,10 +12,10 @@
 //! the thresholds below keep it near 1e-6 per piece (measured against ORACLES.md in the
 //! tests: C-14 touching squares to ~1e-5).
 
-use crate::geometry::Geometry;
-use crate::material::Material;
-use crate::shapes::Region;
-use crate::stokes::Mueller;
+use crate::geom::bvh::Geometry;
+use crate::geom::region::Region;
+use crate::optics::material::Material;
+use crate::optics::stokes::Mueller;
 use crate::transport::{detector_transfer, kernel, link, surface_transfer, SurfacePoint};
 use glam::DVec3;
 
@@ -41,7 +41,7 @@ impl<'a> Source<'a> {
     }
 
     /// A patch as a source, lying on the parts `on` (its own part).
-    pub fn patch(p: &crate::patches::Patch, on: &'a [usize]) -> Self {
+    pub fn patch(p: &crate::scene::patch::Patch, on: &'a [usize]) -> Self {
         Source {
             region: p.region,
             normal: p.normal,

@@ -5,7 +5,7 @@
 //! unit square onto itself with a constant Jacobian (for Gauss rules and for uniform
 //! sampling), how to split itself in four, and how to intersect a ray in f64.
 
-use crate::quadrature::gauss_legendre;
+use crate::geom::quadrature::gauss_legendre;
 use glam::DVec3;
 use std::f64::consts::PI;
 

@@ -5,8 +5,8 @@
 //! A point never is shadowed by the part it lies on: callers pass, for each end of a
 //! query, the parts that end lies on, and those are skipped.
 
+use crate::geom::region::Region;
 use crate::scene::Part;
-use crate::shapes::Region;
 use glam::{DVec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;

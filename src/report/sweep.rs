@@ -5,10 +5,10 @@
 //! one per value; anything else is re-assembled at each value.
 
 use crate::error::{Error, Result};
-use crate::output::{csv_bytes, num};
+use crate::optics::stokes::Stokes;
 use crate::radiosity::{self, same_transport_geometry, Basis, Options};
+use crate::report::output::{csv_bytes, num};
 use crate::scene::Scene;
-use crate::stokes::Stokes;
 use std::path::Path;
 
 /// `PATH=START:STOP:STEP`, the values START, START + STEP, … up to STOP inclusive.
@@ -214,7 +214,7 @@ pub fn sweep_rows(
 
 /// Series for sweep.svg: each detector of sets with at most 12 points, and the average of
 /// larger sets, in each mode; error bars of 2 standard errors where known.
-pub fn sweep_series(scene: &Scene, points: &[SweepPoint]) -> Vec<crate::plot::Series> {
+pub fn sweep_series(scene: &Scene, points: &[SweepPoint]) -> Vec<crate::report::plot::Series> {
     let mut series = Vec::new();
     let modes: Vec<bool> = [false, true]
         .into_iter()
@@ -255,7 +255,7 @@ pub fn sweep_series(scene: &Scene, points: &[SweepPoint]) -> Vec<crate::plot::Se
                 } else {
                     None
                 };
-                series.push(crate::plot::Series {
+                series.push(crate::report::plot::Series {
                     label,
                     points: points_xy,
                     err,

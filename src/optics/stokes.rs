@@ -49,7 +49,7 @@ impl Rotator {
     };
 
     /// R(φ) from the angle itself (for tests and user input; the transport uses
-    /// [`crate::frames::rotation_between`]).
+    /// [`crate::optics::frames::rotation_between`]).
     pub fn from_angle(phi: f64) -> Self {
         let (s, c) = (2.0 * phi).sin_cos();
         Rotator { cos2: c, sin2: s }

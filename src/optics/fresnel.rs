@@ -1,6 +1,6 @@
 //! Fresnel reflection for a complex index η = n + ik (MODEL.md §3).
 
-use crate::stokes::Mueller;
+use crate::optics::stokes::Mueller;
 use nalgebra::Complex;
 
 /// Complex amplitudes (r_s, r_p) for cos θi = `cos_i` ∈ (0, 1] and η = n + i|k|:

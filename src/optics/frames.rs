@@ -1,6 +1,6 @@
 //! Meridian reference frames and the rotations between them (MODEL.md §2).
 
-use crate::stokes::Rotator;
+use crate::optics::stokes::Rotator;
 use glam::DVec3;
 
 /// Below this |N × d| the meridian plane is undefined and the surface tangent is used.

@@ -5,8 +5,8 @@
 //! result is the Stokes radiosity contribution in the exit meridian frame of whatever
 //! direction the light leaves in.
 
-use crate::fresnel;
-use crate::stokes::{Mueller, Stokes};
+use crate::optics::fresnel;
+use crate::optics::stokes::{Mueller, Stokes};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {

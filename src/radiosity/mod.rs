@@ -1,15 +1,18 @@
 //! The deterministic solver (MODEL.md §6): assemble (I − K) B = B_e + B_lum, solve it,
 //! and gather the detectors' Stokes irradiance E(r_d) = E_lum(r_d) + Σ_j G_dj B_j.
 
-use crate::assembly::{
+pub mod assembly;
+pub mod solvers;
+
+use crate::error::{Error, Result};
+use crate::geom::bvh::point_region;
+use crate::optics::material::Material;
+use crate::optics::stokes::Stokes;
+use crate::radiosity::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
 };
-use crate::error::{Error, Result};
-use crate::geometry::point_region;
-use crate::material::Material;
+use crate::radiosity::solvers::{SolveReport, SolverKind, System};
 use crate::scene::Scene;
-use crate::solvers::{SolveReport, SolverKind, System};
-use crate::stokes::Stokes;
 use crate::transport::SurfacePoint;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -306,7 +309,7 @@ impl Basis {
             .iter()
             .map(|m| Material {
                 fresnel_fraction: 1.0,
-                exitance: crate::stokes::Stokes::zeros(),
+                exitance: crate::optics::stokes::Stokes::zeros(),
                 ..m.clone()
             })
             .collect();
@@ -316,7 +319,7 @@ impl Basis {
             .map(|m| Material {
                 fresnel_fraction: 0.0,
                 lambert: 1.0,
-                exitance: crate::stokes::Stokes::zeros(),
+                exitance: crate::optics::stokes::Stokes::zeros(),
                 ..m.clone()
             })
             .collect();

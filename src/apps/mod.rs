@@ -1,0 +1,3 @@
+//! Applications of the library: experiments built from its public parts.
+
+pub mod paper;

@@ -1,0 +1,6 @@
+//! Reporting: typed output records, CSV/JSON written atomically, plots and sweeps.
+//! Nothing here prints; the command line does.
+
+pub mod output;
+pub mod plot;
+pub mod sweep;
