@@ -35,9 +35,8 @@ fn opts(walks: u64, threads: usize) -> McOptions {
         walks,
         seed: 1,
         mode: Mode::Continuous,
-        scalar: false,
+        polarization: polarad::optics::Polarization::Polarized,
         threads: Some(threads),
-        progress: false,
     }
 }
 

@@ -27,9 +27,19 @@ fn bench(c: &mut Criterion) {
     for div in [6, 12] {
         let scene = paper(div);
         g.bench_function(format!("assembly/{div}div"), |b| {
-            b.iter(|| assemble(&scene, false, &Accuracy::default()))
+            b.iter(|| {
+                assemble(
+                    &scene,
+                    polarad::optics::Polarization::Polarized,
+                    &Accuracy::default(),
+                )
+            })
         });
-        let sys = assemble(&scene, false, &Accuracy::default());
+        let sys = assemble(
+            &scene,
+            polarad::optics::Polarization::Polarized,
+            &Accuracy::default(),
+        );
         for kind in SolverKind::ALL {
             g.bench_function(format!("solve/{}/{div}div", kind.name()), |b| {
                 b.iter(|| sys.solve(kind, 1e-10).unwrap())

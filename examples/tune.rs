@@ -28,7 +28,7 @@ fn main() {
     );
     let scene = Scene::from_str(&text, Path::new("tune.toml"), &[]).unwrap();
     let t0 = std::time::Instant::now();
-    let sys = assemble(&scene, true, &acc);
+    let sys = assemble(&scene, polarad::optics::Polarization::Scalar, &acc);
     let dt = t0.elapsed().as_secs_f64();
     let n = sys.n;
     let mut worst: f64 = 0.0;

@@ -1,13 +1,49 @@
 //! Errors a person can act on: what went wrong, and where.
+//!
+//! [`Error`] is an enum a caller can match: a parse error carries its file, line and
+//! column; a memory refusal carries the bytes needed and allowed; a solver that did not
+//! converge carries its iterations and residual. Its `Display` is the message the command
+//! line prints after "error: ".
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// Bad input: a scene file, an argument or a value out of range (exit code 2).
+    /// A scene file (or a value given to it) is malformed or out of range, at a known
+    /// place of the file (exit code 2).
+    #[error("{}:{line}:{col}: {message}", file.display())]
+    Parse {
+        file: PathBuf,
+        line: usize,
+        col: usize,
+        message: String,
+    },
+    /// Bad input without a line to point at: an argument, a value given by `--set`, a
+    /// combination of options (exit code 2).
     #[error("{0}")]
     Input(String),
-    /// Anything else: I/O, a solver that failed, not enough memory (exit code 1).
+    /// The run would need more memory than allowed (exit code 1).
+    #[error("{message}")]
+    Memory {
+        needed: u64,
+        available: u64,
+        message: String,
+    },
+    /// An iterative solver stopped above its tolerance (exit code 1).
+    #[error("{message}")]
+    NoConvergence {
+        solver: &'static str,
+        iterations: usize,
+        residual: f64,
+        message: String,
+    },
+    /// Reading or writing a file failed (exit code 1).
+    #[error("{}: {message}", path.display())]
+    Io { path: PathBuf, message: String },
+    /// The caller asked the run to stop (Ctrl-C); exit code 130.
+    #[error("interrupted")]
+    Cancelled,
+    /// Anything else (exit code 1).
     #[error("{0}")]
     Failure(String),
 }
@@ -19,11 +55,23 @@ impl Error {
     pub fn failure(msg: impl Into<String>) -> Self {
         Error::Failure(msg.into())
     }
-    /// The process exit code for this error: 2 for bad input, 1 otherwise.
+    pub fn io(path: &Path, msg: impl std::fmt::Display) -> Self {
+        Error::Io {
+            path: path.to_path_buf(),
+            message: msg.to_string(),
+        }
+    }
+    /// Whether the error is the user's input (a scene or an argument), not a failure.
+    pub fn is_input(&self) -> bool {
+        matches!(self, Error::Parse { .. } | Error::Input(_))
+    }
+    /// The process exit code for this error: 2 for bad input, 130 when interrupted, 1
+    /// otherwise.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Input(_) => 2,
-            Error::Failure(_) => 1,
+            Error::Parse { .. } | Error::Input(_) => 2,
+            Error::Cancelled => 130,
+            _ => 1,
         }
     }
 }
@@ -39,8 +87,18 @@ pub fn line_col(text: &str, pos: usize) -> (usize, usize) {
     (line, col)
 }
 
-/// "FILE:LINE:COL: MESSAGE" for a byte span of a source file.
+/// The [`Error::Parse`] at a byte span of a source file.
 pub fn at_span(path: &Path, text: &str, span: std::ops::Range<usize>, msg: &str) -> Error {
     let (line, col) = line_col(text, span.start);
-    Error::Input(format!("{}:{line}:{col}: {msg}", path.display()))
+    parse_at(path, line, col, msg)
+}
+
+/// The [`Error::Parse`] at a 1-based line and column of `path`.
+pub fn parse_at(path: &Path, line: usize, col: usize, msg: &str) -> Error {
+    Error::Parse {
+        file: path.to_path_buf(),
+        line,
+        col,
+        message: msg.to_string(),
+    }
 }

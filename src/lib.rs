@@ -11,6 +11,7 @@ pub mod error;
 pub mod geom;
 pub mod mc;
 pub mod optics;
+pub mod progress;
 pub mod radiosity;
 pub mod report;
 pub mod scene;

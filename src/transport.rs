@@ -1,21 +1,39 @@
-//! The point-to-point transfer (MODEL.md §2 and §5), written once and used by both the
-//! deterministic and the Monte Carlo solver.
+//! The point-to-point transfer (docs/model.md §2 and §5), written once and used by every
+//! solver and estimator: the dense and hierarchical assembly, the detector gather and the
+//! Monte Carlo walks in both directions.
 //!
 //! Light leaves r' (normal N') in the exit meridian frame of d = normalize(r − r') at N'
 //! and arrives at r (normal N) in the incidence meridian frame of d at N:
 //!
-//!   T(r ← r') = ρ_r(θi) · R(φ(r, r')) · k(r, r')
-//!   k(r, r')  = |N·(r − r')| |N'·(r − r')| / (π |r − r'|⁴) · Θ(r, r')
+//!   T(r ← r') = ρ_r(θi) · R(φ(r, r')) · k(r, r')                         (eq. 19)
+//!   k(r, r')  = |N·(r − r')| |N'·(r − r')| / (π |r − r'|⁴) · Θ(r, r')     (eq. 20)
 //!
-//! A detector takes R(φ)·k, with no reflection matrix. Θ (visibility) is the caller's
-//! business through [`crate::geom::bvh::Geometry::visible`], so that a solver may skip
-//! it where it is known to be 1.
+//! A detector takes R(φ)·k, with no reflection matrix (eq. 22). Θ (visibility) is the
+//! caller's business through [`crate::geom::bvh::Geometry::visible`], so that a solver may
+//! skip it where it is known to be 1.
+//!
+//! Every function takes the [`Polarization`] it carries (the full Stokes vector, or only
+//! the intensity) and, where a matrix is returned, the [`Direction`]: `Forward` gives the
+//! blocks that act on Stokes vectors travelling with the light; `Adjoint` gives their
+//! transposes, which act on (transposed) importance travelling from the detector back to
+//! the sources (eq. 38–39: Pᵀ_{n+1} = (ρ R)ᵀ Pᵀ_n). Nothing outside this file forms k, the
+//! cosines or ρ·R.
 
 use crate::optics::frames::meridian_rotation_with;
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Rotator, Stokes};
+pub use crate::optics::Polarization;
 use glam::DVec3;
 use std::f64::consts::FRAC_1_PI;
+
+/// Which way a transfer is applied.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Direction {
+    /// With the light: blocks act on Stokes vectors (source → detector).
+    Forward,
+    /// Against the light: the transposed blocks, acting on importance (detector → source).
+    Adjoint,
+}
 
 /// A point on a surface (or a detector) as one end of a transfer.
 #[derive(Clone, Copy, Debug)]
@@ -28,6 +46,23 @@ pub struct SurfacePoint<'a> {
     pub on: &'a [usize],
 }
 
+/// What receives light at the end of a transfer: a surface of some material (T = ρ R k)
+/// or a detector (R k).
+#[derive(Clone, Copy, Debug)]
+pub enum Response<'a> {
+    Surface(&'a Material),
+    Detector,
+}
+
+impl Response<'_> {
+    /// Whether only the intensity can travel into this end, so frames are not needed:
+    /// scalar transport, or a surface without a Fresnel part (ρ_d·E11·R(φ) = ρ_d·E11).
+    #[inline]
+    pub fn intensity_only(&self, polarization: Polarization) -> bool {
+        polarization.is_scalar() || matches!(self, Response::Surface(m) if m.is_depolarizing())
+    }
+}
+
 /// The geometric part of a transfer r' → r: kernel (without Θ), incidence cosine at r and
 /// the frame rotation from the exit frame at r' to the incidence frame at r.
 #[derive(Clone, Copy, Debug)]
@@ -37,86 +72,180 @@ pub struct Link {
     pub rotation: Rotator,
 }
 
-/// The kernel k(r, r') without Θ and the incidence cosine at r, or None when either
-/// point lies behind the other (k = 0). Enough where only intensities travel (E11·R = E11).
+/// The distance terms of a transfer: d = r − r', |d|², the two cosines times |d|.
+struct Ends {
+    d: DVec3,
+    r2: f64,
+    cos_src: f64,
+    cos_recv: f64,
+}
+
+/// d = r − r' and the unnormalised cosines, or None when either point lies behind the
+/// other (k = 0).
 #[inline]
-pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
+fn ends(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Ends> {
     let d = recv.position - src.position;
     let cos_src = src.normal.dot(d);
     let cos_recv = -recv.normal.dot(d);
     if cos_src <= 0.0 || cos_recv <= 0.0 {
         return None;
     }
-    let r2 = d.length_squared();
-    Some((
-        cos_src * cos_recv * FRAC_1_PI / (r2 * r2),
-        cos_recv / r2.sqrt(),
-    ))
+    Some(Ends {
+        d,
+        r2: d.length_squared(),
+        cos_src,
+        cos_recv,
+    })
+}
+
+impl Ends {
+    /// k without Θ (eq. 20).
+    #[inline]
+    fn kernel(&self) -> f64 {
+        self.cos_src * self.cos_recv * FRAC_1_PI / (self.r2 * self.r2)
+    }
+}
+
+/// The kernel k(r, r') without Θ (eq. 20) and the incidence cosine at r, or None when
+/// either point lies behind the other (k = 0). Enough where only intensities travel.
+#[inline]
+pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
+    let e = ends(recv, src)?;
+    Some((e.kernel(), e.cos_recv / e.r2.sqrt()))
 }
 
 /// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
 #[inline]
 pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
-    let d = recv.position - src.position;
-    let cos_src = src.normal.dot(d);
-    let cos_recv = -recv.normal.dot(d);
-    if cos_src <= 0.0 || cos_recv <= 0.0 {
-        return None;
-    }
-    let r2 = d.length_squared();
-    let len = r2.sqrt();
+    let e = ends(recv, src)?;
+    let len = e.r2.sqrt();
     Some(Link {
-        kernel: cos_src * cos_recv * FRAC_1_PI / (r2 * r2),
-        cos_incidence: cos_recv / len,
-        // Exit frame at r' → incidence frame at r.
+        kernel: e.kernel(),
+        cos_incidence: e.cos_recv / len,
+        // Exit frame at r' → incidence frame at r (eq. 8).
         rotation: meridian_rotation_with(
             src.normal,
             src.tangent,
             recv.normal,
             recv.tangent,
-            d,
-            r2,
+            e.d,
+            e.r2,
             len,
         ),
     })
 }
 
-/// ρ_r(θi)·R(φ): what a surface of `material` makes of a unit Stokes vector arriving along
-/// the link (the transfer without its kernel; the Monte Carlo weight update).
+/// ρ_r(θi)·R(φ) (Forward) or its transpose (Adjoint): what a surface of `material` makes
+/// of a unit Stokes vector arriving along the link — the transfer without its kernel, the
+/// Monte Carlo weight update (eqs. 31 and 39).
 #[inline]
-pub fn reflection_block(material: &Material, scalar: bool, link: &Link) -> Mueller {
-    let m = material.reflection(link.cos_incidence, scalar);
-    if scalar {
-        m
-    } else {
-        link.rotation.right_multiply(&m)
+pub fn reflection_block(
+    material: &Material,
+    polarization: Polarization,
+    direction: Direction,
+    link: &Link,
+) -> Mueller {
+    let m = material.reflection(link.cos_incidence, polarization);
+    let block = match polarization {
+        Polarization::Scalar => m,
+        Polarization::Polarized => link.rotation.right_multiply(&m),
+    };
+    match direction {
+        Direction::Forward => block,
+        Direction::Adjoint => block.transpose(),
     }
 }
 
-/// T(r ← r') = ρ_r(θi)·R(φ)·k (Θ not included).
+/// The intensity part of a transfer into `response` along a link of kernel `k` and
+/// incidence cosine `cos_i`: ρ11(θi)·k for a surface, k for a detector (Θ not included).
 #[inline]
-pub fn surface_transfer(material: &Material, scalar: bool, link: &Link) -> Mueller {
-    reflection_block(material, scalar, link) * link.kernel
+pub fn intensity_transfer(response: Response, cos_i: f64, k: f64) -> f64 {
+    match response {
+        Response::Surface(m) => m.reflectance_scalar(cos_i) * k,
+        Response::Detector => k,
+    }
 }
 
-/// The detector transfer R(φ)·k as a 4×4 block (Θ not included).
+/// The transfer block into `response` (Θ not included): T = ρ_r(θi)·R(φ)·k for a surface
+/// (eq. 19), R(φ)·k for a detector (eq. 22); transposed in the adjoint direction.
 #[inline]
-pub fn detector_transfer(scalar: bool, link: &Link) -> Mueller {
-    let mut m = if scalar {
-        crate::optics::stokes::e11()
-    } else {
-        link.rotation.matrix()
+pub fn transfer(
+    response: Response,
+    polarization: Polarization,
+    direction: Direction,
+    link: &Link,
+) -> Mueller {
+    let mut m = match response {
+        Response::Surface(material) => reflection_block(material, polarization, direction, link),
+        Response::Detector => match (polarization, direction) {
+            (Polarization::Scalar, _) => crate::optics::stokes::e11(),
+            (Polarization::Polarized, Direction::Forward) => link.rotation.matrix(),
+            (Polarization::Polarized, Direction::Adjoint) => link.rotation.matrix().transpose(),
+        },
     };
     m *= link.kernel;
     m
 }
 
-/// The detector's local estimate R(φ)·S·k of a Stokes radiosity S leaving the source end.
+/// The detector's local estimate R(φ)·S·k of a Stokes radiosity S leaving the source end
+/// (eq. 32; Θ not included).
 #[inline]
-pub fn detector_response(scalar: bool, link: &Link, s: &Stokes) -> Stokes {
-    if scalar {
-        Stokes::new(s[0] * link.kernel, 0.0, 0.0, 0.0)
-    } else {
-        link.rotation.apply(s) * link.kernel
+pub fn detector_response(polarization: Polarization, link: &Link, s: &Stokes) -> Stokes {
+    match polarization {
+        Polarization::Scalar => Stokes::new(s[0] * link.kernel, 0.0, 0.0, 0.0),
+        Polarization::Polarized => link.rotation.apply(s) * link.kernel,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(p: [f64; 3], n: [f64; 3]) -> SurfacePoint<'static> {
+        SurfacePoint {
+            position: DVec3::from(p),
+            normal: DVec3::from(n).normalize(),
+            tangent: DVec3::X,
+            on: &[],
+        }
+    }
+
+    #[test]
+    fn adjoint_blocks_are_the_transposed_forward_blocks() {
+        let m = Material::new("m", 0.4, 0.6, 1.5, 0.3);
+        let recv = point([0.1, 0.2, 0.0], [0.0, 0.0, 1.0]);
+        let src = point([0.7, -0.3, 0.9], [0.2, 0.1, -1.0]);
+        let l = link(&recv, &src).expect("the points face each other");
+        for resp in [Response::Surface(&m), Response::Detector] {
+            let f = transfer(resp, Polarization::Polarized, Direction::Forward, &l);
+            let a = transfer(resp, Polarization::Polarized, Direction::Adjoint, &l);
+            assert!((f.transpose() - a).abs().max() < 1e-15);
+            // A polarizing surface is not symmetric, so the test can fail.
+            if matches!(resp, Response::Surface(_)) {
+                assert!((f - a).abs().max() > 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn kernel_and_link_agree_and_intensity_transfer_is_the_00_entry() {
+        let m = Material::new("m", 0.5, 0.3, 1.5, 0.0);
+        let recv = point([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]);
+        let src = point([0.3, 0.4, 1.0], [0.0, 0.3, -1.0]);
+        let (k, c) = kernel(&recv, &src).unwrap();
+        let l = link(&recv, &src).unwrap();
+        assert_eq!(k, l.kernel);
+        assert_eq!(c, l.cos_incidence);
+        let t = transfer(
+            Response::Surface(&m),
+            Polarization::Polarized,
+            Direction::Forward,
+            &l,
+        );
+        let i = intensity_transfer(Response::Surface(&m), c, k);
+        assert!((t[(0, 0)] - i).abs() < 1e-15 * i.abs().max(1.0));
+        // Behind: no link.
+        let behind = point([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]);
+        assert!(link(&recv, &behind).is_none());
     }
 }

@@ -5,6 +5,7 @@ use glam::DVec3;
 use polarad::geom::bvh::Geometry;
 use polarad::geom::region::{disk, Region};
 use polarad::optics::material::Material;
+use polarad::optics::Polarization;
 use polarad::radiosity::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
 };
@@ -39,7 +40,14 @@ fn form_factor(recv: Region, src: Region) -> f64 {
         tangent: src.tangent(),
         on: &[],
     };
-    region_from_source(&r, true, &s, &geom, false, &Accuracy::default())[(0, 0)]
+    region_from_source(
+        &r,
+        Polarization::Scalar,
+        &s,
+        &geom,
+        false,
+        &Accuracy::default(),
+    )[(0, 0)]
 }
 
 /// Point-to-region form factor at a detector point with normal n.
@@ -60,7 +68,7 @@ fn point_factor(p: DVec3, n: DVec3, src: Region) -> f64 {
     point_from_source(
         &recv,
         Response::Detector,
-        true,
+        Polarization::Scalar,
         &s,
         &geom,
         false,

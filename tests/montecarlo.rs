@@ -3,6 +3,7 @@
 
 use polarad::mc::{self, McOptions, McResult, Mode};
 use polarad::optics::stokes::Stokes;
+use polarad::optics::Polarization;
 use polarad::radiosity;
 use polarad::scene::Scene;
 use std::path::Path;
@@ -94,16 +95,15 @@ fn mc(
         walks,
         seed,
         mode,
-        scalar,
+        polarization: Polarization::from_scalar_flag(scalar),
         threads,
-        progress: false,
     };
     mc::run(scene, &opts).expect("mc run")
 }
 
 fn deterministic(scene: &Scene, scalar: bool) -> Vec<Stokes> {
     let opts = radiosity::Options {
-        scalar,
+        polarization: Polarization::from_scalar_flag(scalar),
         ..Default::default()
     };
     radiosity::solve(scene, &opts)
@@ -212,7 +212,7 @@ fn same_seed_is_bit_identical_for_one_and_two_threads() {
         let c = mc(&s, walks, 43, mode, false, Some(2));
         assert_ne!(a.tally, c.tally, "another seed must give other walks");
         // Merging two runs is the same as adding their tallies.
-        let m = a.merge(&c);
+        let m = a.merge(&c).expect("same detectors");
         assert_eq!(m.walks, 2 * walks);
         for d in 0..m.irradiance.len() {
             let want = (a.irradiance[d] + c.irradiance[d]) * 0.5;
@@ -451,7 +451,7 @@ points = [[0.25, 0.7, 0.4]]
     let det = radiosity::gather(
         &s,
         &vec![Stokes::zeros(); s.patches.len()],
-        false,
+        Polarization::Polarized,
         &Default::default(),
     );
     let l = &s.luminaires[0];
@@ -480,7 +480,7 @@ points = [[0.25, 0.7, 0.4]]
                     if s.geometry
                         .visible(dd.position, &dd.on_parts, p, &l.on_parts)
                     {
-                        e += detector_response(false, &k, &l.exitance());
+                        e += detector_response(Polarization::Polarized, &k, &l.exitance());
                     }
                 }
             }

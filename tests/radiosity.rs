@@ -2,6 +2,7 @@
 //! ORACLES.md enclosures), solver agreement and occlusion.
 
 use glam::DVec3;
+use polarad::optics::Polarization;
 use polarad::radiosity::assembly::{point_from_source, Accuracy, Response, Source};
 use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{assemble, solve, Options};
@@ -35,7 +36,7 @@ fn closed_box(div: usize, lambert: f64, extra_material: &str) -> String {
 
 /// F_ij = K_ij(0,0)/ρ_d from the assembled system A = I − K (column-major).
 fn form_factors(s: &Scene) -> (usize, Vec<f64>) {
-    let sys = assemble(s, true, &Accuracy::default());
+    let sys = assemble(s, Polarization::Scalar, &Accuracy::default());
     let np = sys.n / 4;
     let mut f = vec![0.0; np * np];
     for i in 0..np {
@@ -122,7 +123,7 @@ fn lambertian_walls_reduce_to_classical_radiosity() {
     let sca = solve(
         &s,
         &Options {
-            scalar: true,
+            polarization: polarad::optics::Polarization::Scalar,
             ..Default::default()
         },
     )
@@ -190,7 +191,7 @@ fn conductor_walls_make_circular_polarization_dielectric_do_not() {
 #[test]
 fn solvers_agree_on_the_paper_room() {
     let s = paper(&["mesh.divisions=6", "materials.wall.fresnel_fraction=0.5"]);
-    let sys = assemble(&s, false, &Accuracy::default());
+    let sys = assemble(&s, Polarization::Polarized, &Accuracy::default());
     let reference = sys.solve(SolverKind::Lu, 1e-13).unwrap();
     for kind in SolverKind::ALL {
         let r = sys
@@ -249,7 +250,7 @@ fn partly_occluded_source() {
     let f = point_from_source(
         &recv,
         Response::Detector,
-        true,
+        Polarization::Scalar,
         &src,
         &s.geometry,
         true,
@@ -354,7 +355,7 @@ fn meshed_sphere_approaches_the_integrating_sphere() {
         );
         let s = scene(&text, &[]);
         let sol = solve(&s, &Options::default()).unwrap();
-        let b_lum = polarad::radiosity::source_term(&s, true, &Accuracy::default());
+        let b_lum = polarad::radiosity::source_term(&s, Polarization::Scalar, &Accuracy::default());
         // Indirect illuminance of patch i: (B_i − B_lum,i)/ρ; its area average.
         let total: f64 = s
             .patches

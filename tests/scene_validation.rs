@@ -56,11 +56,11 @@ fn load_with(text: &str, overrides: &[&str]) -> Result<Scene, Error> {
     Scene::from_str(text, Path::new(NAME), &o)
 }
 
-/// The message of the `Error::Input` that `r` must be.
+/// The message of the input error (`Error::Parse` or `Error::Input`) that `r` must be.
 fn input_message(r: Result<Scene, Error>, text: &str) -> String {
     match r {
-        Err(Error::Input(m)) => m,
-        Err(Error::Failure(m)) => panic!("expected Error::Input, got Error::Failure: {m}"),
+        Err(e) if e.is_input() => e.to_string(),
+        Err(e) => panic!("expected an input error, got {e:?}"),
         Ok(_) => panic!("the scene loaded, but it should have been rejected:\n{text}"),
     }
 }
@@ -751,8 +751,8 @@ fn paper_room_loads() {
 fn missing_scene_file() {
     let p = data("no_such_scene.toml");
     let msg = match Scene::load(&p, &[]) {
-        Err(Error::Input(m)) => m,
-        other => panic!("expected Error::Input, got {other:?}"),
+        Err(e) if e.is_input() => e.to_string(),
+        other => panic!("expected an input error, got {other:?}"),
     };
     assert!(
         msg.contains("no_such_scene.toml") && msg.contains("cannot read"),

@@ -1,6 +1,8 @@
 //! Sweeps and the paper experiment.
 
 use polarad::apps::paper::{self, PaperOptions};
+use polarad::optics::Polarization;
+use polarad::progress::Silent;
 use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{solve, Options};
 use polarad::report::sweep::{sweep_solve, SweepSpec};
@@ -49,7 +51,15 @@ fn sweep_values_equal_separate_solves() {
         "materials.wall.lambert=0.2:0.8:0.3",
     ] {
         let spec = SweepSpec::parse(spec).unwrap();
-        let pts = sweep_solve(&paper_scene(), &base, &spec, &[false, true], &opts).unwrap();
+        let pts = sweep_solve(
+            &paper_scene(),
+            &base,
+            &spec,
+            &Polarization::ALL,
+            &opts,
+            &Silent,
+        )
+        .unwrap();
         assert_eq!(pts.len(), 2 * spec.values.len());
         for p in &pts {
             let mut o = base.clone();
@@ -58,7 +68,7 @@ fn sweep_values_equal_separate_solves() {
             let sol = solve(
                 &scene,
                 &Options {
-                    scalar: p.scalar,
+                    polarization: p.polarization,
                     ..opts.clone()
                 },
             )
@@ -70,7 +80,7 @@ fn sweep_values_equal_separate_solves() {
                         "{} = {} ({}): {a:?} vs {b:?}",
                         spec.path,
                         p.value,
-                        p.scalar
+                        p.polarization.name()
                     );
                 }
             }
@@ -90,7 +100,15 @@ fn sweep_over_geometry_reassembles() {
         solver: SolverKind::Lu,
         ..Default::default()
     };
-    let pts = sweep_solve(&paper_scene(), &base, &spec, &[false], &opts).unwrap();
+    let pts = sweep_solve(
+        &paper_scene(),
+        &base,
+        &spec,
+        &[Polarization::Polarized],
+        &opts,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(pts.len(), 2);
     assert!(pts[0].irradiance[10][0] != pts[1].irradiance[10][0]);
     let mut o = base.clone();
@@ -104,12 +122,15 @@ fn sweep_over_geometry_reassembles() {
 #[test]
 fn paper_experiment_files_and_claims() {
     let out = std::env::temp_dir().join(format!("polarad-paper-{}", std::process::id()));
-    let report = paper::run(&PaperOptions {
-        scene: paper_scene(),
-        out: out.clone(),
-        walks: 300_000,
-        seed: 7,
-    })
+    let report = paper::run(
+        &PaperOptions {
+            scene: paper_scene(),
+            out: out.clone(),
+            walks: 300_000,
+            seed: 7,
+        },
+        &Silent,
+    )
     .unwrap();
     // Files exist and parse.
     let text = std::fs::read_to_string(out.join("paper.csv")).unwrap();

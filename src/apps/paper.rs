@@ -5,6 +5,8 @@
 use crate::error::{Error, Result};
 use crate::mc::{self, McOptions, Mode};
 use crate::optics::stokes::degree_of_polarization;
+use crate::optics::Polarization;
+use crate::progress::Progress;
 use crate::radiosity::Options;
 use crate::report::output::{csv_bytes, num, write_atomic};
 use crate::report::plot::{heat_map, line_chart, Series};
@@ -63,10 +65,17 @@ fn set_range(scene: &Scene, name: &str) -> Result<std::ops::Range<usize>> {
         .ok_or_else(|| Error::input(format!("the paper scene needs a detector set '{name}'")))
 }
 
-pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
+pub fn run(opts: &PaperOptions, progress: &dyn Progress) -> Result<PaperReport> {
     let t0 = std::time::Instant::now();
     let spec = SweepSpec::parse(&format!("{PARAMETER}=0:1:0.1"))?;
-    let solve = sweep_solve(&opts.scene, &[], &spec, &[false, true], &Options::default())?;
+    let solve = sweep_solve(
+        &opts.scene,
+        &[],
+        &spec,
+        &Polarization::ALL,
+        &Options::default(),
+        progress,
+    )?;
     let scene = Scene::load(&opts.scene, &[format!("{PARAMETER}=0")])?;
     let centre = centre_index(&scene)?;
     let line = set_range(&scene, "floor_line")?;
@@ -79,22 +88,22 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
         s.detectors.drain(..line.start);
         s.detector_sets.retain(|d| d.name == "floor_line");
         s.detector_sets[0].range = 0..s.detectors.len();
-        let r = mc::run(
+        let r = mc::run_with(
             &s,
             &McOptions {
                 walks: opts.walks,
                 seed: opts.seed,
                 mode: Mode::Continuous,
-                scalar: false,
+                polarization: Polarization::Polarized,
                 threads: None,
-                progress: false,
             },
+            progress,
         )?;
         mc.push((
             s,
             SweepPoint {
                 value: a,
-                scalar: false,
+                polarization: Polarization::Polarized,
                 method: "mc",
                 irradiance: r.irradiance,
                 std_error: Some(r.std_error),
@@ -117,10 +126,10 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
     )?;
     files.push(csv);
 
-    let at = |scalar: bool, a: f64| {
+    let at = |polarization: Polarization, a: f64| {
         solve
             .iter()
-            .find(|p| p.scalar == scalar && (p.value - a).abs() < 1e-9)
+            .find(|p| p.polarization == polarization && (p.value - a).abs() < 1e-9)
             .expect("swept value")
     };
     let table: Vec<Row> = spec
@@ -128,8 +137,8 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
         .iter()
         .map(|&a| Row {
             a,
-            polarized: at(false, a).irradiance[centre][0],
-            scalar: at(true, a).irradiance[centre][0],
+            polarized: at(Polarization::Polarized, a).irradiance[centre][0],
+            scalar: at(Polarization::Scalar, a).irradiance[centre][0],
             mc: mc
                 .iter()
                 .find(|(_, p)| (p.value - a).abs() < 1e-9)
@@ -152,7 +161,7 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
     });
     let mut series = Vec::new();
     for &a in &MC_VALUES {
-        let p = at(false, a);
+        let p = at(Polarization::Polarized, a);
         series.push(Series {
             label: format!("a = {a} (deterministic)"),
             points: order
@@ -259,7 +268,7 @@ pub fn run(opts: &PaperOptions) -> Result<PaperReport> {
     )?);
 
     // Maps at a = MAP_VALUE.
-    let pm = at(false, MAP_VALUE);
+    let pm = at(Polarization::Polarized, MAP_VALUE);
     let grid = set_range(&scene, "floor_grid")?;
     let n = (grid.len() as f64).sqrt().round() as usize;
     if n * n == grid.len() {

@@ -39,8 +39,11 @@ use crate::error::{Error, Result};
 use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
 use crate::optics::stokes::Stokes;
+use crate::progress::{check_cancelled, Progress, Silent};
 use crate::scene::Scene;
-use crate::transport::{detector_response, link, reflection_block, SurfacePoint};
+use crate::transport::{
+    detector_response, link, reflection_block, Direction, Polarization, SurfacePoint,
+};
 use glam::DVec3;
 use rand::Rng;
 use rand_pcg::Pcg64;
@@ -71,12 +74,10 @@ pub struct McOptions {
     pub walks: u64,
     pub seed: u64,
     pub mode: Mode,
-    /// Polarization-blind transport (ρ11 only).
-    pub scalar: bool,
+    /// What the walks carry: full Stokes vectors, or intensity only (ρ11).
+    pub polarization: Polarization,
     /// Worker threads (None: rayon's default, the number of cores).
     pub threads: Option<usize>,
-    /// A progress bar on stderr for runs expected to last over a second.
-    pub progress: bool,
 }
 
 impl Default for McOptions {
@@ -85,9 +86,8 @@ impl Default for McOptions {
             walks: 1_000_000,
             seed: 1,
             mode: Mode::Continuous,
-            scalar: false,
+            polarization: Polarization::Polarized,
             threads: None,
-            progress: false,
         }
     }
 }
@@ -113,13 +113,16 @@ impl Tally {
         }
     }
 
-    /// Adds another run's (or block's) tallies.
-    pub fn merge(&mut self, other: &Tally) {
-        assert_eq!(
-            self.sum.len(),
-            other.sum.len(),
-            "tallies of different detector sets"
-        );
+    /// Adds another run's (or block's) tallies; refuses tallies of another number of
+    /// detectors.
+    pub fn merge(&mut self, other: &Tally) -> Result<()> {
+        if self.sum.len() != other.sum.len() {
+            return Err(Error::input(format!(
+                "cannot merge tallies of {} and {} detectors",
+                self.sum.len(),
+                other.sum.len()
+            )));
+        }
         self.count += other.count;
         for (a, b) in self.sum.iter_mut().zip(&other.sum) {
             *a += b;
@@ -127,6 +130,7 @@ impl Tally {
         for (a, b) in self.sum_sq.iter_mut().zip(&other.sum_sq) {
             *a += b;
         }
+        Ok(())
     }
 
     /// The mean Stokes irradiance per detector.
@@ -188,15 +192,15 @@ impl McResult {
     }
 
     /// Merges an independent run of the same scene (different seed).
-    pub fn merge(&self, other: &McResult) -> McResult {
+    pub fn merge(&self, other: &McResult) -> Result<McResult> {
         let mut t = self.tally.clone();
-        t.merge(&other.tally);
-        McResult::from_tally(
+        t.merge(&other.tally)?;
+        Ok(McResult::from_tally(
             t,
             self.collisions + other.collisions,
             self.local_estimates + other.local_estimates,
             self.seconds + other.seconds,
-        )
+        ))
     }
 }
 
@@ -481,7 +485,7 @@ fn scene_scale(scene: &Scene) -> f64 {
 struct Ctx<'a> {
     scene: &'a Scene,
     geom: &'a Geometry,
-    scalar: bool,
+    polarization: Polarization,
     patches_mode: bool,
     detectors: Vec<SurfacePoint<'a>>,
     /// For each node key (part p, or nparts + luminaire index): the detectors that may
@@ -605,7 +609,7 @@ impl<'a> Ctx<'a> {
                 acc += l.flux;
                 sources.push(SourceRef::Luminaire(i));
                 cdf.push(acc);
-                source_state.push(if opts.scalar {
+                source_state.push(if opts.polarization.is_scalar() {
                     unpolarized
                 } else {
                     l.stokes / l.stokes[0]
@@ -618,7 +622,11 @@ impl<'a> Ctx<'a> {
                 acc += e[0] * p.area;
                 sources.push(SourceRef::Patch(i));
                 cdf.push(acc);
-                source_state.push(if opts.scalar { unpolarized } else { e / e[0] });
+                source_state.push(if opts.polarization.is_scalar() {
+                    unpolarized
+                } else {
+                    e / e[0]
+                });
             }
         }
         if !(acc > 0.0 && acc.is_finite()) {
@@ -630,7 +638,7 @@ impl<'a> Ctx<'a> {
         Ok(Ctx {
             scene,
             geom,
-            scalar: opts.scalar,
+            polarization: opts.polarization,
             patches_mode: opts.mode == Mode::Patches,
             detectors,
             seen,
@@ -728,7 +736,7 @@ impl<'a> Ctx<'a> {
                 {
                     continue;
                 }
-                acc[d as usize] += detector_response(self.scalar, &l, q);
+                acc[d as usize] += detector_response(self.polarization, &l, q);
             }
         }
         seen.len() as u64
@@ -808,7 +816,7 @@ impl<'a> Ctx<'a> {
                     break; // the back of a surface: absorbed (k = 0)
                 };
                 let material = &scene.materials[self.part_material[hit.part]];
-                q = reflection_block(material, self.scalar, &l) * q;
+                q = reflection_block(material, self.polarization, Direction::Forward, &l) * q;
                 // Russian roulette on Q.I.
                 if q[0] < threshold {
                     let survive = q[0] / threshold;
@@ -850,6 +858,11 @@ impl<'a> Ctx<'a> {
 /// Runs `opts.walks` walks and returns the detectors' mean Stokes irradiance with
 /// standard errors.
 pub fn run(scene: &Scene, opts: &McOptions) -> Result<McResult> {
+    run_with(scene, opts, &Silent)
+}
+
+/// [`run`], reporting walks done to `progress` and stopping when it asks.
+pub fn run_with(scene: &Scene, opts: &McOptions, progress: &dyn Progress) -> Result<McResult> {
     if opts.walks == 0 {
         return Err(Error::input(
             "the number of Monte Carlo walks must be at least 1",
@@ -863,10 +876,15 @@ pub fn run(scene: &Scene, opts: &McOptions) -> Result<McResult> {
         .num_threads(opts.threads.unwrap_or(0))
         .build()
         .map_err(|e| Error::failure(format!("cannot start the worker threads: {e}")))?;
-    pool.install(|| run_in_pool(scene, opts, t0))
+    pool.install(|| run_in_pool(scene, opts, progress, t0))
 }
 
-fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult> {
+fn run_in_pool(
+    scene: &Scene,
+    opts: &McOptions,
+    progress: &dyn Progress,
+    t0: Instant,
+) -> Result<McResult> {
     let ctx = Ctx::new(scene, opts)?;
     let nd = scene.detectors.len();
     let blocks = opts.walks.div_ceil(BLOCK_WALKS);
@@ -878,18 +896,15 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
         }
     };
     let threads = rayon::current_num_threads() as u64;
-    // Blocks run a window at a time; the window only bounds memory (and paces the
-    // progress bar): the tallies are summed in block order, whatever ran where.
+    // Blocks run a window at a time; the window only bounds memory (and paces progress
+    // and cancellation): the tallies are summed in block order, whatever ran where.
     let window = (8 * threads).max(16);
     let mut total = Tally::new(nd);
     let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    let mut bar: Option<indicatif::ProgressBar> = None;
     let mut next = 0u64;
-    let mut first = true;
-    let run_started = Instant::now();
+    progress.begin("mc", opts.walks, "walks");
     while next < blocks {
-        // The first window is a single round of blocks, to time the run before deciding
-        // on a progress bar.
+        check_cancelled(progress)?;
         let size = if next == 0 {
             threads.min(blocks)
         } else {
@@ -899,40 +914,18 @@ fn run_in_pool(scene: &Scene, opts: &McOptions, t0: Instant) -> Result<McResult>
             .into_par_iter()
             .map(|b| {
                 let r = ctx.block(opts.seed, b, walks_of(b));
-                if let Some(pb) = &bar {
-                    pb.inc(r.tally.count);
-                }
+                progress.advance(r.tally.count);
                 r
             })
             .collect();
         for r in &results {
-            total.merge(&r.tally);
+            total.merge(&r.tally)?;
             collisions += r.collisions;
             local_estimates += r.local_estimates;
         }
         next += size;
-        if std::mem::take(&mut first) && opts.progress && next < blocks {
-            let elapsed = run_started.elapsed().as_secs_f64();
-            let expected = elapsed * blocks as f64 / next as f64;
-            if expected > 1.0 {
-                let pb = indicatif::ProgressBar::with_draw_target(
-                    Some(opts.walks),
-                    indicatif::ProgressDrawTarget::stderr(),
-                );
-                if let Ok(style) = indicatif::ProgressStyle::with_template(
-                    "mc {bar:40} {human_pos}/{human_len} walks  elapsed {elapsed}  eta {eta}",
-                ) {
-                    pb.set_style(style);
-                }
-                pb.set_position(total.count);
-                pb.reset_eta();
-                bar = Some(pb);
-            }
-        }
     }
-    if let Some(pb) = &bar {
-        pb.finish_and_clear();
-    }
+    progress.end();
     Ok(McResult::from_tally(
         total,
         collisions,

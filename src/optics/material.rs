@@ -1,4 +1,4 @@
-//! Materials: the seed paper's diffuse-direction reflection (MODEL.md §4).
+//! Materials: the seed paper's diffuse-direction reflection (docs/model.md §4, eqs. 16–17).
 //!
 //! ρ(θi) = a · M_F(θi; η) + (1 − a) · ρ_d · E11,
 //! applied to the Stokes vector of an incident ray in its incidence meridian frame; the
@@ -7,6 +7,7 @@
 
 use crate::optics::fresnel;
 use crate::optics::stokes::{Mueller, Stokes};
+use crate::optics::Polarization;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
@@ -34,38 +35,55 @@ impl Material {
         }
     }
 
-    /// The reflection matrix ρ(θi) at cos θi = `cos_i`.
-    pub fn reflection_matrix(&self, cos_i: f64) -> Mueller {
+    /// The weights (w_F, w_L) of the two terms of ρ(θi) = w_F·M_F(θi) + w_L·E11
+    /// (docs/model.md eq. 16): w_F = a, w_L = (1 − a)·ρ_d. Everything that mixes the
+    /// Fresnel and Lambertian parts (the reflection itself, the sweep basis) uses these.
+    #[inline]
+    pub fn mix_weights(&self) -> (f64, f64) {
         let a = self.fresnel_fraction;
-        let mut m = if a > 0.0 {
-            fresnel::mueller(cos_i, self.ior_n, self.ior_k) * a
+        (a, (1.0 - a) * self.lambert)
+    }
+
+    /// The reflection matrix ρ(θi) at cos θi = `cos_i` (eq. 16).
+    pub fn reflection_matrix(&self, cos_i: f64) -> Mueller {
+        let (w_f, w_l) = self.mix_weights();
+        let mut m = if w_f > 0.0 {
+            fresnel::mueller(cos_i, self.ior_n, self.ior_k) * w_f
         } else {
             Mueller::zeros()
         };
-        m[(0, 0)] += (1.0 - a) * self.lambert;
+        m[(0, 0)] += w_l;
         m
     }
 
-    /// The polarization-blind variant: ρ11 = a·A(θi) + (1 − a)·ρ_d.
+    /// The polarization-blind variant: ρ11 = a·A(θi) + (1 − a)·ρ_d (eq. 17).
     pub fn reflectance_scalar(&self, cos_i: f64) -> f64 {
-        let a = self.fresnel_fraction;
-        let f = if a > 0.0 {
+        let (w_f, w_l) = self.mix_weights();
+        let f = if w_f > 0.0 {
             fresnel::reflectance(cos_i, self.ior_n, self.ior_k)
         } else {
             0.0
         };
-        a * f + (1.0 - a) * self.lambert
+        w_f * f + w_l
     }
 
-    /// ρ(θi) in the chosen mode: the full matrix, or ρ11·E11 when `scalar`.
+    /// Whether only the intensity leaves this material whatever arrives: no Fresnel
+    /// part, so ρ = ρ_d·E11 and ρ·R(φ) = ρ_d·E11 (frames are irrelevant).
     #[inline]
-    pub fn reflection(&self, cos_i: f64, scalar: bool) -> Mueller {
-        if scalar {
-            let mut m = Mueller::zeros();
-            m[(0, 0)] = self.reflectance_scalar(cos_i);
-            m
-        } else {
-            self.reflection_matrix(cos_i)
+    pub fn is_depolarizing(&self) -> bool {
+        self.fresnel_fraction == 0.0
+    }
+
+    /// ρ(θi) for the chosen transport: the full matrix, or ρ11·E11 when scalar.
+    #[inline]
+    pub fn reflection(&self, cos_i: f64, polarization: Polarization) -> Mueller {
+        match polarization {
+            Polarization::Scalar => {
+                let mut m = Mueller::zeros();
+                m[(0, 0)] = self.reflectance_scalar(cos_i);
+                m
+            }
+            Polarization::Polarized => self.reflection_matrix(cos_i),
         }
     }
 

@@ -1,4 +1,4 @@
-//! Integrals of the deterministic scheme (MODEL.md §6): the blocks K_ij, the luminaire
+//! Integrals of the deterministic scheme (docs/model.md §6, eqs. 21–26): the blocks K_ij, the luminaire
 //! term B_lum,i and the detector gather G_dj.
 //!
 //!   K_ij = (1/A_i) ∫_{P_i} ∫_{P_j} T(r, r') dA' dA
@@ -16,7 +16,10 @@ use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
 use crate::optics::material::Material;
 use crate::optics::stokes::Mueller;
-use crate::transport::{detector_transfer, kernel, link, surface_transfer, SurfacePoint};
+pub use crate::transport::Response;
+use crate::transport::{
+    intensity_transfer, kernel, link, transfer, Direction, Polarization, SurfacePoint,
+};
 use glam::DVec3;
 
 /// The source side of an integral: a patch or a luminaire.
@@ -49,13 +52,6 @@ impl<'a> Source<'a> {
             on,
         }
     }
-}
-
-/// What receives: a surface point of a material (T = ρ R k) or a detector (R k).
-#[derive(Clone, Copy, Debug)]
-pub enum Response<'a> {
-    Surface(&'a Material),
-    Detector,
 }
 
 /// Accuracy knobs of the adaptive rules.
@@ -131,7 +127,7 @@ fn gap(p: DVec3, c: DVec3, d: f64) -> f64 {
 pub fn point_from_source(
     recv: &SurfacePoint,
     response: Response,
-    scalar: bool,
+    polarization: Polarization,
     src: &Source,
     geometry: &Geometry,
     check_visibility: bool,
@@ -141,7 +137,7 @@ pub fn point_from_source(
     inner(
         recv,
         response,
-        scalar,
+        polarization,
         src,
         &src.region,
         geometry,
@@ -157,7 +153,7 @@ pub fn point_from_source(
 fn inner(
     recv: &SurfacePoint,
     response: Response,
-    scalar: bool,
+    polarization: Polarization,
     src: &Source,
     region: &Region,
     geometry: &Geometry,
@@ -184,7 +180,7 @@ fn inner(
             inner(
                 recv,
                 response,
-                scalar,
+                polarization,
                 src,
                 &sub,
                 geometry,
@@ -224,11 +220,8 @@ fn inner(
             return split(sum);
         }
     }
-    // Where only the intensity can travel (scalar transport, or a receiver without a
-    // Fresnel part: T = ρ_d·k·E11 since E11·R(φ) = E11), frames are not needed.
-    let intensity_only =
-        scalar || matches!(response, Response::Surface(m) if m.fresnel_fraction == 0.0);
-    if intensity_only {
+    // Where only the intensity can travel, frames are not needed.
+    if response.intensity_only(polarization) {
         let mut acc00 = 0.0;
         region.for_each_gauss(order, |p, w| {
             let sp = SurfacePoint {
@@ -243,11 +236,7 @@ fn inner(
             if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
                 return;
             }
-            let rho = match response {
-                Response::Surface(m) => m.reflectance_scalar(cos_i),
-                Response::Detector => 1.0,
-            };
-            acc00 += rho * k * w;
+            acc00 += intensity_transfer(response, cos_i, k) * w;
         });
         sum[(0, 0)] += acc00;
         return;
@@ -263,11 +252,7 @@ fn inner(
         if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
             return;
         }
-        let block = match response {
-            Response::Surface(m) => surface_transfer(m, scalar, &l),
-            Response::Detector => detector_transfer(scalar, &l),
-        };
-        *sum += block * w;
+        *sum += transfer(response, polarization, Direction::Forward, &l) * w;
     });
 }
 
@@ -310,7 +295,7 @@ pub struct Receiver<'a> {
 /// (1/A_recv) ∫_{recv} ∫_{src} T dA' dA: the block K_ij (or B_lum,i per unit exitance).
 pub fn region_from_source(
     recv: &Receiver,
-    scalar: bool,
+    polarization: Polarization,
     src: &Source,
     geometry: &Geometry,
     check_visibility: bool,
@@ -329,7 +314,7 @@ pub fn region_from_source(
     outer(
         recv,
         &recv.region,
-        scalar,
+        polarization,
         src,
         src_c,
         src_d,
@@ -346,7 +331,7 @@ pub fn region_from_source(
 fn outer(
     recv: &Receiver,
     region: &Region,
-    scalar: bool,
+    polarization: Polarization,
     src: &Source,
     src_c: DVec3,
     src_d: f64,
@@ -371,7 +356,7 @@ fn outer(
                 outer(
                     recv,
                     &sub,
-                    scalar,
+                    polarization,
                     src,
                     src_c,
                     src_d,
@@ -395,7 +380,7 @@ fn outer(
         let block = point_from_source(
             &rp,
             Response::Surface(recv.material),
-            scalar,
+            polarization,
             src,
             geometry,
             check_visibility,

@@ -1,4 +1,4 @@
-//! The deterministic solver (MODEL.md §6): assemble (I − K) B = B_e + B_lum, solve it,
+//! The deterministic solver (docs/model.md §6, eqs. 24–26): assemble (I − K) B = B_e + B_lum, solve it,
 //! and gather the detectors' Stokes irradiance E(r_d) = E_lum(r_d) + Σ_j G_dj B_j.
 
 pub mod assembly;
@@ -8,12 +8,13 @@ use crate::error::{Error, Result};
 use crate::geom::bvh::point_region;
 use crate::optics::material::Material;
 use crate::optics::stokes::Stokes;
+use crate::progress::{check_cancelled, Progress, Silent};
 use crate::radiosity::assembly::{
-    point_from_source, region_from_source, Accuracy, Receiver, Response, Source,
+    point_from_source, region_from_source, Accuracy, Receiver, Source,
 };
 use crate::radiosity::solvers::{SolveReport, SolverKind, System};
 use crate::scene::Scene;
-use crate::transport::SurfacePoint;
+use crate::transport::{Polarization, Response, SurfacePoint};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -22,8 +23,8 @@ pub struct Options {
     pub solver: SolverKind,
     /// Relative residual at which iterative solvers stop.
     pub tol: f64,
-    /// Polarization-blind transport (ρ11 only).
-    pub scalar: bool,
+    /// What the transport carries: full Stokes vectors, or intensity only (ρ11).
+    pub polarization: Polarization,
     pub accuracy: Accuracy,
     /// Largest number of bytes the dense system may take (None: 80% of available memory).
     pub memory_limit: Option<u64>,
@@ -34,7 +35,7 @@ impl Default for Options {
         Options {
             solver: SolverKind::GaussSeidel,
             tol: 1e-10,
-            scalar: false,
+            polarization: Polarization::Polarized,
             accuracy: Accuracy::default(),
             memory_limit: None,
         }
@@ -99,8 +100,8 @@ pub fn check_memory(scene: &Scene, opts: &Options) -> Result<u64> {
 }
 
 /// The system (I − K) B = B_e + B_lum, A column-major.
-pub fn assemble(scene: &Scene, scalar: bool, acc: &Accuracy) -> System {
-    assemble_with(scene, &scene.materials, scalar, acc)
+pub fn assemble(scene: &Scene, polarization: Polarization, acc: &Accuracy) -> System {
+    assemble_with(scene, &scene.materials, polarization, acc, &Silent)
 }
 
 /// [`assemble`] with the receivers' materials taken from `materials` (same indices as
@@ -108,10 +109,12 @@ pub fn assemble(scene: &Scene, scalar: bool, acc: &Accuracy) -> System {
 pub fn assemble_with(
     scene: &Scene,
     materials: &[Material],
-    scalar: bool,
+    polarization: Polarization,
     acc: &Accuracy,
+    progress: &dyn Progress,
 ) -> System {
     let np = scene.patches.len();
+    progress.begin("assembly", np as u64, "patches");
     let n = 4 * np;
     let geom = &scene.geometry;
     let parts_on: Vec<[usize; 1]> = scene.patches.iter().map(|p| [p.part]).collect();
@@ -132,7 +135,7 @@ pub fn assemble_with(
                 material: &materials[pi.material],
             };
             let check = !geom.parts_clear(pi.part, pj.part);
-            let k = region_from_source(&recv, scalar, &src, geom, check, acc);
+            let k = region_from_source(&recv, polarization, &src, geom, check, acc);
             for c in 0..4 {
                 for r in 0..4 {
                     cols[c * n + 4 * i + r] = -k[(r, c)];
@@ -142,20 +145,22 @@ pub fn assemble_with(
         for c in 0..4 {
             cols[c * n + 4 * j + c] += 1.0;
         }
+        progress.advance(1);
     });
-    let b = source_term_with(scene, materials, scalar, acc);
+    progress.end();
+    let b = source_term_with(scene, materials, polarization, acc);
     System { n, a, b }
 }
 
 /// B_e + B_lum per patch, flattened.
-pub fn source_term(scene: &Scene, scalar: bool, acc: &Accuracy) -> Vec<f64> {
-    source_term_with(scene, &scene.materials, scalar, acc)
+pub fn source_term(scene: &Scene, polarization: Polarization, acc: &Accuracy) -> Vec<f64> {
+    source_term_with(scene, &scene.materials, polarization, acc)
 }
 
 fn source_term_with(
     scene: &Scene,
     materials: &[Material],
-    scalar: bool,
+    polarization: Polarization,
     acc: &Accuracy,
 ) -> Vec<f64> {
     let geom = &scene.geometry;
@@ -173,10 +178,9 @@ fn source_term_with(
         .par_iter()
         .map(|p| {
             let mat = &materials[p.material];
-            let mut b = if scalar {
-                Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0)
-            } else {
-                mat.exitance
+            let mut b = match polarization {
+                Polarization::Scalar => Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0),
+                Polarization::Polarized => mat.exitance,
             };
             let on = [p.part];
             let recv = Receiver {
@@ -190,7 +194,7 @@ fn source_term_with(
                 let src = Source::luminaire(l);
                 let k = region_from_source(
                     &recv,
-                    scalar,
+                    polarization,
                     &src,
                     geom,
                     !lum_clear[li][p.part],
@@ -205,7 +209,22 @@ fn source_term_with(
 }
 
 /// E at every detector: E_lum(r_d) + Σ_j G_dj B_j.
-pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy) -> Vec<Stokes> {
+pub fn gather(
+    scene: &Scene,
+    radiosity: &[Stokes],
+    polarization: Polarization,
+    acc: &Accuracy,
+) -> Vec<Stokes> {
+    gather_with(scene, radiosity, polarization, acc, &Silent)
+}
+
+fn gather_with(
+    scene: &Scene,
+    radiosity: &[Stokes],
+    polarization: Polarization,
+    acc: &Accuracy,
+    progress: &dyn Progress,
+) -> Vec<Stokes> {
     let geom = &scene.geometry;
     scene
         .detectors
@@ -232,7 +251,7 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                 let g = point_from_source(
                     &recv,
                     Response::Detector,
-                    scalar,
+                    polarization,
                     &src,
                     geom,
                     check,
@@ -250,7 +269,7 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                 let g = point_from_source(
                     &recv,
                     Response::Detector,
-                    scalar,
+                    polarization,
                     &src,
                     geom,
                     !clear[p.part],
@@ -258,6 +277,7 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
                 );
                 e += g * b;
             }
+            progress.advance(1);
             e
         })
         .collect()
@@ -265,11 +285,23 @@ pub fn gather(scene: &Scene, radiosity: &[Stokes], scalar: bool, acc: &Accuracy)
 
 /// Assemble, solve and gather.
 pub fn solve(scene: &Scene, opts: &Options) -> Result<Solution> {
+    solve_with(scene, opts, &Silent)
+}
+
+/// [`solve`], reporting each phase (assembly, solve, gather) to `progress`.
+pub fn solve_with(scene: &Scene, opts: &Options, progress: &dyn Progress) -> Result<Solution> {
     check_memory(scene, opts)?;
     let t0 = Instant::now();
-    let system = assemble(scene, opts.scalar, &opts.accuracy);
+    let system = assemble_with(
+        scene,
+        &scene.materials,
+        opts.polarization,
+        &opts.accuracy,
+        progress,
+    );
     let assembly_seconds = t0.elapsed().as_secs_f64();
-    let sol = solve_system(scene, &system, opts)?;
+    check_cancelled(progress)?;
+    let sol = solve_system_with(scene, &system, opts, progress)?;
     Ok(Solution {
         assembly_seconds,
         ..sol
@@ -323,30 +355,27 @@ impl Basis {
                 ..m.clone()
             })
             .collect();
-        let f = assemble_with(scene, &fresnel, false, acc);
-        let l = assemble_with(scene, &lambert, false, acc);
+        let f = assemble_with(scene, &fresnel, Polarization::Polarized, acc, &Silent);
+        let l = assemble_with(scene, &lambert, Polarization::Polarized, acc, &Silent);
         Basis {
             n: f.n,
             a_f: f.a,
             a_l: l.a,
             b_f: f.b,
             b_l: l.b,
-            b_f_scalar: source_term_with(scene, &fresnel, true, acc),
-            b_l_scalar: source_term_with(scene, &lambert, true, acc),
+            b_f_scalar: source_term_with(scene, &fresnel, Polarization::Scalar, acc),
+            b_l_scalar: source_term_with(scene, &lambert, Polarization::Scalar, acc),
         }
     }
 
     /// The system for the scene's own `lambert`, `fresnel_fraction` and exitance (its
     /// geometry and indices of refraction must be those the basis was built with).
-    pub fn system(&self, scene: &Scene, scalar: bool) -> System {
+    pub fn system(&self, scene: &Scene, polarization: Polarization) -> System {
         let n = self.n;
         let coef: Vec<(f64, f64)> = scene
             .patches
             .iter()
-            .map(|p| {
-                let m = &scene.materials[p.material];
-                (m.fresnel_fraction, (1.0 - m.fresnel_fraction) * m.lambert)
-            })
+            .map(|p| scene.materials[p.material].mix_weights())
             .collect();
         let mut a = vec![0.0; n * n];
         a.par_chunks_mut(n).enumerate().for_each(|(col, out)| {
@@ -356,7 +385,7 @@ impl Basis {
             );
             for row in 0..n {
                 let (cf, cl) = coef[row / 4];
-                if scalar && (row % 4 != 0 || col % 4 != 0) {
+                if polarization.is_scalar() && (row % 4 != 0 || col % 4 != 0) {
                     out[row] = if row == col { 1.0 } else { 0.0 };
                     continue;
                 }
@@ -370,10 +399,10 @@ impl Basis {
                 let p = &scene.patches[row / 4];
                 let e = scene.materials[p.material].exitance;
                 let (cf, cl) = coef[row / 4];
-                if scalar && row % 4 != 0 {
+                if polarization.is_scalar() && row % 4 != 0 {
                     return 0.0;
                 }
-                if scalar {
+                if polarization.is_scalar() {
                     e[0] + cf * self.b_f_scalar[row] + cl * self.b_l_scalar[row]
                 } else {
                     e[row % 4] + cf * self.b_f[row] + cl * self.b_l[row]
@@ -411,15 +440,39 @@ pub fn same_transport_geometry(a: &Scene, b: &Scene) -> bool {
 
 /// Solve and gather with a prepared system.
 pub fn solve_system(scene: &Scene, system: &System, opts: &Options) -> Result<Solution> {
+    solve_system_with(scene, system, opts, &Silent)
+}
+
+/// [`solve_system`], reporting the solve and the gather to `progress`.
+pub fn solve_system_with(
+    scene: &Scene,
+    system: &System,
+    opts: &Options,
+    progress: &dyn Progress,
+) -> Result<Solution> {
     let matrix_bytes = check_memory(scene, opts)?;
+    progress.begin("solve", 0, "iterations");
     let report = system.solve(opts.solver, opts.tol)?;
+    progress.status(&format!(
+        "{} iterations, residual {:.2e}",
+        report.iterations, report.residual
+    ));
+    progress.end();
     let radiosity: Vec<Stokes> = report
         .x
         .chunks_exact(4)
         .map(Stokes::from_column_slice)
         .collect();
     let t1 = Instant::now();
-    let detectors = gather(scene, &radiosity, opts.scalar, &opts.accuracy);
+    progress.begin("gather", scene.detectors.len() as u64, "detectors");
+    let detectors = gather_with(
+        scene,
+        &radiosity,
+        opts.polarization,
+        &opts.accuracy,
+        progress,
+    );
+    progress.end();
     Ok(Solution {
         radiosity,
         detectors,

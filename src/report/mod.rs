@@ -3,4 +3,5 @@
 
 pub mod output;
 pub mod plot;
+pub mod records;
 pub mod sweep;

@@ -14,7 +14,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)
-        .map_err(|e| Error::failure(format!("cannot create directory {}: {e}", dir.display())))?;
+        .map_err(|e| Error::io(dir, format!("cannot create directory: {e}")))?;
     let tmp: PathBuf = dir.join(format!(
         ".{}.tmp{}",
         path.file_name().and_then(|s| s.to_str()).unwrap_or("out"),
@@ -28,10 +28,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })();
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::failure(format!(
-            "cannot write {}: {e}",
-            path.display()
-        )));
+        return Err(Error::io(path, format!("cannot write: {e}")));
     }
     Ok(())
 }
@@ -103,32 +100,6 @@ pub fn patches_csv(scene: &Scene, b: &[Stokes]) -> Result<Vec<u8>> {
         r
     });
     csv_bytes(&header, rows)
-}
-
-/// Emin, Eavg, Emax and uniformity Emin/Eavg of the illuminance of each detector set.
-pub fn detector_set_stats(scene: &Scene, e: &[Stokes]) -> serde_json::Value {
-    let mut out = serde_json::Map::new();
-    for s in &scene.detector_sets {
-        let v: Vec<f64> = s.range.clone().map(|i| e[i][0]).collect();
-        let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
-        let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let avg = v.iter().sum::<f64>() / v.len() as f64;
-        out.insert(
-            s.name.clone(),
-            serde_json::json!({
-                "points": v.len(),
-                "Emin": min, "Eavg": avg, "Emax": max,
-                "uniformity": if avg != 0.0 { min / avg } else { 0.0 },
-            }),
-        );
-    }
-    serde_json::Value::Object(out)
-}
-
-pub fn json_bytes(v: &serde_json::Value) -> Result<Vec<u8>> {
-    let mut s = serde_json::to_vec_pretty(v).map_err(|e| Error::failure(e.to_string()))?;
-    s.push(b'\n');
-    Ok(s)
 }
 
 /// Peak resident memory of this process (VmHWM), in bytes.

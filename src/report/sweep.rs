@@ -5,7 +5,10 @@
 //! one per value; anything else is re-assembled at each value.
 
 use crate::error::{Error, Result};
+use crate::mc::{self, McOptions};
 use crate::optics::stokes::Stokes;
+use crate::optics::Polarization;
+use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::{self, same_transport_geometry, Basis, Options};
 use crate::report::output::{csv_bytes, num};
 use crate::scene::Scene;
@@ -78,7 +81,7 @@ impl SweepSpec {
 #[derive(Clone, Debug)]
 pub struct SweepPoint {
     pub value: f64,
-    pub scalar: bool,
+    pub polarization: Polarization,
     /// "solve" or "mc".
     pub method: &'static str,
     pub irradiance: Vec<Stokes>,
@@ -94,13 +97,14 @@ pub fn scene_at(path: &Path, base: &[String], spec: &SweepSpec, v: f64) -> Resul
     Scene::load(path, &o)
 }
 
-/// Deterministic solves at every value, for each transport mode in `scalar_modes`.
+/// Deterministic solves at every value, for each transport in `polarizations`.
 pub fn sweep_solve(
     path: &Path,
     base: &[String],
     spec: &SweepSpec,
-    scalar_modes: &[bool],
+    polarizations: &[Polarization],
     opts: &Options,
+    progress: &dyn Progress,
 ) -> Result<Vec<SweepPoint>> {
     let first = scene_at(path, base, spec, spec.values[0])?;
     let np = first.patches.len();
@@ -111,45 +115,84 @@ pub fn sweep_solve(
         .unwrap_or(u64::MAX);
     let use_basis = Basis::memory_needed(np) + radiosity::memory_needed(np, opts.solver) / 2
         <= limit
-        && spec.values.len() * scalar_modes.len() > 1;
+        && spec.values.len() * polarizations.len() > 1;
     let basis = if use_basis {
         Some(Basis::assemble(&first, &opts.accuracy))
     } else {
         None
     };
     let mut out = Vec::new();
+    progress.begin(
+        "sweep",
+        (spec.values.len() * polarizations.len()) as u64,
+        "solves",
+    );
     for &v in &spec.values {
         let scene = scene_at(path, base, spec, v)?;
-        for &scalar in scalar_modes {
+        for &polarization in polarizations {
+            check_cancelled(progress)?;
             let o = Options {
-                scalar,
+                polarization,
                 ..opts.clone()
             };
             let sol = match &basis {
                 Some(b) if same_transport_geometry(&first, &scene) => {
-                    radiosity::solve_system(&scene, &b.system(&scene, scalar), &o)?
+                    radiosity::solve_system(&scene, &b.system(&scene, polarization), &o)?
                 }
                 _ => radiosity::solve(&scene, &o)?,
             };
             out.push(SweepPoint {
                 value: v,
-                scalar,
+                polarization,
                 method: "solve",
                 irradiance: sol.detectors,
                 std_error: None,
                 radiosity: Some(sol.radiosity),
             });
+            progress.advance(1);
         }
     }
+    progress.end();
     Ok(out)
 }
 
-pub fn mode_name(scalar: bool) -> &'static str {
-    if scalar {
-        "scalar"
-    } else {
-        "polarized"
+/// Monte Carlo runs at every value, for each transport in `polarizations`, each with
+/// `opts` (walks, seed, mode, threads); the points carry standard errors. Every value
+/// uses the same seed, so neighbouring values are correlated (common random numbers:
+/// differences between values are less noisy than the values themselves).
+pub fn sweep_mc(
+    path: &Path,
+    base: &[String],
+    spec: &SweepSpec,
+    polarizations: &[Polarization],
+    opts: &McOptions,
+    progress: &dyn Progress,
+) -> Result<Vec<SweepPoint>> {
+    let mut out = Vec::new();
+    let total = spec.values.len() as u64 * polarizations.len() as u64 * opts.walks;
+    progress.begin("sweep mc", total, "walks");
+    for &v in &spec.values {
+        let scene = scene_at(path, base, spec, v)?;
+        for &polarization in polarizations {
+            check_cancelled(progress)?;
+            let o = McOptions {
+                polarization,
+                ..opts.clone()
+            };
+            let r = mc::run(&scene, &o)?;
+            out.push(SweepPoint {
+                value: v,
+                polarization,
+                method: "mc",
+                irradiance: r.irradiance,
+                std_error: Some(r.std_error),
+                radiosity: None,
+            });
+            progress.advance(opts.walks);
+        }
     }
+    progress.end();
+    Ok(out)
 }
 
 /// sweep.csv (`value,mode,detector,name,x,y,z,I,Q,U,V` plus `_se` columns when any point
@@ -192,7 +235,7 @@ pub fn sweep_rows(
             }
             r.extend([
                 num(p.value),
-                mode_name(p.scalar).to_string(),
+                p.polarization.name().to_string(),
                 i.to_string(),
                 scene.detector_sets[d.set].name.clone(),
                 num(d.position.x),
@@ -216,13 +259,20 @@ pub fn sweep_rows(
 /// larger sets, in each mode; error bars of 2 standard errors where known.
 pub fn sweep_series(scene: &Scene, points: &[SweepPoint]) -> Vec<crate::report::plot::Series> {
     let mut series = Vec::new();
-    let modes: Vec<bool> = [false, true]
+    let modes: Vec<Polarization> = Polarization::ALL
         .into_iter()
-        .filter(|&m| points.iter().any(|p| p.scalar == m))
+        .filter(|&m| points.iter().any(|p| p.polarization == m))
         .collect();
-    for scalar in modes {
-        let pts: Vec<&SweepPoint> = points.iter().filter(|p| p.scalar == scalar).collect();
-        let suffix = if scalar { " (scalar)" } else { "" };
+    for polarization in modes {
+        let pts: Vec<&SweepPoint> = points
+            .iter()
+            .filter(|p| p.polarization == polarization)
+            .collect();
+        let suffix = if polarization.is_scalar() {
+            " (scalar)"
+        } else {
+            ""
+        };
         for set in &scene.detector_sets {
             let members: Vec<Vec<usize>> = if set.range.len() <= 12 {
                 set.range.clone().map(|i| vec![i]).collect()

@@ -1,0 +1,247 @@
+//! Typed output records: what `summary.json` holds for `solve` and for `mc`, with the
+//! Monte Carlo tallies. They serialize and deserialize (a later `merge` or `compare`
+//! reads them back), carry a format version, and a fingerprint of the scene and the
+//! options so that results of different scenes are never mixed.
+
+use crate::error::{Error, Result};
+use crate::mc::{McResult, Tally};
+use crate::optics::stokes::Stokes;
+use crate::optics::Polarization;
+use crate::scene::Scene;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// The version of the records' layout; bumped when a field changes meaning.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Illuminance statistics of one detector set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SetStats {
+    pub points: usize,
+    #[serde(rename = "Emin")]
+    pub e_min: f64,
+    #[serde(rename = "Eavg")]
+    pub e_avg: f64,
+    #[serde(rename = "Emax")]
+    pub e_max: f64,
+    /// Emin / Eavg (0 where Eavg = 0).
+    pub uniformity: f64,
+}
+
+/// Emin, Eavg, Emax and uniformity of the illuminance E.I of each detector set.
+pub fn detector_set_stats(scene: &Scene, e: &[Stokes]) -> BTreeMap<String, SetStats> {
+    scene
+        .detector_sets
+        .iter()
+        .map(|s| {
+            let v: Vec<f64> = s.range.clone().map(|i| e[i][0]).collect();
+            let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
+            let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let avg = v.iter().sum::<f64>() / v.len() as f64;
+            (
+                s.name.clone(),
+                SetStats {
+                    points: v.len(),
+                    e_min: min,
+                    e_avg: avg,
+                    e_max: max,
+                    uniformity: if avg != 0.0 { min / avg } else { 0.0 },
+                },
+            )
+        })
+        .collect()
+}
+
+/// summary.json of `polarad solve`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolveSummary {
+    pub format_version: u32,
+    /// [`scene_fingerprint`] of the solved scene.
+    pub scene_fingerprint: String,
+    pub scene: String,
+    pub overrides: Vec<String>,
+    /// "polarized" or "scalar".
+    pub mode: Polarization,
+    pub surfaces: usize,
+    pub patches: usize,
+    pub unknowns: usize,
+    pub detectors: usize,
+    pub solver: String,
+    pub tol: f64,
+    pub iterations: usize,
+    pub residual: f64,
+    pub assembly_seconds: f64,
+    pub solve_seconds: f64,
+    pub gather_seconds: f64,
+    pub matrix_bytes: u64,
+    pub peak_memory_bytes: Option<u64>,
+    pub detector_sets: BTreeMap<String, SetStats>,
+}
+
+/// One detector's raw Monte Carlo sums.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DetectorTally {
+    pub detector: usize,
+    pub sum: [f64; 4],
+    pub sum_sq: [f64; 4],
+}
+
+/// The raw tallies of a Monte Carlo run: enough to merge runs and form errors again.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TallyRecord {
+    pub count: u64,
+    pub per_detector: Vec<DetectorTally>,
+}
+
+impl TallyRecord {
+    pub fn from_tally(t: &Tally) -> Self {
+        TallyRecord {
+            count: t.count,
+            per_detector: (0..t.sum.len())
+                .map(|i| DetectorTally {
+                    detector: i,
+                    sum: t.sum[i].into(),
+                    sum_sq: t.sum_sq[i].into(),
+                })
+                .collect(),
+        }
+    }
+
+    /// The tally back, checking that detectors are numbered 0, 1, … in order.
+    pub fn to_tally(&self) -> Result<Tally> {
+        let mut t = Tally::new(self.per_detector.len());
+        t.count = self.count;
+        for (i, d) in self.per_detector.iter().enumerate() {
+            if d.detector != i {
+                return Err(Error::input(format!(
+                    "tally row {i} is for detector {}, expected {i}",
+                    d.detector
+                )));
+            }
+            t.sum[i] = Stokes::from(d.sum);
+            t.sum_sq[i] = Stokes::from(d.sum_sq);
+        }
+        Ok(t)
+    }
+}
+
+/// summary.json of `polarad mc`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct McSummary {
+    pub format_version: u32,
+    pub scene_fingerprint: String,
+    /// Fingerprint of the scene and every option that changes what a walk scores
+    /// (mode, transport): runs with equal `fingerprint` may be merged.
+    pub fingerprint: String,
+    pub scene: String,
+    pub overrides: Vec<String>,
+    /// "continuous" or "patches".
+    pub mode: String,
+    /// "polarized" or "scalar".
+    pub transport: Polarization,
+    pub seed: u64,
+    pub walks: u64,
+    pub collisions: u64,
+    pub local_estimates: u64,
+    pub seconds: f64,
+    pub collisions_per_second: f64,
+    pub local_estimates_per_second: f64,
+    pub detector_sets: BTreeMap<String, SetStats>,
+    pub tallies: TallyRecord,
+}
+
+impl McSummary {
+    /// The record of a run of `mode` and `transport` on `scene`.
+    pub fn new(
+        scene: &Scene,
+        overrides: &[String],
+        mode: &str,
+        transport: Polarization,
+        seed: u64,
+        r: &McResult,
+    ) -> Self {
+        let scene_fp = scene_fingerprint(scene);
+        let per_s = |x: u64| x as f64 / r.seconds.max(1e-12);
+        McSummary {
+            format_version: FORMAT_VERSION,
+            fingerprint: fingerprint(&[&scene_fp, mode, transport.name()]),
+            scene_fingerprint: scene_fp,
+            scene: scene.source.display().to_string(),
+            overrides: overrides.to_vec(),
+            mode: mode.to_string(),
+            transport,
+            seed,
+            walks: r.walks,
+            collisions: r.collisions,
+            local_estimates: r.local_estimates,
+            seconds: r.seconds,
+            collisions_per_second: per_s(r.collisions),
+            local_estimates_per_second: per_s(r.local_estimates),
+            detector_sets: detector_set_stats(scene, &r.irradiance),
+            tallies: TallyRecord::from_tally(&r.tally),
+        }
+    }
+}
+
+/// FNV-1a, 64 bits: a stable hash (the same on every machine and Rust version).
+struct Fnv(u64);
+
+impl std::fmt::Write for Fnv {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        for b in s.bytes() {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        Ok(())
+    }
+}
+
+/// A hex fingerprint of `parts` (each is separated from the next, so ["ab", "c"] and
+/// ["a", "bc"] differ).
+pub fn fingerprint(parts: &[&str]) -> String {
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    for p in parts {
+        let _ = write!(h, "{}:{p};", p.len());
+    }
+    format!("{:016x}", h.0)
+}
+
+/// A fingerprint of what the scene is, not of how its file is written: materials, the
+/// cut of every surface into patches, luminaires and detectors (positions, normals,
+/// names), each number at full precision. Meshes read from OBJ files are covered.
+pub fn scene_fingerprint(scene: &Scene) -> String {
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    let _ = write!(h, "{:?}", scene.materials);
+    for p in &scene.patches {
+        let _ = write!(h, "{:?}{}{};", p.region, p.material, p.part);
+    }
+    for l in &scene.luminaires {
+        let _ = write!(h, "{:?}{}{:?};", l.region, l.flux, l.stokes);
+    }
+    for d in &scene.detectors {
+        let _ = write!(h, "{:?}{:?}{};", d.position, d.normal, d.set);
+    }
+    for s in &scene.detector_sets {
+        let _ = write!(h, "{}{:?};", s.name, s.range);
+    }
+    format!("{:016x}", h.0)
+}
+
+/// Pretty JSON of a record, with a final newline.
+pub fn to_json<T: Serialize>(v: &T) -> Result<Vec<u8>> {
+    let mut s = serde_json::to_vec_pretty(v).map_err(|e| Error::failure(e.to_string()))?;
+    s.push(b'\n');
+    Ok(s)
+}
+
+/// A record read back from JSON, with the file named in the error.
+pub fn from_json<T: for<'de> Deserialize<'de>>(path: &std::path::Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::Parse {
+        file: path.to_path_buf(),
+        line: e.line(),
+        col: e.column(),
+        message: e.to_string(),
+    })
+}
