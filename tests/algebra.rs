@@ -1,5 +1,5 @@
 //! Polarization algebra against ORACLES.md (Mitsuba 3.9's `mueller.specular_reflection`)
-//! and the laws of MODEL.md §2–4.
+//! and the laws of docs/model.md §2–4 (eqs. 3–17).
 
 use approx::assert_relative_eq;
 use glam::DVec3;

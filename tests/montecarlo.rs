@@ -1,5 +1,5 @@
 //! The Monte Carlo solver against itself (reproducibility) and against the deterministic
-//! patch system (MODEL.md §8). Run in release: `cargo test --release --test montecarlo`.
+//! patch system (docs/model.md §9). Run in release: `cargo test --release --test montecarlo`.
 
 use polarad::mc::{self, McOptions, McResult, Mode};
 use polarad::optics::stokes::Stokes;
@@ -8,7 +8,7 @@ use polarad::radiosity;
 use polarad::scene::Scene;
 use std::path::Path;
 
-/// The seed paper's room (MODEL.md §8) with the floor line of scenes/paper_room.toml and a
+/// The seed paper's room (docs/model.md §9) with the floor line of scenes/paper_room.toml and a
 /// few detectors off the room's mirror planes (x = 0.5, y = 0.5, x = y, x = 1 − y), where
 /// U and V vanish by symmetry, plus two on walls (other frames) and one in mid-air.
 const ROOM: &str = r#"
@@ -114,9 +114,9 @@ fn deterministic(scene: &Scene, scalar: bool) -> Vec<Stokes> {
 /// Patches-mode MC against the deterministic solution of the same mesh; returns the
 /// largest |diff| / se over all components of all detectors.
 ///
-/// Tolerance (MODEL.md §8): |E_mc − E_det| ≤ 4·se + 1e-4·|E_det.I| per component.
+/// Tolerance (docs/model.md §9, eq. 43): |E_mc − E_det| ≤ 4·se + 1e-4·|E_det.I| per component.
 ///
-/// Reasoning: in patches mode the walk estimates exactly the patch system of MODEL.md §6
+/// Reasoning: in patches mode the walk estimates exactly the patch system of docs/model.md §6
 /// ((I − K)B = B_e + B_lum and the gather G), so E_mc is an unbiased mean of N ≥ 4·10⁵
 /// i.i.d. walk scores. Their variance is finite: every local estimate is bounded
 /// (k(r_d, ·) ≤ 1/(π r²), r at least the distance from the detector to the nearest

@@ -1,4 +1,4 @@
-//! The deterministic solver: closure, reciprocity, physics limits (MODEL.md §5–6,
+//! The deterministic solver: closure, reciprocity, physics limits (docs/model.md §5–6,
 //! ORACLES.md enclosures), solver agreement and occlusion.
 
 use glam::DVec3;

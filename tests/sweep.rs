@@ -188,7 +188,7 @@ fn paper_experiment_files_and_claims() {
         // Polarization itself changes the result far less than the Fresnel reflectance.
         assert!((r.polarized / r.scalar - 1.0).abs() < 0.05 * d_det.abs());
     }
-    // MODEL.md §8: about 10% below a = 0 at a = 0.2, more than 20% below at a = 0.6.
+    // docs/model.md §9 (the seed paper's claims): about 10% below a = 0 at a = 0.2, more than 20% below at a = 0.6.
     let d = |a: f64| {
         report
             .rows
@@ -202,4 +202,89 @@ fn paper_experiment_files_and_claims() {
     assert!(d(0.2) < -0.07 && d(0.2) > -0.13, "{}", d(0.2));
     assert!(d(0.6) < -0.20, "{}", d(0.6));
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `sweep --method mc` runs Monte Carlo at every value and agrees with `--method solve`
+/// within the standard errors. Patch mode estimates the deterministic patch system
+/// exactly (docs/model.md eq. 35), so at each value and component the difference is
+/// normal with the reported se; 4·se bounds it with two-sided probability 6e-5 per
+/// comparison (about 0.8% for the 132 compared here, with fixed seeds: reproducible). The
+/// 1e-4·|E.I| term is the deterministic quadrature allowance, as in tests/montecarlo.rs.
+#[test]
+fn sweep_mc_agrees_with_sweep_solve_within_standard_errors() {
+    let dir = std::env::temp_dir().join(format!("polarad-sweep-mc-{}", std::process::id()));
+    let run = |method: &str, extra: &[&str]| {
+        let out = dir.join(method);
+        let mut args = vec![
+            "sweep",
+            "scenes/paper_room.toml",
+            "--set",
+            "materials.wall.fresnel_fraction=0:1:0.5",
+            "--set",
+            "mesh.divisions=3",
+            "--method",
+            method,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_polarad"))
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "sweep --method {method}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(out.join("sweep.svg").exists());
+        let text = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+        let mut rd = csv::Reader::from_reader(text.as_bytes());
+        let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+        let rows: Vec<Vec<String>> = rd
+            .records()
+            .map(|r| r.unwrap().iter().map(String::from).collect())
+            .collect();
+        (header, rows)
+    };
+    let (hs, solve) = run("solve", &[]);
+    let (hm, mc) = run(
+        "mc",
+        &["--walks", "200000", "--mode", "patches", "--seed", "3"],
+    );
+    assert!(!hs.contains(&"I_se".to_string()));
+    assert_eq!(&hm[..hs.len()], &hs[..], "mc extends the solve columns");
+    assert_eq!(&hm[hs.len()..], ["I_se", "Q_se", "U_se", "V_se"]);
+    assert_eq!(solve.len(), mc.len());
+    assert_eq!(solve.len(), 3 * 411, "3 values × 411 detectors");
+    let col = |h: &[String], n: &str| h.iter().position(|c| c == n).unwrap();
+    let mut compared = 0;
+    for (s, m) in solve.iter().zip(&mc) {
+        assert_eq!(
+            s[..7],
+            m[..7],
+            "same value, mode and detector in the same order"
+        );
+        if m[3] != "floor_line" {
+            continue;
+        }
+        let e_i: f64 = s[col(&hs, "I")].parse().unwrap();
+        for c in ["I", "Q", "U", "V"] {
+            let a: f64 = s[col(&hs, c)].parse().unwrap();
+            let b: f64 = m[col(&hm, c)].parse().unwrap();
+            let se: f64 = m[col(&hm, &format!("{c}_se"))].parse().unwrap();
+            assert!(se.is_finite() && se >= 0.0);
+            let tol = 4.0 * se + 1e-4 * e_i.abs();
+            assert!(
+                (a - b).abs() <= tol,
+                "value {} detector {} {c}: solve {a} mc {b} ± {se}",
+                s[0],
+                s[2]
+            );
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 3 * 11 * 4);
+    let _ = std::fs::remove_dir_all(&dir);
 }

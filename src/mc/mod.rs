@@ -1,4 +1,4 @@
-//! The Monte Carlo solver: random walks with local estimates (MODEL.md §7).
+//! The Monte Carlo solver: random walks with local estimates (docs/model.md §7, eqs. 29–35).
 //!
 //! A walk starts on a source — a luminaire or an emitting patch, chosen with probability
 //! proportional to its flux — at a point uniform by area, with the vector weight
@@ -15,7 +15,7 @@
 //!
 //! In [`Mode::Patches`] the walk is moved, after each collision on patch i, to a uniform
 //! random point of P_i before it scores and continues: this estimates exactly the patch
-//! system of MODEL.md §6, so it must agree with [`crate::radiosity::solve`] on the same
+//! system of docs/model.md §6 (eq. 35), so it must agree with [`crate::radiosity::solve`] on the same
 //! mesh to within its standard errors (plus the quadrature error of the deterministic
 //! integrals).
 //!
@@ -23,7 +23,7 @@
 //! is an unbiased estimate of E_d; the result is the mean over walks, and the standard
 //! error comes from the spread of the x_w (sum and sum of squares per component, kept in
 //! [`Tally`] so that independent runs can be merged). This is the same as the brief
-//! "Q_0 = (Φ_total / N) · s_e, summed over walks" of MODEL.md §7.
+//! "Q_0 = (Φ_total / N) · s_e, summed over walks" of docs/model.md eq. 29.
 //!
 //! Cost: almost all the time goes into the local estimates (one `transport::link` per
 //! node and detector). Set-up work keeps them to what can be non-zero: for every part and
@@ -63,9 +63,9 @@ pub const ROULETTE: f64 = 0.5;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
-    /// Estimates the exact equation of MODEL.md §5.
+    /// Estimates the exact equation, docs/model.md eq. 18.
     Continuous,
-    /// Estimates the patch system of MODEL.md §6 on the scene's mesh.
+    /// Estimates the patch system of docs/model.md eq. 25 on the scene's mesh.
     Patches,
 }
 
@@ -736,6 +736,7 @@ impl<'a> Ctx<'a> {
                 {
                     continue;
                 }
+                // The local estimate R(φ)·Q·k (eq. 32).
                 acc[d as usize] += detector_response(self.polarization, &l, q);
             }
         }
@@ -816,8 +817,9 @@ impl<'a> Ctx<'a> {
                     break; // the back of a surface: absorbed (k = 0)
                 };
                 let material = &scene.materials[self.part_material[hit.part]];
+                // Q_n = ρ R Q_{n−1} (eq. 31).
                 q = reflection_block(material, self.polarization, Direction::Forward, &l) * q;
-                // Russian roulette on Q.I.
+                // Russian roulette on Q.I (eq. 33).
                 if q[0] < threshold {
                     let survive = q[0] / threshold;
                     if survive.is_nan() || survive <= 0.0 || uniform(&mut rng) >= survive {

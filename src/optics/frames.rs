@@ -1,4 +1,5 @@
-//! Meridian reference frames and the rotations between them (MODEL.md §2).
+//! Meridian reference frames and the rotations between them (docs/model.md §2: meridian frame eq. 3, tangent fallback eq. 4, φ eq. 5, dot-product
+//! rotation eqs. 7–8).
 
 use crate::optics::stokes::Rotator;
 use glam::DVec3;

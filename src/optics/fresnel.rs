@@ -1,4 +1,4 @@
-//! Fresnel reflection for a complex index η = n + ik (MODEL.md §3).
+//! Fresnel reflection for a complex index η = n + ik (docs/model.md §3, eqs. 11–15; Mitsuba 3 `mueller.h` `specular_reflection`).
 
 use crate::optics::stokes::Mueller;
 use nalgebra::Complex;
@@ -19,7 +19,7 @@ pub fn amplitudes(cos_i: f64, n: f64, k: f64) -> (Complex<f64>, Complex<f64>) {
     (rs, rp)
 }
 
-/// The Fresnel entries (A, B, C, S) of MODEL.md §3 at cos θi = `cos_i`.
+/// The Fresnel entries (A, B, C, S) of docs/model.md eq. 14 at cos θi = `cos_i`.
 ///
 /// A = (Rs + Rp)/2, B = (Rs − Rp)/2, C + iS = r_p conj(r_s) = sqrt(Rs Rp) e^{iΔ},
 /// Δ = arg r_p − arg r_s (so C = S = 0 where Rs Rp = 0, with no trigonometry).

@@ -1,4 +1,4 @@
-//! Stokes vectors and Mueller matrices (MODEL.md §1).
+//! Stokes vectors and Mueller matrices (docs/model.md §1, eq. 1; the rotator R(φ): eqs. 6, 9).
 //!
 //! A Stokes vector S = (I, Q, U, V) is always expressed in a reference frame
 //! (x, y = d × x) perpendicular to the propagation direction d:
@@ -32,7 +32,7 @@ pub fn e11() -> Mueller {
 }
 
 /// A frame rotation R(φ), stored as (cos 2φ, sin 2φ) so that it can be formed from dot
-/// products without trigonometric calls (MODEL.md §2):
+/// products without trigonometric calls (docs/model.md eq. 7):
 ///
 /// R(φ) = [[1,0,0,0],[0,cos2φ,sin2φ,0],[0,−sin2φ,cos2φ,0],[0,0,0,1]]
 /// maps S in frame 1 to S in frame 2 (Mitsuba's `rotator(φ)`).

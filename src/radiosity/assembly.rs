@@ -220,17 +220,17 @@ fn inner(
             return split(sum);
         }
     }
+    let source_point = |p: DVec3| SurfacePoint {
+        position: p,
+        normal: src.normal,
+        tangent: src.tangent,
+        on: src.on,
+    };
     // Where only the intensity can travel, frames are not needed.
     if response.intensity_only(polarization) {
         let mut acc00 = 0.0;
         region.for_each_gauss(order, |p, w| {
-            let sp = SurfacePoint {
-                position: p,
-                normal: src.normal,
-                tangent: src.tangent,
-                on: src.on,
-            };
-            let Some((k, cos_i)) = kernel(recv, &sp) else {
+            let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
                 return;
             };
             if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
@@ -242,13 +242,9 @@ fn inner(
         return;
     }
     region.for_each_gauss(order, |p, w| {
-        let sp = SurfacePoint {
-            position: p,
-            normal: src.normal,
-            tangent: src.tangent,
-            on: src.on,
+        let Some(l) = link(recv, &source_point(p)) else {
+            return;
         };
-        let Some(l) = link(recv, &sp) else { return };
         if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
             return;
         }

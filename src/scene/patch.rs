@@ -1,4 +1,4 @@
-//! Patches: the pieces of the deterministic scheme (MODEL.md §6).
+//! Patches: the pieces of the deterministic scheme (docs/model.md §6, eq. 24).
 //!
 //! Each patch is a [`Region`] of one part (planar primitive) of one surface, with a
 //! centroid, unit normal, tangent, area and a Gauss integration rule on itself.
