@@ -250,3 +250,38 @@ fn help_lists_subcommands() {
     let o = polarad(&["frobnicate"]);
     assert_exit(&o, 2, "an unknown subcommand");
 }
+
+/// Issue 11: an `--out` that names an existing file is a bad argument (exit 2), found
+/// before any work; a huge `--threads` is clamped with a notice, not obeyed.
+#[test]
+fn out_naming_a_file_is_a_bad_argument_and_threads_are_clamped() {
+    let file = std::env::temp_dir().join(format!("polarad-out-file-{}", std::process::id()));
+    std::fs::write(&file, "x").unwrap();
+    for cmd in ["solve", "mc"] {
+        let o = polarad(&[
+            cmd,
+            "scenes/paper_room.toml",
+            "--set",
+            "mesh.divisions=2",
+            "--out",
+            file.to_str().unwrap(),
+        ]);
+        assert_exit(&o, 2, cmd);
+        assert!(stderr(&o).contains("is not a directory"), "{}", stderr(&o));
+    }
+    let out = std::env::temp_dir().join(format!("polarad-threads-{}", std::process::id()));
+    let o = polarad(&[
+        "mc",
+        "scenes/paper_room.toml",
+        "--walks",
+        "5000",
+        "--threads",
+        "10000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_exit(&o, 0, "mc --threads 10000");
+    assert!(stderr(&o).contains("clamped"), "{}", stderr(&o));
+    let _ = std::fs::remove_file(&file);
+    let _ = std::fs::remove_dir_all(&out);
+}

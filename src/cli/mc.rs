@@ -1,7 +1,9 @@
 //! `polarad mc`: Monte Carlo local estimates; writes detectors.csv (with standard
 //! errors) and summary.json (with the raw tallies).
 
-use super::{check_walks, default_out, progress::TerminalProgress, SceneArgs};
+use super::{
+    check_out_dir, check_threads, check_walks, default_out, progress::TerminalProgress, SceneArgs,
+};
 use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::mc::{self, McOptions, Mode};
@@ -49,21 +51,20 @@ pub fn parse_mode(s: &str) -> Result<Mode> {
 pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
     let mode = parse_mode(&a.mode)?;
     check_walks(a.walks)?;
-    if a.threads == Some(0) {
-        return Err(Error::input("--threads must be at least 1"));
-    }
+    let threads = check_threads(a.threads)?;
     let scene = a.scene.load()?;
     let out = a
         .out
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, "-mc"));
+    check_out_dir(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = McOptions {
         walks: a.walks,
         seed: a.seed,
         mode,
         polarization,
-        threads: a.threads,
+        threads,
     };
     let r = mc::run_with(&scene, &opts, &TerminalProgress::new(quiet))?;
     let summary = McSummary::new(&scene, &a.scene.set, &a.mode, polarization, a.seed, &r);

@@ -52,3 +52,35 @@ pub fn check_walks(walks: u64) -> Result<()> {
     }
     Ok(())
 }
+
+/// Refuses an output path that exists and is not a directory (a bad argument, exit 2),
+/// before any work is done.
+pub fn check_out_dir(out: &Path) -> Result<()> {
+    if out.exists() && !out.is_dir() {
+        return Err(Error::input(format!(
+            "--out {}: exists and is not a directory",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The worker-thread count: at least 1, at most [`MAX_THREADS_PER_CORE`] per core (more
+/// threads only add scheduling cost: 10000 threads took over 60 s for 20000 walks).
+/// A larger request is clamped with a notice on stderr.
+pub fn check_threads(threads: Option<usize>) -> Result<Option<usize>> {
+    let Some(t) = threads else { return Ok(None) };
+    if t == 0 {
+        return Err(Error::input("--threads must be at least 1"));
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let max = MAX_THREADS_PER_CORE * cores;
+    if t > max {
+        eprintln!("note: --threads {t} clamped to {max} ({MAX_THREADS_PER_CORE} per core, {cores} cores); results do not depend on the thread count");
+        return Ok(Some(max));
+    }
+    Ok(Some(t))
+}
+
+/// See [`check_threads`].
+pub const MAX_THREADS_PER_CORE: usize = 4;

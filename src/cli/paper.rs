@@ -1,6 +1,6 @@
 //! `polarad paper`: the seed paper's experiment (an application of the library).
 
-use super::{check_walks, progress::TerminalProgress};
+use super::{check_out_dir, check_walks, progress::TerminalProgress};
 use clap::Args;
 use polarad::apps::paper;
 use polarad::error::Result;
@@ -24,6 +24,7 @@ pub struct PaperArgs {
 
 pub fn run(a: &PaperArgs, quiet: bool) -> Result<()> {
     check_walks(a.walks)?;
+    check_out_dir(&a.out)?;
     let opts = paper::PaperOptions {
         scene: a.scene.clone().unwrap_or_else(paper::default_scene),
         out: a.out.clone(),

@@ -1,7 +1,7 @@
 //! `polarad solve`: the deterministic solve; writes detectors.csv, patches.csv and
 //! summary.json.
 
-use super::{check_tol, default_out, progress::TerminalProgress, SceneArgs};
+use super::{check_out_dir, check_tol, default_out, progress::TerminalProgress, SceneArgs};
 use clap::Args;
 use polarad::error::Result;
 use polarad::optics::Polarization;
@@ -38,6 +38,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, ""));
+    check_out_dir(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = radiosity::Options {
         solver,

@@ -1,7 +1,10 @@
 //! `polarad sweep`: step one scene value and solve (or run Monte Carlo) at each; writes
 //! sweep.csv and sweep.svg.
 
-use super::{check_walks, default_out, mc::parse_mode, progress::TerminalProgress};
+use super::{
+    check_out_dir, check_threads, check_walks, default_out, mc::parse_mode,
+    progress::TerminalProgress,
+};
 use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::mc::McOptions;
@@ -74,6 +77,11 @@ pub fn run(a: &SweepArgs, quiet: bool) -> Result<()> {
         vec![Polarization::from_scalar_flag(a.scalar)]
     };
     let progress = TerminalProgress::new(quiet);
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(&a.scene, "-sweep"));
+    check_out_dir(&out)?;
     let first = sweep::scene_at(&a.scene, &fixed, &spec, spec.values[0])?;
     let points = match a.method.as_str() {
         "solve" => sweep::sweep_solve(
@@ -89,14 +97,12 @@ pub fn run(a: &SweepArgs, quiet: bool) -> Result<()> {
         )?,
         "mc" => {
             check_walks(a.walks)?;
-            if a.threads == Some(0) {
-                return Err(Error::input("--threads must be at least 1"));
-            }
+            let threads = check_threads(a.threads)?;
             let opts = McOptions {
                 walks: a.walks,
                 seed: a.seed,
                 mode: parse_mode(&a.mode)?,
-                threads: a.threads,
+                threads,
                 ..Default::default()
             };
             sweep::sweep_mc(&a.scene, &fixed, &spec, &modes, &opts, &progress)?
@@ -107,10 +113,6 @@ pub fn run(a: &SweepArgs, quiet: bool) -> Result<()> {
             )))
         }
     };
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| default_out(&a.scene, "-sweep"));
     output::write_atomic(
         &out.join("sweep.csv"),
         &sweep::sweep_csv(&first, &points, false)?,

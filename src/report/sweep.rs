@@ -49,10 +49,15 @@ impl SweepSpec {
         if step <= 0.0 || stop < start {
             return Err(bad("STEP must be > 0 and STOP >= START"));
         }
-        let n = ((stop - start) / step + 1e-9).floor() as usize + 1;
-        if n > MAX_VALUES {
-            return Err(bad(&format!("that is {n} values, more than {MAX_VALUES}")));
+        // Count in floating point before converting: (STOP − START)/STEP may exceed any
+        // integer (0:1:1e-20, 0:1e300:1).
+        let count = ((stop - start) / step + 1e-9).floor() + 1.0;
+        if !(count.is_finite() && count <= MAX_VALUES as f64) {
+            return Err(bad(&format!(
+                "that is {count:.3e} values, more than {MAX_VALUES}"
+            )));
         }
+        let n = count as usize;
         // Values are formed as start + k·step and rounded to 12 significant digits so that
         // 0.1·3 prints as 0.3.
         let values = (0..n)
