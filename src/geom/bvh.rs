@@ -6,7 +6,6 @@
 //! query, the parts that end lies on, and those are skipped.
 
 use crate::geom::region::Region;
-use crate::scene::Part;
 use glam::{DVec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
@@ -79,10 +78,12 @@ fn f32v(v: DVec3) -> Vec3A {
 }
 
 impl Geometry {
-    pub fn build(parts: &[Part]) -> Geometry {
+    /// The index over these planar parts (a scene's parts, in their order: part i is
+    /// `parts[i]`, its normal `parts[i].normal()`).
+    pub fn build(parts: &[Region]) -> Geometry {
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        let bounds: Vec<(DVec3, DVec3)> = parts.iter().map(|p| p.region.bounds()).collect();
+        let bounds: Vec<(DVec3, DVec3)> = parts.iter().map(|r| r.bounds()).collect();
         for (a, b) in &bounds {
             lo = lo.min(*a);
             hi = hi.max(*b);
@@ -114,9 +115,9 @@ impl Geometry {
         let prims = bvh
             .primitive_indices
             .iter()
-            .map(|&i| (parts[i as usize].region, i as usize))
+            .map(|&i| (parts[i as usize], i as usize))
             .collect();
-        let plain: Vec<(DVec3, Region)> = parts.iter().map(|p| (p.normal, p.region)).collect();
+        let plain: Vec<(DVec3, Region)> = parts.iter().map(|r| (r.normal(), *r)).collect();
         let mut g = Geometry {
             bvh,
             prims,

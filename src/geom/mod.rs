@@ -3,5 +3,6 @@
 //! Knows nothing of scene files or materials.
 
 pub mod bvh;
+pub mod mesh;
 pub mod quadrature;
 pub mod region;

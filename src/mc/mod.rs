@@ -45,7 +45,6 @@ use glam::DVec3;
 use rand::Rng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
-use std::f64::consts::PI;
 use std::time::Instant;
 
 /// Largest (node key × detector) table of visibility shortcuts that is built (8 bytes each).
@@ -210,224 +209,6 @@ enum SourceRef {
     Patch(usize),
 }
 
-/// How to find the patch of a part that contains a point of the part.
-#[derive(Clone, Debug)]
-enum Locate {
-    /// Parallelogram grid n1 × n2 (index j·n1 + i); (a1, a2) the dual basis of (e1, e2).
-    Grid {
-        origin: DVec3,
-        a1: DVec3,
-        a2: DVec3,
-        n1: usize,
-        n2: usize,
-    },
-    /// Triangle grid of n² triangles (see Region::grid).
-    Tri {
-        origin: DVec3,
-        a1: DVec3,
-        a2: DVec3,
-        n: usize,
-    },
-    /// Disk-sector grid, rings × sectors (index i·sectors + j), rings equal by area.
-    Sector {
-        center: DVec3,
-        u: DVec3,
-        v: DVec3,
-        a0: f64,
-        da: f64,
-        th0: f64,
-        dth: f64,
-        rings: usize,
-        sectors: usize,
-    },
-    /// Linear search with Region::contains_planar.
-    Search,
-}
-
-struct PartPatches {
-    ids: Vec<usize>,
-    locate: Locate,
-}
-
-fn dual_basis(e1: DVec3, e2: DVec3) -> (DVec3, DVec3) {
-    let (a, b, c) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-    let det = a * c - b * b;
-    ((e1 * c - e2 * b) / det, (e2 * a - e1 * b) / det)
-}
-
-#[inline]
-fn cell(x: f64, n: usize) -> usize {
-    if x <= 0.0 {
-        0
-    } else {
-        (x as usize).min(n - 1)
-    }
-}
-
-impl PartPatches {
-    /// Position in `ids` of the patch containing `p` (a point of the part's plane).
-    #[inline]
-    fn locate(&self, p: DVec3, scene: &Scene) -> usize {
-        match self.locate {
-            Locate::Grid {
-                origin,
-                a1,
-                a2,
-                n1,
-                n2,
-            } => {
-                let q = p - origin;
-                let i = cell(q.dot(a1) * n1 as f64, n1);
-                let j = cell(q.dot(a2) * n2 as f64, n2);
-                j * n1 + i
-            }
-            Locate::Tri { origin, a1, a2, n } => {
-                let q = p - origin;
-                let (x, y) = (q.dot(a1) * n as f64, q.dot(a2) * n as f64);
-                let j = cell(y, n);
-                let mut i = cell(x, n);
-                if i + j > n - 1 {
-                    i = n - 1 - j;
-                }
-                let inverted = (x - i as f64) + (y - j as f64) > 1.0 && i + j + 1 < n;
-                2 * n * j - j * j + 2 * i + inverted as usize
-            }
-            Locate::Sector {
-                center,
-                u,
-                v,
-                a0,
-                da,
-                th0,
-                dth,
-                rings,
-                sectors,
-            } => {
-                let q = p - center;
-                let (x, y) = (q.dot(u), q.dot(v));
-                let i = cell((x * x + y * y - a0) / da, rings);
-                let mut th = y.atan2(x);
-                while th < th0 {
-                    th += 2.0 * PI;
-                }
-                let j = cell((th - th0) / dth, sectors);
-                i * sectors + j
-            }
-            Locate::Search => {
-                let pts = &scene.patches;
-                if let Some(k) = self
-                    .ids
-                    .iter()
-                    .position(|&i| pts[i].region.contains_planar(p, 1e-9))
-                {
-                    return k;
-                }
-                // Rounding put p just outside every patch: take the nearest centroid.
-                let mut best = (f64::INFINITY, 0);
-                for (k, &i) in self.ids.iter().enumerate() {
-                    let d = (pts[i].centroid - p).length_squared();
-                    if d < best.0 {
-                        best = (d, k);
-                    }
-                }
-                best.1
-            }
-        }
-    }
-
-    fn build(region: &Region, ids: Vec<usize>, scene: &Scene) -> PartPatches {
-        let n = ids.len();
-        let first = ids.first().map(|&i| scene.patches[i].region);
-        let guess = match (*region, first) {
-            (_, None) => Locate::Search,
-            (
-                Region::Parallelogram { origin, e1, e2 },
-                Some(Region::Parallelogram { e1: f1, .. }),
-            ) => {
-                let n1 = (e1.length() / f1.length()).round().max(1.0) as usize;
-                let (a1, a2) = dual_basis(e1, e2);
-                if n % n1 == 0 {
-                    Locate::Grid {
-                        origin,
-                        a1,
-                        a2,
-                        n1,
-                        n2: n / n1,
-                    }
-                } else {
-                    Locate::Search
-                }
-            }
-            (Region::Triangle { v0, e1, e2 }, Some(_)) => {
-                let k = (n as f64).sqrt().round() as usize;
-                let (a1, a2) = dual_basis(e1, e2);
-                if k * k == n {
-                    Locate::Tri {
-                        origin: v0,
-                        a1,
-                        a2,
-                        n: k,
-                    }
-                } else {
-                    Locate::Search
-                }
-            }
-            (
-                Region::Sector {
-                    center,
-                    u,
-                    v,
-                    r0,
-                    r1,
-                    th0,
-                    th1,
-                },
-                Some(Region::Sector {
-                    th0: f0, th1: f1, ..
-                }),
-            ) => {
-                let sectors = ((th1 - th0) / (f1 - f0)).round().max(1.0) as usize;
-                if n % sectors == 0 {
-                    let rings = n / sectors;
-                    Locate::Sector {
-                        center,
-                        u,
-                        v,
-                        a0: r0 * r0,
-                        da: (r1 * r1 - r0 * r0) / rings as f64,
-                        th0,
-                        dth: (th1 - th0) / sectors as f64,
-                        rings,
-                        sectors,
-                    }
-                } else {
-                    Locate::Search
-                }
-            }
-            _ => Locate::Search,
-        };
-        let mut pp = PartPatches { ids, locate: guess };
-        if !matches!(pp.locate, Locate::Search) {
-            // Check the guessed layout against every patch (centroid and a few interior points).
-            let ok = pp.ids.iter().enumerate().all(|(k, &i)| {
-                let r = &scene.patches[i].region;
-                [
-                    r.centroid(),
-                    r.point(0.1, 0.2),
-                    r.point(0.9, 0.8),
-                    r.point(0.95, 0.05),
-                ]
-                .iter()
-                .all(|&p| pp.locate(p, scene) == k)
-            });
-            if !ok {
-                pp.locate = Locate::Search;
-            }
-        }
-        pp
-    }
-}
-
 /// Θ = 1 between detector `d` and every point of luminaire `l` in front of it: no part
 /// (other than those the ends lie on) separates them — each part has both ends on one
 /// side of its plane, or lies behind one end's plane.
@@ -496,7 +277,6 @@ struct Ctx<'a> {
     per_key: bool,
     part_on: Vec<[usize; 1]>,
     part_material: Vec<usize>,
-    part_patches: Vec<PartPatches>,
     sources: Vec<SourceRef>,
     /// Cumulative flux of `sources`.
     cdf: Vec<f64>,
@@ -582,19 +362,6 @@ impl<'a> Ctx<'a> {
             .iter()
             .map(|p| scene.surfaces[p.surface].material)
             .collect();
-        let mut ids: Vec<Vec<usize>> = vec![Vec::new(); np];
-        for (i, p) in scene.patches.iter().enumerate() {
-            ids[p.part].push(i);
-        }
-        let part_patches: Vec<PartPatches> = if opts.mode == Mode::Patches {
-            ids.into_iter()
-                .enumerate()
-                .map(|(p, v)| PartPatches::build(&scene.parts[p].region, v, scene))
-                .collect()
-        } else {
-            Vec::new()
-        };
-
         let mut sources = Vec::new();
         let mut cdf = Vec::new();
         let mut source_state = Vec::new();
@@ -638,7 +405,6 @@ impl<'a> Ctx<'a> {
             per_key,
             part_on: (0..np).map(|p| [p]).collect(),
             part_material,
-            part_patches,
             sources,
             cdf,
             total_flux: acc,
@@ -822,9 +588,8 @@ impl<'a> Ctx<'a> {
                     key: hit.part,
                 };
                 if self.patches_mode {
-                    let pp = &self.part_patches[hit.part];
-                    let k = pp.locate(point, scene);
-                    let patch = &scene.patches[pp.ids[k]];
+                    let k = scene.parts[hit.part].layout.locate(point);
+                    let patch = &scene.patches[k];
                     node.point.position = patch.region.point(uniform(&mut rng), uniform(&mut rng));
                 }
             }
@@ -959,77 +724,6 @@ mod tests {
         for _ in 0..1000 {
             let u = uniform(&mut r);
             assert!((0.0..1.0).contains(&u));
-        }
-    }
-
-    #[test]
-    fn patch_lookup_finds_the_containing_patch_on_every_shape() {
-        let text = r#"
-[mesh]
-divisions = 5
-
-[materials.m]
-lambert = 0.5
-
-[[surfaces]]
-type = "quad"
-origin = [0.0, 0.0, 0.0]
-edge1 = [1.0, 0.2, 0.0]
-edge2 = [0.3, 0.0, 0.8]
-material = "m"
-
-[[surfaces]]
-type = "quad"
-origin = [0.0, 0.0, 2.0]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 1.0, 0.0]
-divisions = [3, 7]
-material = "m"
-
-[[surfaces]]
-type = "triangle"
-vertices = [[0.0, 0.0, 3.0], [1.0, 0.0, 3.0], [0.2, 0.9, 3.2]]
-material = "m"
-
-[[surfaces]]
-type = "disk"
-center = [0.0, 0.0, 5.0]
-normal = [0.2, 0.1, 1.0]
-radius = 0.5
-material = "m"
-
-[[luminaires]]
-type = "disk"
-center = [0.5, 0.5, 1.0]
-normal = [0.0, 0.0, -1.0]
-radius = 0.1
-flux = 1.0
-
-[[detectors]]
-name = "d"
-type = "points"
-normal = [0.0, 0.0, 1.0]
-points = [[0.5, 0.5, 0.5]]
-"#;
-        let scene = Scene::from_str(text, std::path::Path::new("t.toml"), &[]).unwrap();
-        let mut rng = block_rng(5, 5);
-        for (p, part) in scene.parts.iter().enumerate() {
-            let ids: Vec<usize> = (0..scene.patches.len())
-                .filter(|&i| scene.patches[i].part == p)
-                .collect();
-            let pp = PartPatches::build(&part.region, ids, &scene);
-            assert!(
-                !matches!(pp.locate, Locate::Search),
-                "part {p}: no direct lookup"
-            );
-            for _ in 0..2000 {
-                let x = part.region.point(uniform(&mut rng), uniform(&mut rng));
-                let k = pp.locate(x, &scene);
-                assert!(
-                    scene.patches[pp.ids[k]].region.contains_planar(x, 1e-9),
-                    "part {p}: {x} not in patch {k}"
-                );
-            }
         }
     }
 

@@ -8,6 +8,7 @@ pub mod patch;
 
 use crate::error::{at_span, line_col, Error, Result};
 use crate::geom::bvh::Geometry;
+use crate::geom::mesh::{Layout, PatchLayout};
 use crate::geom::region::{disk, Region};
 use crate::optics::frames::any_perpendicular;
 use crate::optics::material::Material;
@@ -169,6 +170,9 @@ pub struct Part {
     pub name: String,
     pub normal: DVec3,
     pub tangent: DVec3,
+    /// How the part is cut into patches (they are `layout.patches()` of
+    /// [`Scene::patches`]), and the patch containing a point.
+    pub layout: PatchLayout,
 }
 
 /// A Lambertian luminaire: it emits, but neither reflects nor blocks light.
@@ -827,8 +831,8 @@ impl<'a> Builder<'a> {
             for (region, label) in pieces {
                 let part = parts.len();
                 let tangent = region.tangent();
-                let pieces = cut_region(&region, cut, kind, s);
-                for r in pieces {
+                let layout = PatchLayout::new(&region, cut_layout(&region, cut, s), patches.len());
+                for r in PatchLayout::cut(&region, layout.layout) {
                     patches.push(Patch::new(r, si, part, material, tangent));
                 }
                 parts.push(Part {
@@ -837,6 +841,7 @@ impl<'a> Builder<'a> {
                     region,
                     surface: si,
                     name: label,
+                    layout,
                 });
             }
             surfaces.push(Surface {
@@ -1083,7 +1088,8 @@ impl<'a> Builder<'a> {
             )));
         }
 
-        let geometry = Geometry::build(&parts);
+        let regions: Vec<Region> = parts.iter().map(|p| p.region).collect();
+        let geometry = Geometry::build(&regions);
         Ok(Scene {
             source: self.path.to_path_buf(),
             materials,
@@ -1346,24 +1352,25 @@ fn box_faces(lo: DVec3, hi: DVec3, inside: bool) -> Vec<(Region, &'static str)> 
         .collect()
 }
 
-fn cut_region(region: &Region, cut: Cut, kind: &str, s: &SurfaceDef) -> Vec<Region> {
-    match *region {
+/// How a part with `region` is cut: the layout that `cut` (and, for disks, the surface's
+/// `rings` and `sectors`) asks for.
+fn cut_layout(region: &Region, cut: Cut, s: &SurfaceDef) -> Layout {
+    let (n1, n2) = match *region {
         Region::Parallelogram { e1, e2, .. } => match cut {
-            Cut::Divisions(a, b) => region.grid(a, b),
-            Cut::Size(h) => region.grid(
+            Cut::Divisions(a, b) => (a, b),
+            Cut::Size(h) => (
                 ((e1.length() / h).ceil() as usize).max(1),
                 ((e2.length() / h).ceil() as usize).max(1),
             ),
         },
         Region::Triangle { e1, e2, .. } => match cut {
-            Cut::Divisions(a, _) => region.grid(a, a),
+            Cut::Divisions(a, _) => (a, a),
             Cut::Size(h) => {
                 let l = e1.length().max(e2.length()).max((e1 - e2).length());
-                region.grid(((l / h).ceil() as usize).max(1), 0)
+                (((l / h).ceil() as usize).max(1), 1)
             }
         },
         Region::Sector { r1, .. } => {
-            let _ = kind;
             let (mut rings, mut sectors) = match cut {
                 Cut::Divisions(a, _) => {
                     let r = a.div_ceil(2).max(1);
@@ -1381,7 +1388,150 @@ fn cut_region(region: &Region, cut: Cut, kind: &str, s: &SurfaceDef) -> Vec<Regi
             if let Some(n) = &s.sectors {
                 sectors = (*n.get_ref()).clamp(1, 100_000) as usize;
             }
-            region.grid(rings, sectors)
+            (rings, sectors)
+        }
+    };
+    Layout::for_region(region, n1, n2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every shape: quads (default and [n1, n2] cuts), a triangle, a disk, a box and a
+    /// mesh cut further.
+    fn all_shapes() -> Scene {
+        let obj = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pyramid.obj");
+        let text = format!(
+            r#"
+[mesh]
+divisions = 5
+
+[materials.m]
+lambert = 0.5
+
+[[surfaces]]
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [1.0, 0.2, 0.0]
+edge2 = [0.3, 0.0, 0.8]
+material = "m"
+
+[[surfaces]]
+type = "quad"
+origin = [0.0, 0.0, 2.0]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 1.0, 0.0]
+divisions = [3, 7]
+material = "m"
+
+[[surfaces]]
+type = "triangle"
+vertices = [[0.0, 0.0, 3.0], [1.0, 0.0, 3.0], [0.2, 0.9, 3.2]]
+material = "m"
+
+[[surfaces]]
+type = "disk"
+center = [0.0, 0.0, 5.0]
+normal = [0.2, 0.1, 1.0]
+radius = 0.5
+material = "m"
+
+[[surfaces]]
+type = "disk"
+center = [3.0, 0.0, 5.0]
+normal = [0.0, 0.0, 1.0]
+radius = 0.5
+rings = 2
+sectors = 7
+material = "m"
+
+[[surfaces]]
+type = "box"
+min = [-3.0, -3.0, -3.0]
+max = [-2.0, -1.0, -2.5]
+divisions = [2, 3]
+facing = "outside"
+material = "m"
+
+[[surfaces]]
+type = "mesh"
+file = "{obj}"
+translate = [5.0, 0.0, 0.0]
+material = "m"
+
+[[surfaces]]
+type = "mesh"
+file = "{obj}"
+translate = [8.0, 0.0, 0.0]
+divisions = 3
+material = "m"
+
+[[luminaires]]
+type = "disk"
+center = [0.5, 0.5, 1.0]
+normal = [0.0, 0.0, -1.0]
+radius = 0.1
+flux = 1.0
+
+[[detectors]]
+name = "d"
+type = "points"
+normal = [0.0, 0.0, 1.0]
+points = [[0.5, 0.5, 0.5]]
+"#
+        );
+        Scene::from_str(&text, Path::new("t.toml"), &[]).unwrap()
+    }
+
+    #[test]
+    fn parts_store_their_patches_in_layout_order() {
+        let scene = all_shapes();
+        let mut next = 0;
+        for (p, part) in scene.parts.iter().enumerate() {
+            assert_eq!(part.layout.first, next, "part {p}");
+            next += part.layout.len();
+            for i in part.layout.patches() {
+                assert_eq!(scene.patches[i].part, p);
+            }
+        }
+        assert_eq!(next, scene.patches.len());
+    }
+
+    #[test]
+    fn locate_of_each_patch_centroid_returns_that_patch() {
+        let scene = all_shapes();
+        for (i, patch) in scene.patches.iter().enumerate() {
+            let layout = &scene.parts[patch.part].layout;
+            assert_eq!(
+                layout.locate(patch.centroid),
+                i,
+                "{}",
+                scene.parts[patch.part].name
+            );
+        }
+    }
+
+    #[test]
+    fn patch_lookup_finds_the_containing_patch_on_every_shape() {
+        let scene = all_shapes();
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (p, part) in scene.parts.iter().enumerate() {
+            for _ in 0..2000 {
+                let x = part.region.point(uniform(), uniform());
+                let k = part.layout.locate(x);
+                assert!(
+                    part.layout.patches().contains(&k)
+                        && scene.patches[k].region.contains_planar(x, 1e-9),
+                    "part {p}: {x} not in patch {k}"
+                );
+            }
         }
     }
 }
