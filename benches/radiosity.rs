@@ -1,8 +1,9 @@
 //! Assembly and each linear solver on the paper room at two mesh sizes.
 use criterion::{criterion_group, criterion_main, Criterion};
+use polarad::progress::Silent;
 use polarad::radiosity::assemble;
 use polarad::radiosity::assembly::Accuracy;
-use polarad::radiosity::solvers::SolverKind;
+use polarad::radiosity::solvers::{self, SolverKind};
 use polarad::scene::Scene;
 use std::path::Path;
 
@@ -42,7 +43,7 @@ fn bench(c: &mut Criterion) {
         );
         for kind in SolverKind::ALL {
             g.bench_function(format!("solve/{}/{div}div", kind.name()), |b| {
-                b.iter(|| sys.solve(kind, 1e-10).unwrap())
+                b.iter(|| solvers::solve(sys.operator(), sys.rhs(), kind, 1e-10, &Silent).unwrap())
             });
         }
     }

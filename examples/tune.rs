@@ -30,13 +30,14 @@ fn main() {
     let t0 = std::time::Instant::now();
     let sys = assemble(&scene, polarad::optics::Polarization::Scalar, &acc);
     let dt = t0.elapsed().as_secs_f64();
-    let n = sys.n;
+    let a = sys.dense().expect("the assembled system is dense");
+    let n = sys.unknowns();
     let mut worst: f64 = 0.0;
     for i in (0..n).step_by(4) {
         let mut s = 0.0;
         for j in (0..n).step_by(4) {
             if i != j {
-                s -= sys.a[j * n + i];
+                s -= a[(i, j)];
             }
         }
         worst = worst.max((s - 1.0).abs());

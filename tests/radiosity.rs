@@ -3,8 +3,9 @@
 
 use glam::DVec3;
 use polarad::optics::Polarization;
+use polarad::progress::Silent;
 use polarad::radiosity::assembly::{point_from_source, Accuracy, Response, Source};
-use polarad::radiosity::solvers::SolverKind;
+use polarad::radiosity::solvers::{self, SolverKind};
 use polarad::radiosity::{assemble, solve, Options};
 use polarad::scene::Scene;
 use polarad::transport::SurfacePoint;
@@ -37,12 +38,13 @@ fn closed_box(div: usize, lambert: f64, extra_material: &str) -> String {
 /// F_ij = K_ij(0,0)/ρ_d from the assembled system A = I − K (column-major).
 fn form_factors(s: &Scene) -> (usize, Vec<f64>) {
     let sys = assemble(s, Polarization::Scalar, &Accuracy::default());
-    let np = sys.n / 4;
+    let np = sys.patches();
+    let a = sys.dense().expect("the assembled system is dense");
     let mut f = vec![0.0; np * np];
     for i in 0..np {
         for j in 0..np {
             if i != j {
-                f[i * np + j] = -sys.a[(4 * j) * sys.n + 4 * i];
+                f[i * np + j] = -a[(4 * i, 4 * j)];
             }
         }
     }
@@ -192,11 +194,10 @@ fn conductor_walls_make_circular_polarization_dielectric_do_not() {
 fn solvers_agree_on_the_paper_room() {
     let s = paper(&["mesh.divisions=6", "materials.wall.fresnel_fraction=0.5"]);
     let sys = assemble(&s, Polarization::Polarized, &Accuracy::default());
-    let reference = sys.solve(SolverKind::Lu, 1e-13).unwrap();
+    let solve = |kind, tol| solvers::solve(sys.operator(), sys.rhs(), kind, tol, &Silent);
+    let reference = solve(SolverKind::Lu, 1e-13).unwrap();
     for kind in SolverKind::ALL {
-        let r = sys
-            .solve(kind, 1e-10)
-            .unwrap_or_else(|e| panic!("{}: {e}", kind.name()));
+        let r = solve(kind, 1e-10).unwrap_or_else(|e| panic!("{}: {e}", kind.name()));
         let scale = reference.x.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         let worst =
             r.x.iter()

@@ -2,7 +2,13 @@
 //! and gather the detectors' Stokes irradiance E(r_d) = E_lum(r_d) + Σ_j G_dj B_j.
 
 pub mod assembly;
+pub mod dense;
+pub mod operator;
 pub mod solvers;
+
+pub use dense::DenseOperator;
+pub use operator::{Operator, System};
+pub use solvers::memory_needed;
 
 use crate::error::{Error, Result};
 use crate::geom::bvh::point_region;
@@ -12,7 +18,7 @@ use crate::progress::{check_cancelled, Progress, Silent};
 use crate::radiosity::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Source,
 };
-use crate::radiosity::solvers::{SolveReport, SolverKind, System};
+use crate::radiosity::solvers::{SolveReport, SolverKind};
 use crate::scene::Scene;
 use crate::transport::{Polarization, Response, SurfacePoint};
 use rayon::prelude::*;
@@ -55,16 +61,6 @@ pub struct Solution {
     pub matrix_bytes: u64,
 }
 
-/// Bytes the chosen solver holds: the matrix, plus the factors for LU.
-pub fn memory_needed(n_patches: usize, solver: SolverKind) -> u64 {
-    let n = 4 * n_patches as u64;
-    let copies = match solver {
-        SolverKind::Lu => 2,
-        _ => 1,
-    };
-    copies * n * n * 8
-}
-
 /// MemAvailable from /proc/meminfo, in bytes.
 pub fn available_memory() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/meminfo").ok()?;
@@ -77,29 +73,47 @@ fn gib(b: u64) -> f64 {
     b as f64 / (1u64 << 30) as f64
 }
 
+/// The memory limit of `opts`: its own, or 80% of the available memory.
+pub fn memory_limit(opts: &Options) -> u64 {
+    opts.memory_limit
+        .or_else(|| available_memory().map(|a| a / 10 * 8))
+        .unwrap_or(u64::MAX)
+}
+
 /// Refuses, before any allocation, a dense system that would not fit.
 pub fn check_memory(scene: &Scene, opts: &Options) -> Result<u64> {
-    let need = memory_needed(scene.patches.len(), opts.solver);
-    let limit = opts
-        .memory_limit
-        .or_else(|| available_memory().map(|a| a / 10 * 8))
-        .unwrap_or(u64::MAX);
+    let np = scene.patches.len();
+    let need = memory_needed(np, opts.solver);
+    let limit = memory_limit(opts);
     if need > limit {
-        return Err(Error::failure(format!(
-            "the dense system of {} patches ({} unknowns) needs {:.2} GiB with solver {}, more than the {:.2} GiB allowed; \
-             cut the surfaces more coarsely (divisions / patch_size), choose --solver jacobi or bicgstab (one copy of the matrix), \
-             or use `polarad mc`",
-            scene.patches.len(),
-            4 * scene.patches.len(),
-            gib(need),
-            opts.solver.name(),
-            gib(limit)
-        )));
+        let copies = opts.solver.solver().dense_copies();
+        let fewer = solvers::names(|k| k.solver().dense_copies() < copies);
+        let advice = if fewer.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", choose --solver {fewer} (they hold one copy of the matrix, {} holds {copies})",
+                opts.solver.name()
+            )
+        };
+        return Err(Error::Memory {
+            needed: need,
+            available: limit,
+            message: format!(
+                "the dense system of {np} patches ({} unknowns) needs {:.2} GiB with solver {}, \
+                 more than the {:.2} GiB allowed; cut the surfaces more coarsely (divisions / \
+                 patch_size){advice}, or use `polarad mc`",
+                4 * np,
+                gib(need),
+                opts.solver.name(),
+                gib(limit)
+            ),
+        });
     }
     Ok(need)
 }
 
-/// The system (I − K) B = B_e + B_lum, A column-major.
+/// The system (I − K) B = B_e + B_lum, with A a [`DenseOperator`].
 pub fn assemble(scene: &Scene, polarization: Polarization, acc: &Accuracy) -> System {
     assemble_with(scene, &scene.materials, polarization, acc, &Silent)
 }
@@ -113,6 +127,18 @@ pub fn assemble_with(
     acc: &Accuracy,
     progress: &dyn Progress,
 ) -> System {
+    let (a, b) = assemble_dense(scene, materials, polarization, acc, progress);
+    System::new(Box::new(a), b)
+}
+
+/// A = I − K (column-major) and b of [`assemble_with`].
+fn assemble_dense(
+    scene: &Scene,
+    materials: &[Material],
+    polarization: Polarization,
+    acc: &Accuracy,
+    progress: &dyn Progress,
+) -> (DenseOperator, Vec<f64>) {
     let np = scene.patches.len();
     progress.begin("assembly", np as u64, "patches");
     let n = 4 * np;
@@ -149,7 +175,7 @@ pub fn assemble_with(
     });
     progress.end();
     let b = source_term_with(scene, materials, polarization, acc);
-    System { n, a, b }
+    (DenseOperator::from_column_major(n, a), b)
 }
 
 /// B_e + B_lum per patch, flattened.
@@ -329,10 +355,10 @@ pub struct Basis {
 }
 
 impl Basis {
-    /// Bytes the basis and one combined system take.
-    pub fn memory_needed(n_patches: usize) -> u64 {
-        let n = 4 * n_patches as u64;
-        3 * n * n * 8
+    /// Bytes the basis (two dense matrices) and one combined system solved with
+    /// `solver` take.
+    pub fn memory_needed(n_patches: usize, solver: SolverKind) -> u64 {
+        2 * DenseOperator::matrix_bytes(n_patches) + memory_needed(n_patches, solver)
     }
 
     pub fn assemble(scene: &Scene, acc: &Accuracy) -> Basis {
@@ -355,14 +381,14 @@ impl Basis {
                 ..m.clone()
             })
             .collect();
-        let f = assemble_with(scene, &fresnel, Polarization::Polarized, acc, &Silent);
-        let l = assemble_with(scene, &lambert, Polarization::Polarized, acc, &Silent);
+        let (a_f, b_f) = assemble_dense(scene, &fresnel, Polarization::Polarized, acc, &Silent);
+        let (a_l, b_l) = assemble_dense(scene, &lambert, Polarization::Polarized, acc, &Silent);
         Basis {
-            n: f.n,
-            a_f: f.a,
-            a_l: l.a,
-            b_f: f.b,
-            b_l: l.b,
+            n: a_f.nrows(),
+            a_f: a_f.into_column_major(),
+            a_l: a_l.into_column_major(),
+            b_f,
+            b_l,
             b_f_scalar: source_term_with(scene, &fresnel, Polarization::Scalar, acc),
             b_l_scalar: source_term_with(scene, &lambert, Polarization::Scalar, acc),
         }
@@ -409,7 +435,7 @@ impl Basis {
                 }
             })
             .collect();
-        System { n, a, b }
+        System::new(Box::new(DenseOperator::from_column_major(n, a)), b)
     }
 }
 
@@ -452,7 +478,13 @@ pub fn solve_system_with(
 ) -> Result<Solution> {
     let matrix_bytes = check_memory(scene, opts)?;
     progress.begin("solve", 0, "iterations");
-    let report = system.solve(opts.solver, opts.tol)?;
+    let report = solvers::solve(
+        system.operator(),
+        system.rhs(),
+        opts.solver,
+        opts.tol,
+        progress,
+    )?;
     progress.status(&format!(
         "{} iterations, residual {:.2e}",
         report.iterations, report.residual

@@ -113,13 +113,9 @@ pub fn sweep_solve(
 ) -> Result<Vec<SweepPoint>> {
     let first = scene_at(path, base, spec, spec.values[0])?;
     let np = first.patches.len();
-    // The basis path needs three dense matrices; fall back to plain solves otherwise.
-    let limit = opts
-        .memory_limit
-        .or_else(|| radiosity::available_memory().map(|a| a / 10 * 8))
-        .unwrap_or(u64::MAX);
-    let use_basis = Basis::memory_needed(np) + radiosity::memory_needed(np, opts.solver) / 2
-        <= limit
+    // The basis path holds two dense matrices beside the combined system; fall back to
+    // plain solves when they do not fit.
+    let use_basis = Basis::memory_needed(np, opts.solver) <= radiosity::memory_limit(opts)
         && spec.values.len() * polarizations.len() > 1;
     let basis = if use_basis {
         Some(Basis::assemble(&first, &opts.accuracy))

@@ -1,0 +1,87 @@
+//! Unpreconditioned BiCGSTAB (van der Vorst 1992). Needs only [`Operator::apply`].
+//!
+//! (faer 0.24's `matrix_free::bicgstab` returned Ok with a relative residual of 0.9 on
+//! this system in our tests, so the textbook recurrence is used instead.)
+
+use super::{checked_residual, dot, norm, rhs_norm, Monitor, Solved, Solver};
+use crate::error::{Error, Result};
+use crate::progress::Progress;
+use crate::radiosity::operator::Operator;
+
+pub struct Bicgstab;
+
+impl Solver for Bicgstab {
+    fn name(&self) -> &'static str {
+        "bicgstab"
+    }
+
+    fn aliases(&self) -> &'static [&'static str] {
+        &["krylov"]
+    }
+
+    fn solve(
+        &self,
+        op: &dyn Operator,
+        b: &[f64],
+        tol: f64,
+        progress: &dyn Progress,
+    ) -> Result<Solved> {
+        let n = op.nrows();
+        let mut mon = Monitor::new(self.name(), tol, progress);
+        let mut x = vec![0.0; n];
+        let mut r = b.to_vec();
+        let mut r0 = r.clone();
+        let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+        let mut v = vec![0.0; n];
+        let mut p = vec![0.0; n];
+        let mut s = vec![0.0; n];
+        let mut t = vec![0.0; n];
+        loop {
+            let (res, replaced) = checked_residual(op, b, &x, &mut r, tol);
+            if replaced {
+                // The recurrence drifted from the true residual: restart from it.
+                r0.clone_from(&r);
+                (rho, alpha, omega) = (1.0, 1.0, 1.0);
+                v.fill(0.0);
+                p.fill(0.0);
+            }
+            if mon.converged(res)? {
+                return Ok(mon.solved(x));
+            }
+            let rho_new = dot(&r0, &r);
+            if rho_new == 0.0 || omega == 0.0 {
+                return Err(breakdown(mon.iterations(), norm(&r) / rhs_norm(b)));
+            }
+            let beta = (rho_new / rho) * (alpha / omega);
+            rho = rho_new;
+            for i in 0..n {
+                p[i] = r[i] + beta * (p[i] - omega * v[i]);
+            }
+            op.apply(&p, &mut v);
+            alpha = rho / dot(&r0, &v);
+            for i in 0..n {
+                s[i] = r[i] - alpha * v[i];
+            }
+            op.apply(&s, &mut t);
+            let tt = dot(&t, &t);
+            omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
+            for i in 0..n {
+                x[i] += alpha * p[i] + omega * s[i];
+                r[i] = s[i] - omega * t[i];
+            }
+        }
+    }
+}
+
+/// ρ = 0 or ω = 0: the recurrence cannot go on.
+fn breakdown(iterations: usize, residual: f64) -> Error {
+    Error::NoConvergence {
+        solver: "bicgstab",
+        iterations,
+        residual,
+        message: format!(
+            "solver bicgstab broke down (ρ or ω = 0) after {iterations} iterations at a \
+             relative residual of {residual:.3e}; try --solver lu or gauss-seidel"
+        ),
+    }
+}

@@ -1,0 +1,36 @@
+//! Jacobi: x ← x + (b − A x), i.e. B ← b + K B, the bounce-by-bounce Neumann series
+//! (eq. 26). Needs only [`Operator::apply`].
+
+use super::{norm, residual, rhs_norm, Monitor, Solved, Solver};
+use crate::error::Result;
+use crate::progress::Progress;
+use crate::radiosity::operator::Operator;
+
+pub struct Jacobi;
+
+impl Solver for Jacobi {
+    fn name(&self) -> &'static str {
+        "jacobi"
+    }
+
+    fn solve(
+        &self,
+        op: &dyn Operator,
+        b: &[f64],
+        tol: f64,
+        progress: &dyn Progress,
+    ) -> Result<Solved> {
+        let mut mon = Monitor::new(self.name(), tol, progress);
+        let bn = rhs_norm(b);
+        let mut x = b.to_vec();
+        loop {
+            let r = residual(op, b, &x);
+            if mon.converged(norm(&r) / bn)? {
+                return Ok(mon.solved(x));
+            }
+            for (xi, ri) in x.iter_mut().zip(&r) {
+                *xi += ri;
+            }
+        }
+    }
+}

@@ -1,0 +1,326 @@
+//! Linear solvers for the 4×4-block system A x = b, A = I − K, behind one interface.
+//!
+//! Every solver sees the matrix only through [`Operator`] (dense, matrix-free or
+//! hierarchical alike) and implements [`Solver`] in a file of its own. The registry
+//! below is the one list of solvers: adding one is a new file here plus one registry
+//! line, which declares its module, its [`SolverKind`] variant and its place in
+//! [`SolverKind::ALL`].
+//!
+//! [`solve`] runs the chosen solver, then checks its answer honestly: it computes the
+//! true relative residual ‖b − A x‖/‖b‖ and returns [`Error::NoConvergence`] when it is
+//! above the tolerance or not finite, whatever the solver's own recurrence said.
+
+use crate::error::{Error, Result};
+use crate::progress::Progress;
+use crate::radiosity::dense::DenseOperator;
+use crate::radiosity::operator::Operator;
+use std::time::Instant;
+
+/// Declares the solver modules, [`SolverKind`] and [`SolverKind::ALL`] from one list of
+/// `Variant => module::Type` lines.
+macro_rules! registry {
+    ($($(#[$doc:meta])* $variant:ident => $module:ident :: $solver:ident,)*) => {
+        $(pub mod $module;)*
+
+        /// A linear solver, by name (see [`SolverKind::parse`]).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+        pub enum SolverKind {
+            $($(#[$doc])* $variant,)*
+        }
+
+        impl SolverKind {
+            /// Every solver, in registry order.
+            pub const ALL: [SolverKind; [$(stringify!($variant)),*].len()] =
+                [$(SolverKind::$variant),*];
+
+            /// The solver's implementation.
+            pub fn solver(self) -> &'static dyn Solver {
+                match self {
+                    $(SolverKind::$variant => &$module::$solver,)*
+                }
+            }
+        }
+    };
+}
+
+registry! {
+    /// Dense LU with partial pivoting (faer).
+    Lu => lu::Lu,
+    /// Jacobi: x ← x + (b − A x), i.e. B ← b + K B, the bounce-by-bounce Neumann series.
+    Jacobi => jacobi::Jacobi,
+    /// Block Gauss–Seidel over the 4×4 patch blocks.
+    GaussSeidel => gauss_seidel::GaussSeidel,
+    /// BiCGSTAB (Krylov), unpreconditioned.
+    Bicgstab => bicgstab::Bicgstab,
+}
+
+/// A linear solver of A x = b.
+pub trait Solver: Sync {
+    /// The name the command line takes (`--solver NAME`) and reports.
+    fn name(&self) -> &'static str;
+
+    /// Other names `parse` accepts.
+    fn aliases(&self) -> &'static [&'static str] {
+        &[]
+    }
+
+    /// How many copies of a dense matrix the solver holds at once on a dense operator,
+    /// the operator's own included (LU: the matrix and its factors).
+    fn dense_copies(&self) -> u64 {
+        1
+    }
+
+    /// Solves A x = b to relative residual `tol`, reporting each iteration's relative
+    /// residual to `progress` (`status`, then `advance(1)`) and returning
+    /// [`Error::Cancelled`] when `progress.cancelled()`.
+    fn solve(
+        &self,
+        op: &dyn Operator,
+        b: &[f64],
+        tol: f64,
+        progress: &dyn Progress,
+    ) -> Result<Solved>;
+
+    /// Accepts or refuses the answer given its true relative residual. The default (for
+    /// iterative solvers) refuses a residual above `tol` or not finite.
+    fn accept(&self, residual: f64, tol: f64, iterations: usize) -> Result<()> {
+        if residual.is_finite() && residual <= tol {
+            Ok(())
+        } else {
+            Err(no_convergence(self.name(), iterations, residual, tol))
+        }
+    }
+}
+
+/// What a [`Solver`] returns before [`solve`] checks it.
+pub struct Solved {
+    pub x: Vec<f64>,
+    pub iterations: usize,
+}
+
+impl SolverKind {
+    pub fn name(&self) -> &'static str {
+        self.solver().name()
+    }
+
+    /// The solver called `s` (its name or one of its aliases).
+    pub fn parse(s: &str) -> Result<SolverKind> {
+        SolverKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s || k.solver().aliases().contains(&s))
+            .ok_or_else(|| {
+                Error::input(format!(
+                    "unknown solver '{s}'; choose one of: {}",
+                    names(|_| true)
+                ))
+            })
+    }
+}
+
+/// The names of the solvers that pass `keep`, comma-separated.
+pub fn names(keep: impl Fn(SolverKind) -> bool) -> String {
+    SolverKind::ALL
+        .into_iter()
+        .filter(|&k| keep(k))
+        .map(|k| k.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Bytes a dense system of `n_patches` patches needs with solver `kind`: the copies of
+/// the matrix it holds at once (one for the iterative solvers, two for LU).
+pub fn memory_needed(n_patches: usize, kind: SolverKind) -> u64 {
+    kind.solver().dense_copies() * DenseOperator::matrix_bytes(n_patches)
+}
+
+#[derive(Clone, Debug)]
+pub struct SolveReport {
+    pub x: Vec<f64>,
+    pub solver: SolverKind,
+    pub iterations: usize,
+    /// ‖b − A x‖₂ / ‖b‖₂ at the end, computed from x (not the solver's recurrence).
+    pub residual: f64,
+    pub seconds: f64,
+}
+
+/// Iteration cap of the iterative solvers.
+pub const MAX_ITERATIONS: usize = 10_000;
+
+/// Solves A x = b with `kind` to relative residual `tol`, reporting the iterations to
+/// `progress`; refuses an answer whose true residual is above `tol` (LU: a singular
+/// system).
+pub fn solve(
+    op: &dyn Operator,
+    b: &[f64],
+    kind: SolverKind,
+    tol: f64,
+    progress: &dyn Progress,
+) -> Result<SolveReport> {
+    assert_eq!(
+        op.nrows(),
+        b.len(),
+        "the right-hand side has {} entries for {} unknowns",
+        b.len(),
+        op.nrows()
+    );
+    if !(tol > 0.0 && tol.is_finite()) {
+        return Err(Error::input(format!(
+            "the solver tolerance must be a positive number, not {tol}"
+        )));
+    }
+    let t0 = Instant::now();
+    let solver = kind.solver();
+    let Solved { x, iterations } = solver.solve(op, b, tol, progress)?;
+    let residual = relative_residual(op, b, &x);
+    solver.accept(residual, tol, iterations)?;
+    Ok(SolveReport {
+        x,
+        solver: kind,
+        iterations,
+        residual,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// r = b − A x.
+pub fn residual(op: &dyn Operator, b: &[f64], x: &[f64]) -> Vec<f64> {
+    let mut ax = vec![0.0; op.nrows()];
+    op.apply(x, &mut ax);
+    b.iter().zip(&ax).map(|(bi, ai)| bi - ai).collect()
+}
+
+/// ‖b − A x‖₂ / ‖b‖₂ (‖b − A x‖₂ when b = 0).
+pub fn relative_residual(op: &dyn Operator, b: &[f64], x: &[f64]) -> f64 {
+    let r = norm(&residual(op, b, x));
+    let bn = norm(b);
+    if bn == 0.0 {
+        r
+    } else {
+        r / bn
+    }
+}
+
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+pub fn norm(v: &[f64]) -> f64 {
+    dot(v, v).sqrt()
+}
+
+/// ‖b‖₂, kept away from 0 so that iterative solvers can divide by it.
+fn rhs_norm(b: &[f64]) -> f64 {
+    norm(b).max(f64::MIN_POSITIVE)
+}
+
+/// The [`Error::NoConvergence`] of `solver` stopped after `iterations` at `residual`.
+pub fn no_convergence(solver: &'static str, iterations: usize, residual: f64, tol: f64) -> Error {
+    let message = if residual.is_finite() {
+        format!(
+            "solver {solver} did not reach the tolerance {tol:.1e} in {iterations} iterations \
+             (relative residual {residual:.3e}); the scene may reflect almost all light (ρ → 1): \
+             try --solver lu"
+        )
+    } else {
+        format!(
+            "solver {solver} diverged: the relative residual is not finite after {iterations} \
+             iterations; the system has non-finite entries or is far from diagonally dominant \
+             (check that reflectances are at most 1)"
+        )
+    };
+    Error::NoConvergence {
+        solver,
+        iterations,
+        residual,
+        message,
+    }
+}
+
+/// What every iterative solver does once per iteration: report the residual, count the
+/// iteration, and stop on convergence, cancellation, a non-finite residual or the cap.
+pub struct Monitor<'a> {
+    solver: &'static str,
+    tol: f64,
+    progress: &'a dyn Progress,
+    iterations: usize,
+}
+
+impl<'a> Monitor<'a> {
+    pub fn new(solver: &'static str, tol: f64, progress: &'a dyn Progress) -> Self {
+        Monitor {
+            solver,
+            tol,
+            progress,
+            iterations: 0,
+        }
+    }
+
+    /// Given the relative residual after [`iterations`](Monitor::iterations) iterations:
+    /// `Ok(true)` when it meets the tolerance, `Ok(false)` when the solver should run
+    /// one more iteration (then counted), an error when it must stop.
+    pub fn converged(&mut self, residual: f64) -> Result<bool> {
+        self.progress.status(&format!(
+            "{}: iteration {}, residual {residual:.2e}",
+            self.solver, self.iterations
+        ));
+        if residual <= self.tol {
+            return Ok(true);
+        }
+        if !residual.is_finite() || self.iterations >= MAX_ITERATIONS {
+            return Err(no_convergence(
+                self.solver,
+                self.iterations,
+                residual,
+                self.tol,
+            ));
+        }
+        if self.progress.cancelled() {
+            return Err(Error::Cancelled);
+        }
+        self.iterations += 1;
+        self.progress.advance(1);
+        Ok(false)
+    }
+
+    pub fn tol(&self) -> f64 {
+        self.tol
+    }
+
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+
+    /// The answer `x` after the iterations counted so far.
+    pub fn solved(&self, x: Vec<f64>) -> Solved {
+        Solved {
+            x,
+            iterations: self.iterations,
+        }
+    }
+}
+
+/// The relative residual to test for convergence, for solvers that update r by a
+/// recurrence: when the recurrence says converged, r is replaced by the true residual
+/// b − A x (rounding makes the two drift apart), so that a solver never stops above
+/// the tolerance. Returns the residual to test and whether r was replaced.
+pub fn checked_residual(
+    op: &dyn Operator,
+    b: &[f64],
+    x: &[f64],
+    r: &mut Vec<f64>,
+    tol: f64,
+) -> (f64, bool) {
+    let bn = rhs_norm(b);
+    let res = norm(r) / bn;
+    if res > tol {
+        return (res, false);
+    }
+    let true_r = residual(op, b, x);
+    let t = norm(&true_r) / bn;
+    if t <= tol {
+        (res, false)
+    } else {
+        *r = true_r;
+        (t, true)
+    }
+}
