@@ -1,5 +1,5 @@
 //! Jacobi: x ← x + (b − A x), i.e. B ← b + K B, the bounce-by-bounce Neumann series
-//! (eq. 26). Needs only [`Operator::apply`].
+//! of eq. 25. Needs only [`Operator::apply`].
 
 use super::{norm, residual, rhs_norm, Monitor, Solved, Solver};
 use crate::error::Result;

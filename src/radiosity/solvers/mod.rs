@@ -1,4 +1,4 @@
-//! Linear solvers for the 4×4-block system A x = b, A = I − K, behind one interface.
+//! Linear solvers for the 4×4-block system A x = b, A = I − K (eq. 25), behind one interface.
 //!
 //! Every solver sees the matrix only through [`Operator`] (dense, matrix-free or
 //! hierarchical alike) and implements [`Solver`] in a file of its own. The registry
