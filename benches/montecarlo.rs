@@ -37,6 +37,7 @@ fn opts(walks: u64, threads: usize) -> McOptions {
         mode: Mode::Continuous,
         polarization: polarad::optics::Polarization::Polarized,
         threads: Some(threads),
+        ..Default::default()
     }
 }
 

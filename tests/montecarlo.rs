@@ -97,6 +97,7 @@ fn mc(
         mode,
         polarization: Polarization::from_scalar_flag(scalar),
         threads,
+        ..Default::default()
     };
     mc::run(scene, &opts).expect("mc run")
 }

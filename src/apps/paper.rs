@@ -96,6 +96,7 @@ pub fn run(opts: &PaperOptions, progress: &dyn Progress) -> Result<PaperReport> 
                 mode: Mode::Continuous,
                 polarization: Polarization::Polarized,
                 threads: None,
+                ..Default::default()
             },
             progress,
         )?;

@@ -4,7 +4,7 @@
 use super::{check_walks, default_out, progress::TerminalProgress, SceneArgs};
 use clap::Args;
 use polarad::error::{Error, Result};
-use polarad::mc::{self, McOptions, Mode};
+use polarad::mc::{self, Estimator, McOptions, Mode};
 use polarad::optics::Polarization;
 use polarad::report::output;
 use polarad::report::records::{to_json, McSummary};
@@ -28,6 +28,13 @@ pub struct McArgs {
     /// its patch, which estimates the deterministic patch system exactly.
     #[arg(long, default_value = "continuous")]
     pub mode: String,
+    /// forward: walks from the sources with local estimates at every detector (cheap per
+    /// detector, but its variance grows without bound as a detector nears a surface);
+    /// adjoint: one walk from every detector carrying 4×4 importance (bounded weights:
+    /// finite variance on a wall or in a corner; a walk costs one path per detector);
+    /// combined: both, split by distance to the detector (MODEL.md eq. 42).
+    #[arg(long, default_value = "forward")]
+    pub estimator: String,
     /// Polarization-blind transport: only ρ11 (Q = U = V = 0).
     #[arg(long)]
     pub scalar: bool,
@@ -46,8 +53,17 @@ pub fn parse_mode(s: &str) -> Result<Mode> {
     }
 }
 
+pub fn parse_estimator(s: &str) -> Result<Estimator> {
+    Estimator::parse(s).ok_or_else(|| {
+        Error::input(format!(
+            "--estimator must be forward, adjoint or combined, got '{s}'"
+        ))
+    })
+}
+
 pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
     let mode = parse_mode(&a.mode)?;
+    let estimator = parse_estimator(&a.estimator)?;
     check_walks(a.walks)?;
     if a.threads == Some(0) {
         return Err(Error::input("--threads must be at least 1"));
@@ -64,9 +80,18 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         mode,
         polarization,
         threads: a.threads,
+        estimator,
     };
     let r = mc::run_with(&scene, &opts, &TerminalProgress::new(quiet))?;
-    let summary = McSummary::new(&scene, &a.scene.set, &a.mode, polarization, a.seed, &r);
+    let summary = McSummary::new(
+        &scene,
+        &a.scene.set,
+        &a.mode,
+        estimator,
+        polarization,
+        a.seed,
+        &r,
+    );
     output::write_atomic(
         &out.join("detectors.csv"),
         &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,

@@ -35,6 +35,10 @@
 //! its own PCG stream keyed by (seed, b), and the block tallies are added in block order,
 //! so a result is bit-for-bit the same whatever the number of threads.
 
+mod adjoint;
+
+pub use adjoint::Estimator;
+
 use crate::error::{Error, Result};
 use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
@@ -78,6 +82,8 @@ pub struct McOptions {
     pub polarization: Polarization,
     /// Worker threads (None: rayon's default, the number of cores).
     pub threads: Option<usize>,
+    /// Which walks estimate the detectors (see [`Estimator`]).
+    pub estimator: Estimator,
 }
 
 impl Default for McOptions {
@@ -88,6 +94,7 @@ impl Default for McOptions {
             mode: Mode::Continuous,
             polarization: Polarization::Polarized,
             threads: None,
+            estimator: Estimator::Forward,
         }
     }
 }
@@ -507,6 +514,12 @@ struct Ctx<'a> {
     total_flux: f64,
     /// Normalized Stokes state (I = 1) of each source.
     source_state: Vec<Stokes>,
+    estimator: Estimator,
+    /// Combined estimator: forward local estimates skip nodes closer than this (squared)
+    /// to the detector; the adjoint walks take those (MODEL.md eq. 42). 0 otherwise.
+    near2: f64,
+    /// What the adjoint walks need (None for the forward estimator).
+    adjoint: Option<adjoint::Setup>,
 }
 
 impl<'a> Ctx<'a> {
@@ -635,7 +648,7 @@ impl<'a> Ctx<'a> {
                 scene.source.display()
             )));
         }
-        Ok(Ctx {
+        let mut ctx = Ctx {
             scene,
             geom,
             polarization: opts.polarization,
@@ -651,7 +664,18 @@ impl<'a> Ctx<'a> {
             cdf,
             total_flux: acc,
             source_state,
-        })
+            estimator: opts.estimator,
+            near2: 0.0,
+            adjoint: None,
+        };
+        if opts.estimator != Estimator::Forward {
+            ctx.adjoint = Some(adjoint::Setup::new(&ctx));
+            if opts.estimator == Estimator::Combined {
+                let delta = adjoint::COMBINED_SPLIT * scene_scale(scene);
+                ctx.near2 = delta * delta;
+            }
+        }
+        Ok(ctx)
     }
 }
 
@@ -728,6 +752,9 @@ impl<'a> Ctx<'a> {
         let src = &node.point;
         for &(d, clear) in seen {
             let det = &self.detectors[d as usize];
+            if self.near2 > 0.0 && det.position.distance_squared(src.position) < self.near2 {
+                continue; // the adjoint walks' share (combined estimator)
+            }
             if let Some(l) = link(det, src) {
                 if !clear
                     && !self
@@ -781,60 +808,78 @@ impl<'a> Ctx<'a> {
         (node, self.source_state[k] * self.total_flux)
     }
 
-    /// Runs `n` walks of block `b`.
+    /// One forward walk, its local estimates added into `acc` (one entry per detector).
+    /// Returns (nodes, local estimates).
+    fn walk(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64) {
+        let scene = self.scene;
+        let (mut nodes, mut estimates) = (0u64, 0u64);
+        let (mut node, mut q) = self.start(rng);
+        let threshold = ROULETTE * q[0];
+        loop {
+            estimates += self.score(&node, &q, acc);
+            nodes += 1;
+            let dir = cosine_direction(node.point.normal, node.point.tangent, rng);
+            let Some(hit) = self
+                .geom
+                .closest_hit(node.point.position, dir, node.point.on)
+            else {
+                break; // escaped
+            };
+            let part = &scene.parts[hit.part];
+            // Put the hit back onto the part's plane (the ray parameter carries rounding).
+            let point = hit.point - part.normal * part.region.plane_distance(hit.point);
+            let recv = SurfacePoint {
+                position: point,
+                normal: part.normal,
+                tangent: part.tangent,
+                on: &self.part_on[hit.part],
+            };
+            let Some(l) = link(&recv, &node.point) else {
+                break; // the back of a surface: absorbed (k = 0)
+            };
+            let material = &scene.materials[self.part_material[hit.part]];
+            q = reflection_block(material, self.polarization, Direction::Forward, &l) * q;
+            // Russian roulette on Q.I.
+            if q[0] < threshold {
+                let survive = q[0] / threshold;
+                if survive.is_nan() || survive <= 0.0 || uniform(rng) >= survive {
+                    break;
+                }
+                q /= survive;
+            }
+            node = Node {
+                point: recv,
+                key: hit.part,
+            };
+            if self.patches_mode {
+                let pp = &self.part_patches[hit.part];
+                let k = pp.locate(point, scene);
+                let patch = &scene.patches[pp.ids[k]];
+                node.point.position = patch.region.point(uniform(rng), uniform(rng));
+            }
+        }
+        (nodes, estimates)
+    }
+
+    /// Runs `n` walks of block `b`. A walk is one forward walk ([`Estimator::Forward`]),
+    /// one adjoint path per detector ([`Estimator::Adjoint`]), or both, summed
+    /// ([`Estimator::Combined`]): its score x_w is what the tally takes.
     fn block(&self, seed: u64, b: u64, n: u64) -> BlockTally {
         let nd = self.detectors.len();
         let mut rng = block_rng(seed, b);
         let mut tally = Tally::new(nd);
         let mut acc = vec![Stokes::zeros(); nd];
-        let mut nodes = 0u64;
-        let mut estimates = 0u64;
-        let scene = self.scene;
+        let (mut collisions, mut estimates) = (0u64, 0u64);
         for _ in 0..n {
-            let (mut node, mut q) = self.start(&mut rng);
-            let threshold = ROULETTE * q[0];
-            loop {
-                estimates += self.score(&node, &q, &mut acc);
-                nodes += 1;
-                let dir = cosine_direction(node.point.normal, node.point.tangent, &mut rng);
-                let Some(hit) = self
-                    .geom
-                    .closest_hit(node.point.position, dir, node.point.on)
-                else {
-                    break; // escaped
-                };
-                let part = &scene.parts[hit.part];
-                // Put the hit back onto the part's plane (the ray parameter carries rounding).
-                let point = hit.point - part.normal * part.region.plane_distance(hit.point);
-                let recv = SurfacePoint {
-                    position: point,
-                    normal: part.normal,
-                    tangent: part.tangent,
-                    on: &self.part_on[hit.part],
-                };
-                let Some(l) = link(&recv, &node.point) else {
-                    break; // the back of a surface: absorbed (k = 0)
-                };
-                let material = &scene.materials[self.part_material[hit.part]];
-                q = reflection_block(material, self.polarization, Direction::Forward, &l) * q;
-                // Russian roulette on Q.I.
-                if q[0] < threshold {
-                    let survive = q[0] / threshold;
-                    if survive.is_nan() || survive <= 0.0 || uniform(&mut rng) >= survive {
-                        break;
-                    }
-                    q /= survive;
-                }
-                node = Node {
-                    point: recv,
-                    key: hit.part,
-                };
-                if self.patches_mode {
-                    let pp = &self.part_patches[hit.part];
-                    let k = pp.locate(point, scene);
-                    let patch = &scene.patches[pp.ids[k]];
-                    node.point.position = patch.region.point(uniform(&mut rng), uniform(&mut rng));
-                }
+            if self.estimator != Estimator::Adjoint {
+                let (nodes, e) = self.walk(&mut rng, &mut acc);
+                collisions += nodes - 1;
+                estimates += e;
+            }
+            if self.adjoint.is_some() {
+                let (vertices, e) = self.adjoint_paths(&mut rng, &mut acc);
+                collisions += vertices;
+                estimates += e;
             }
             for ((a, s), s2) in acc
                 .iter_mut()
@@ -849,7 +894,7 @@ impl<'a> Ctx<'a> {
         tally.count = n;
         BlockTally {
             tally,
-            collisions: nodes - n,
+            collisions,
             local_estimates: estimates,
         }
     }

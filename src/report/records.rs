@@ -4,7 +4,7 @@
 //! options so that results of different scenes are never mixed.
 
 use crate::error::{Error, Result};
-use crate::mc::{McResult, Tally};
+use crate::mc::{Estimator, McResult, Tally};
 use crate::optics::stokes::Stokes;
 use crate::optics::Polarization;
 use crate::scene::Scene;
@@ -138,6 +138,11 @@ pub struct McSummary {
     pub overrides: Vec<String>,
     /// "continuous" or "patches".
     pub mode: String,
+    /// "forward", "adjoint" or "combined" (what a walk is depends on it: see
+    /// `polarad::mc::Estimator`). Absent in summaries written before it existed, which
+    /// were all forward.
+    #[serde(default = "forward_estimator")]
+    pub estimator: String,
     /// "polarized" or "scalar".
     pub transport: Polarization,
     pub seed: u64,
@@ -157,6 +162,7 @@ impl McSummary {
         scene: &Scene,
         overrides: &[String],
         mode: &str,
+        estimator: Estimator,
         transport: Polarization,
         seed: u64,
         r: &McResult,
@@ -165,11 +171,12 @@ impl McSummary {
         let per_s = |x: u64| x as f64 / r.seconds.max(1e-12);
         McSummary {
             format_version: FORMAT_VERSION,
-            fingerprint: fingerprint(&[&scene_fp, mode, transport.name()]),
+            fingerprint: fingerprint(&[&scene_fp, mode, estimator.name(), transport.name()]),
             scene_fingerprint: scene_fp,
             scene: scene.source.display().to_string(),
             overrides: overrides.to_vec(),
             mode: mode.to_string(),
+            estimator: estimator.name().to_string(),
             transport,
             seed,
             walks: r.walks,
@@ -182,6 +189,10 @@ impl McSummary {
             tallies: TallyRecord::from_tally(&r.tally),
         }
     }
+}
+
+fn forward_estimator() -> String {
+    Estimator::Forward.name().to_string()
 }
 
 /// FNV-1a, 64 bits: a stable hash (the same on every machine and Rust version).
