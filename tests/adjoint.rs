@@ -1,0 +1,353 @@
+//! The adjoint (detector-side) and combined Monte Carlo estimators against the forward one
+//! and against the deterministic patch system (MODEL.md §8). Run in release:
+//! `cargo test --release --test adjoint`.
+//!
+//! Tolerances. Forward and adjoint (or combined) runs are independent unbiased estimates
+//! of the same E, each the mean of N i.i.d. walk scores of finite variance (the adjoint
+//! weights are bounded: P_00 ≤ 1/ROULETTE, the rotation of the first segment has norm 1;
+//! the forward ones are bounded for these detectors, none nearer than 5 cm to a surface
+//! that is not coplanar with it). By the central limit theorem their difference is normal
+//! with standard deviation sqrt(se_a² + se_b²), and |diff| ≤ 4·sqrt(se_a² + se_b²) fails
+//! with two-sided probability 6·10⁻⁵ per component. Against the deterministic solution
+//! the tolerance is that of tests/montecarlo.rs: 4·se + 1e-4·|E_det.I| (the second term for
+//! the quadrature error of the deterministic integrals). Seeds are fixed, so outcomes
+//! are reproducible.
+
+use polarad::mc::{self, Estimator, McOptions, McResult, Mode};
+use polarad::optics::stokes::Stokes;
+use polarad::optics::Polarization;
+use polarad::radiosity;
+use polarad::scene::Scene;
+use std::path::Path;
+
+/// The seed paper's room with detectors on and off its mirror planes, on a wall and in
+/// mid-air (a subset of tests/montecarlo.rs's ROOM: adjoint walks cost one path per
+/// detector).
+const ROOM: &str = r#"
+[mesh]
+divisions = 4
+
+[materials.wall]
+lambert = 0.5
+fresnel_fraction = 0.0
+ior = 1.5
+
+[[surfaces]]
+name = "room"
+type = "box"
+min = [0.0, 0.0, 0.0]
+max = [1.0, 1.0, 1.0]
+facing = "inside"
+material = "wall"
+
+[[luminaires]]
+name = "ceiling_disk"
+type = "disk"
+center = [0.5, 0.5, 1.0]
+normal = [0.0, 0.0, -1.0]
+radius = 0.05
+flux = 1.0
+
+[[detectors]]
+name = "floor"
+type = "points"
+normal = [0.0, 0.0, 1.0]
+points = [[0.05, 0.5, 0.0], [0.5, 0.5, 0.0], [0.2, 0.3, 0.0], [0.7, 0.15, 0.0], [0.85, 0.6, 0.0], [0.4, 0.9, 0.0]]
+
+[[detectors]]
+name = "wall"
+type = "points"
+normal = [1.0, 0.0, 0.0]
+points = [[0.0, 0.3, 0.6], [0.0, 0.8, 0.25]]
+
+[[detectors]]
+name = "air"
+type = "points"
+normal = [-0.5, 0.4, 0.6]
+points = [[0.2, 0.65, 0.4]]
+"#;
+
+/// A floating cube: shadows, so that visibility must be tested.
+const BLOCK: &str = r#"
+[[surfaces]]
+name = "block"
+type = "box"
+min = [0.3, 0.35, 0.15]
+max = [0.6, 0.65, 0.45]
+facing = "outside"
+material = "wall"
+"#;
+
+/// The conductor walls lit by a linearly polarized lamp: U and V ≠ 0 off the mirror
+/// planes at the first reflection.
+const CONDUCTOR_POLARIZED: [&str; 3] = [
+    "materials.wall.fresnel_fraction=1",
+    "materials.wall.ior=[0.2, 3.0]",
+    "luminaires.0.stokes=[1, 1, 0, 0]",
+];
+
+fn scene(text: &str, overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scene::from_str(text, Path::new("x.toml"), &o).expect("test scene")
+}
+
+/// scenes/paper_room.toml on a coarse mesh, its floor_line only.
+fn paper_room(overrides: &[&str]) -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml");
+    let mut o: Vec<String> = vec!["mesh.divisions=4".to_string()];
+    o.extend(overrides.iter().map(|s| s.to_string()));
+    let mut s = Scene::load(&path, &o).expect("paper room");
+    let line = s
+        .detector_sets
+        .iter()
+        .find(|d| d.name == "floor_line")
+        .expect("floor_line")
+        .range
+        .clone();
+    s.detectors.truncate(line.end);
+    s.detectors.drain(..line.start);
+    s.detector_sets.retain(|d| d.name == "floor_line");
+    s.detector_sets[0].range = 0..s.detectors.len();
+    s
+}
+
+fn run(
+    scene: &Scene,
+    estimator: Estimator,
+    walks: u64,
+    seed: u64,
+    mode: Mode,
+    threads: Option<usize>,
+) -> McResult {
+    let opts = McOptions {
+        walks,
+        seed,
+        mode,
+        polarization: Polarization::Polarized,
+        threads,
+        estimator,
+    };
+    mc::run(scene, &opts).expect("mc run")
+}
+
+/// |a − b| ≤ 4·sqrt(se_a² + se_b²) for every component of every detector; returns the
+/// largest |diff| / sqrt(se_a² + se_b²).
+fn check_agree(name: &str, a: &McResult, b: &McResult) -> f64 {
+    let mut worst: f64 = 0.0;
+    let mut failures = Vec::new();
+    for d in 0..a.irradiance.len() {
+        let (ea, eb) = (a.irradiance[d], b.irradiance[d]);
+        let (sa, sb) = (a.std_error[d], b.std_error[d]);
+        for c in 0..4 {
+            let se = (sa[c] * sa[c] + sb[c] * sb[c]).sqrt();
+            let diff = (ea[c] - eb[c]).abs();
+            if se > 0.0 {
+                worst = worst.max(diff / se);
+            }
+            if diff > 4.0 * se {
+                failures.push(format!(
+                    "detector {d} component {c}: {:.6e} ± {:.1e} vs {:.6e} ± {:.1e} ({:.1} se)",
+                    ea[c],
+                    sa[c],
+                    eb[c],
+                    sb[c],
+                    diff / se
+                ));
+            }
+        }
+        println!(
+            "  {name} d{d}: [{:+.5e} {:+.5e} {:+.5e} {:+.5e}] ± [{:.1e} {:.1e} {:.1e} {:.1e}]  vs  [{:+.5e} {:+.5e} {:+.5e} {:+.5e}] ± [{:.1e} {:.1e} {:.1e} {:.1e}]",
+            ea[0], ea[1], ea[2], ea[3], sa[0], sa[1], sa[2], sa[3],
+            eb[0], eb[1], eb[2], eb[3], sb[0], sb[1], sb[2], sb[3]
+        );
+    }
+    println!("{name}: largest |diff|/se = {worst:.2}");
+    assert!(
+        failures.is_empty(),
+        "{name}: estimators disagree:\n{}",
+        failures.join("\n")
+    );
+    worst
+}
+
+/// Patch-mode MC against the deterministic solution of the same mesh (tests/montecarlo.rs
+/// tolerance: 4·se + 1e-4·|E_det.I|).
+fn check_deterministic(name: &str, scene: &Scene, r: &McResult) -> Vec<Stokes> {
+    let det = radiosity::solve(
+        scene,
+        &radiosity::Options {
+            polarization: Polarization::Polarized,
+            ..Default::default()
+        },
+    )
+    .expect("deterministic solve")
+    .detectors;
+    let mut failures = Vec::new();
+    let mut worst: f64 = 0.0;
+    for (d, (e, (m, se))) in det
+        .iter()
+        .zip(r.irradiance.iter().zip(&r.std_error))
+        .enumerate()
+    {
+        for c in 0..4 {
+            let diff = (m[c] - e[c]).abs();
+            if se[c] > 0.0 {
+                worst = worst.max(diff / se[c]);
+            }
+            if diff > 4.0 * se[c] + 1e-4 * e[0].abs() {
+                failures.push(format!(
+                    "detector {d} component {c}: mc {:.6e} ± {:.1e}, deterministic {:.6e} ({:.1} se)",
+                    m[c], se[c], e[c], diff / se[c]
+                ));
+            }
+        }
+    }
+    println!("{name}: largest |diff|/se against the deterministic solution = {worst:.2}");
+    assert!(
+        failures.is_empty(),
+        "{name}: patch-mode MC disagrees with the deterministic solution:\n{}",
+        failures.join("\n")
+    );
+    det
+}
+
+#[test]
+fn adjoint_and_combined_are_bit_identical_for_one_and_two_threads() {
+    let s = scene(&format!("{ROOM}{BLOCK}"), &CONDUCTOR_POLARIZED);
+    let walks = 2 * mc::BLOCK_WALKS + 321;
+    for estimator in [Estimator::Adjoint, Estimator::Combined] {
+        for mode in [Mode::Continuous, Mode::Patches] {
+            let a = run(&s, estimator, walks, 7, mode, Some(1));
+            let b = run(&s, estimator, walks, 7, mode, Some(2));
+            assert_eq!(a.tally, b.tally, "{estimator:?} {mode:?}: tallies differ");
+            assert_eq!(a.collisions, b.collisions);
+            assert_eq!(a.local_estimates, b.local_estimates);
+            assert_eq!(a.walks, walks);
+            let c = run(&s, estimator, walks, 8, mode, Some(2));
+            assert_ne!(a.tally, c.tally, "another seed must give other walks");
+        }
+    }
+}
+
+#[test]
+fn forward_and_adjoint_agree_on_the_paper_room_fresnel_0_6() {
+    let s = paper_room(&["materials.wall.fresnel_fraction=0.6"]);
+    let f = run(&s, Estimator::Forward, 1_000_000, 1, Mode::Continuous, None);
+    let a = run(&s, Estimator::Adjoint, 60_000, 2, Mode::Continuous, None);
+    let c = run(&s, Estimator::Combined, 100_000, 3, Mode::Continuous, None);
+    check_agree("paper room a=0.6, forward vs adjoint", &f, &a);
+    check_agree("paper room a=0.6, forward vs combined", &f, &c);
+    // Fresnel reflection makes Q: it must be seen, with the same sign, off the centre.
+    let seen = (0..s.detectors.len())
+        .filter(|&d| a.irradiance[d][1] > 6.0 * a.std_error[d][1] && f.irradiance[d][1] > 0.0)
+        .count();
+    assert!(seen >= 6, "Q > 0 seen at only {seen} detectors");
+}
+
+#[test]
+fn forward_and_adjoint_agree_with_conductor_walls_and_a_polarized_lamp() {
+    let s = scene(&format!("{ROOM}{BLOCK}"), &CONDUCTOR_POLARIZED);
+    let f = run(&s, Estimator::Forward, 1_500_000, 4, Mode::Continuous, None);
+    let a = run(&s, Estimator::Adjoint, 150_000, 5, Mode::Continuous, None);
+    let c = run(&s, Estimator::Combined, 150_000, 6, Mode::Continuous, None);
+    check_agree("conductor, polarized lamp: forward vs adjoint", &f, &a);
+    check_agree("conductor, polarized lamp: forward vs combined", &f, &c);
+    // U and V must be seen (> 6 se in the adjoint estimate) with the forward estimate's
+    // sign: the frames come out the same.
+    for c in [2, 3] {
+        let seen = (0..s.detectors.len())
+            .filter(|&d| {
+                a.irradiance[d][c].abs() > 6.0 * a.std_error[d][c]
+                    && a.irradiance[d][c] * f.irradiance[d][c] > 0.0
+            })
+            .count();
+        println!("component {c}: detected with the forward sign at {seen} detectors");
+        assert!(seen >= 3, "component {c} not detected with matching sign");
+    }
+}
+
+#[test]
+fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
+    let s = scene(ROOM, &CONDUCTOR_POLARIZED);
+    let a = run(&s, Estimator::Adjoint, 150_000, 9, Mode::Patches, None);
+    let det = check_deterministic("conductor, polarized lamp: adjoint", &s, &a);
+    let c = run(&s, Estimator::Combined, 150_000, 10, Mode::Patches, None);
+    check_deterministic("conductor, polarized lamp: combined", &s, &c);
+    let f = run(&s, Estimator::Forward, 1_000_000, 11, Mode::Patches, None);
+    check_agree("patches: forward vs adjoint", &f, &a);
+    // V ≠ 0 is resolved by the adjoint estimate, with the deterministic sign.
+    let seen = (0..s.detectors.len())
+        .filter(|&d| {
+            a.irradiance[d][3].abs() > 6.0 * a.std_error[d][3]
+                && a.irradiance[d][3] * det[d][3] > 0.0
+        })
+        .count();
+    assert!(seen >= 3, "V not resolved ({seen} detectors)");
+
+    // An emitting, polarized ceiling (B_e, eq. 41) and the Fresnel dielectric room.
+    let s = scene(
+        ROOM,
+        &[
+            "materials.wall.fresnel_fraction=0.6",
+            "materials.wall.exitance=0.2",
+            "materials.wall.exitance_stokes=[1.0, 0.0, 0.5, 0.0]",
+        ],
+    );
+    let a = run(&s, Estimator::Adjoint, 100_000, 12, Mode::Patches, None);
+    check_deterministic("emitting polarized walls: adjoint", &s, &a);
+}
+
+/// A floor detector 1 mm from a wall. Its forward local estimates have k up to
+/// 1/(π·1 mm²), so the forward se·√N keeps growing with N (heavy tail); the adjoint
+/// weights are bounded, so se·√N converges to the score's standard deviation σ.
+///
+/// Tolerance: the sample standard deviation ŝ of N i.i.d. scores of finite fourth
+/// moment has relative standard deviation about sqrt((κ − 1)/(4N)), κ the kurtosis. The
+/// adjoint score is bounded (P_00 ≤ 1/ROULETTE per path segment and the lamp and bounce
+/// terms are bounded kernels times bounded matrices), so κ is moderate: even κ = 100 gives
+/// 5.6% at N = 8000 and 1.4% at 16N, and ±30% on the ratio is over five combined standard
+/// deviations. With an infinite variance (the forward estimator here) ŝ√N keeps growing
+/// with N and jumps from run to run, which this bound catches.
+#[test]
+fn adjoint_se_sqrt_n_stays_bounded_next_to_a_wall() {
+    let text = format!(
+        "{ROOM}{}",
+        r#"
+[[detectors]]
+name = "by_the_wall"
+type = "points"
+normal = [0.0, 0.0, 1.0]
+points = [[0.001, 0.5, 0.0]]
+
+[[detectors]]
+name = "on_the_wall"
+type = "points"
+normal = [1.0, 0.0, 0.0]
+points = [[0.0, 0.5, 0.001]]
+"#
+    );
+    let s = scene(&text, &["materials.wall.fresnel_fraction=0.6"]);
+    let n = 8_000u64;
+    let small = run(&s, Estimator::Adjoint, n, 21, Mode::Continuous, None);
+    let large = run(&s, Estimator::Adjoint, 16 * n, 22, Mode::Continuous, None);
+    let comb_small = run(&s, Estimator::Combined, n, 23, Mode::Continuous, None);
+    let comb_large = run(&s, Estimator::Combined, 16 * n, 24, Mode::Continuous, None);
+    let nd = s.detectors.len();
+    for (name, a, b) in [
+        ("adjoint", &small, &large),
+        ("combined", &comb_small, &comb_large),
+    ] {
+        for d in [nd - 2, nd - 1] {
+            let x = a.std_error[d][0] * (n as f64).sqrt();
+            let y = b.std_error[d][0] * ((16 * n) as f64).sqrt();
+            println!(
+                "{name} detector {d}: se·√N = {x:.4} at N = {n}, {y:.4} at 16N; ratio {:.3}",
+                y / x
+            );
+            assert!(
+                (y / x - 1.0).abs() <= 0.3,
+                "{name} detector {d}: se·√N went from {x} to {y}"
+            );
+        }
+    }
+}
