@@ -1,0 +1,78 @@
+//! Forward vs adjoint vs combined on the paper room's 11 floor_line points (the README's
+//! Monte Carlo table): se·√N at x = 0.05 and at the centre, and the wall-clock time to
+//! bring every point to a relative standard error (on I) of `target`.
+//!
+//!   cargo run --release --example estimators -- [fresnel_fraction] [target]
+//!
+//! defaults 0.0 and 1e-3. A pilot run of each estimator gives se·√N per point; the
+//! number of walks for the target is N = (max_d se_d·√N / (target·I_d))², run again and
+//! timed (all cores).
+
+use polarad::mc::{self, Estimator, McOptions, Mode};
+use polarad::optics::Polarization;
+use polarad::scene::Scene;
+use std::path::Path;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let a: f64 = args
+        .get(1)
+        .map_or(0.0, |s| s.parse().expect("fresnel fraction"));
+    let target: f64 = args.get(2).map_or(1e-3, |s| s.parse().expect("target"));
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml");
+    let mut s =
+        Scene::load(&path, &[format!("materials.wall.fresnel_fraction={a}")]).expect("paper room");
+    let line = s
+        .detector_sets
+        .iter()
+        .find(|d| d.name == "floor_line")
+        .expect("floor_line")
+        .range
+        .clone();
+    s.detectors.truncate(line.end);
+    s.detectors.drain(..line.start);
+    s.detector_sets.retain(|d| d.name == "floor_line");
+    s.detector_sets[0].range = 0..s.detectors.len();
+    let (edge, centre) = (0, 10); // x = 0.05 and x = 0.5
+    println!("paper room, a = {a}, floor_line (11 points), target relative se {target:.0e}");
+    println!(
+        "| estimator | se·√N at x = 0.05 | se·√N at the centre | walks for the target | time |"
+    );
+    println!("|---|---|---|---|---|");
+    for (estimator, pilot) in [
+        (Estimator::Forward, 2_000_000u64),
+        (Estimator::Adjoint, 100_000),
+        (Estimator::Combined, 200_000),
+    ] {
+        let opts = |walks, seed| McOptions {
+            walks,
+            seed,
+            mode: Mode::Continuous,
+            polarization: Polarization::Polarized,
+            threads: None,
+            estimator,
+        };
+        let p = mc::run(&s, &opts(pilot, 1)).expect("pilot run");
+        let sq = (pilot as f64).sqrt();
+        let need = (0..s.detectors.len())
+            .map(|d| {
+                let r = p.std_error[d][0] * sq / (target * p.irradiance[d][0]);
+                r * r
+            })
+            .fold(0.0, f64::max)
+            .ceil() as u64;
+        let r = mc::run(&s, &opts(need.max(2), 2)).expect("timed run");
+        let worst = (0..s.detectors.len())
+            .map(|d| r.std_error[d][0] / r.irradiance[d][0])
+            .fold(0.0, f64::max);
+        println!(
+            "| {} | {:.3} | {:.3} | {:.2e} | {:.2} s (worst relative se {:.2e}) |",
+            estimator.name(),
+            p.std_error[edge][0] * sq,
+            p.std_error[centre][0] * sq,
+            need as f64,
+            r.seconds,
+            worst
+        );
+    }
+}
