@@ -19,72 +19,17 @@ use polarad::optics::Polarization;
 use polarad::radiosity;
 use polarad::scene::Scene;
 use std::path::Path;
+use std::sync::LazyLock;
 
-/// The seed paper's room with detectors on and off its mirror planes, on a wall and in
-/// mid-air (a subset of tests/montecarlo.rs's ROOM: adjoint walks cost one path per
-/// detector).
-const ROOM: &str = r#"
-[mesh]
-divisions = 4
+mod common;
 
-[materials.wall]
-lambert = 0.5
-fresnel_fraction = 0.0
-ior = 1.5
+/// The unit room (tests/fixtures/unit_room.toml) with the detectors of
+/// tests/fixtures/detectors_few.toml.
+static ROOM: LazyLock<String> =
+    LazyLock::new(|| common::compose(&["unit_room.toml", "detectors_few.toml"]));
 
-[[surfaces]]
-name = "room"
-type = "box"
-min = [0.0, 0.0, 0.0]
-max = [1.0, 1.0, 1.0]
-facing = "inside"
-material = "wall"
-
-[[luminaires]]
-name = "ceiling_disk"
-type = "disk"
-center = [0.5, 0.5, 1.0]
-normal = [0.0, 0.0, -1.0]
-radius = 0.05
-flux = 1.0
-
-[[detectors]]
-name = "floor"
-type = "points"
-normal = [0.0, 0.0, 1.0]
-points = [[0.05, 0.5, 0.0], [0.5, 0.5, 0.0], [0.2, 0.3, 0.0], [0.7, 0.15, 0.0], [0.85, 0.6, 0.0], [0.4, 0.9, 0.0]]
-
-[[detectors]]
-name = "wall"
-type = "points"
-normal = [1.0, 0.0, 0.0]
-points = [[0.0, 0.3, 0.6], [0.0, 0.8, 0.25]]
-
-[[detectors]]
-name = "air"
-type = "points"
-normal = [-0.5, 0.4, 0.6]
-points = [[0.2, 0.65, 0.4]]
-"#;
-
-/// A floating cube: shadows, so that visibility must be tested.
-const BLOCK: &str = r#"
-[[surfaces]]
-name = "block"
-type = "box"
-min = [0.3, 0.35, 0.15]
-max = [0.6, 0.65, 0.45]
-facing = "outside"
-material = "wall"
-"#;
-
-/// The conductor walls lit by a linearly polarized lamp: U and V ≠ 0 off the mirror
-/// planes at the first reflection.
-const CONDUCTOR_POLARIZED: [&str; 3] = [
-    "materials.wall.fresnel_fraction=1",
-    "materials.wall.ior=[0.2, 3.0]",
-    "luminaires.0.stokes=[1, 1, 0, 0]",
-];
+/// A floating cube (tests/fixtures/block.toml).
+static BLOCK: LazyLock<String> = LazyLock::new(|| common::compose(&["block.toml"]));
 
 fn scene(text: &str, overrides: &[&str]) -> Scene {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
@@ -213,7 +158,10 @@ fn check_deterministic(name: &str, scene: &Scene, r: &McResult) -> Vec<Stokes> {
 
 #[test]
 fn adjoint_and_combined_are_bit_identical_for_one_and_two_threads() {
-    let s = scene(&format!("{ROOM}{BLOCK}"), &CONDUCTOR_POLARIZED);
+    let s = scene(
+        &format!("{}{}", *ROOM, *BLOCK),
+        &common::CONDUCTOR_POLARIZED,
+    );
     let walks = 2 * mc::BLOCK_WALKS + 321;
     for estimator in [Estimator::Adjoint, Estimator::Combined] {
         for mode in [Mode::Continuous, Mode::Patches] {
@@ -246,7 +194,10 @@ fn forward_and_adjoint_agree_on_the_paper_room_fresnel_0_6() {
 
 #[test]
 fn forward_and_adjoint_agree_with_conductor_walls_and_a_polarized_lamp() {
-    let s = scene(&format!("{ROOM}{BLOCK}"), &CONDUCTOR_POLARIZED);
+    let s = scene(
+        &format!("{}{}", *ROOM, *BLOCK),
+        &common::CONDUCTOR_POLARIZED,
+    );
     let f = run(&s, Estimator::Forward, 1_500_000, 4, Mode::Continuous, None);
     let a = run(&s, Estimator::Adjoint, 150_000, 5, Mode::Continuous, None);
     let c = run(&s, Estimator::Combined, 150_000, 6, Mode::Continuous, None);
@@ -268,7 +219,7 @@ fn forward_and_adjoint_agree_with_conductor_walls_and_a_polarized_lamp() {
 
 #[test]
 fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
-    let s = scene(ROOM, &CONDUCTOR_POLARIZED);
+    let s = scene(&ROOM, &common::CONDUCTOR_POLARIZED);
     let a = run(&s, Estimator::Adjoint, 150_000, 9, Mode::Patches, None);
     let det = check_deterministic("conductor, polarized lamp: adjoint", &s, &a);
     let c = run(&s, Estimator::Combined, 150_000, 10, Mode::Patches, None);
@@ -286,7 +237,7 @@ fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
 
     // An emitting, polarized ceiling (B_e, eq. 41) and the Fresnel dielectric room.
     let s = scene(
-        ROOM,
+        &ROOM,
         &[
             "materials.wall.fresnel_fraction=0.6",
             "materials.wall.exitance=0.2",
@@ -311,7 +262,8 @@ fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
 #[test]
 fn adjoint_se_sqrt_n_stays_bounded_next_to_a_wall() {
     let text = format!(
-        "{ROOM}{}",
+        "{}{}",
+        *ROOM,
         r#"
 [[detectors]]
 name = "by_the_wall"

@@ -94,7 +94,7 @@ fn check_with_an_override() {
 
 #[test]
 fn check_bad_scene() {
-    let path = "tests/data/bad_scene.toml";
+    let path = "tests/fixtures/bad_scene.toml";
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(path)).unwrap();
     let (line, col) = pos_of(&text, "lambert = 1.25", "lambert = ".len());
     let o = polarad(&["check", path]);
@@ -110,7 +110,7 @@ fn check_bad_scene() {
 
 #[test]
 fn check_missing_file() {
-    let o = polarad(&["check", "tests/data/no_such_scene.toml"]);
+    let o = polarad(&["check", "tests/fixtures/no_such_scene.toml"]);
     assert_exit(&o, 2, "check missing file");
     assert!(stderr(&o).contains("no_such_scene.toml"), "{}", stderr(&o));
 }

@@ -7,78 +7,20 @@ use polarad::optics::Polarization;
 use polarad::radiosity;
 use polarad::scene::Scene;
 use std::path::Path;
+use std::sync::LazyLock;
 
-/// The seed paper's room (docs/model.md §9) with the floor line of scenes/paper_room.toml and a
-/// few detectors off the room's mirror planes (x = 0.5, y = 0.5, x = y, x = 1 − y), where
-/// U and V vanish by symmetry, plus two on walls (other frames) and one in mid-air.
-const ROOM: &str = r#"
-[mesh]
-divisions = 4
+mod common;
 
-[materials.wall]
-lambert = 0.5
-fresnel_fraction = 0.0
-ior = 1.5
+/// The unit room (tests/fixtures/unit_room.toml) with the detectors of
+/// tests/fixtures/detectors_mc.toml.
+static ROOM: LazyLock<String> =
+    LazyLock::new(|| common::compose(&["unit_room.toml", "detectors_mc.toml"]));
 
-[[surfaces]]
-name = "room"
-type = "box"
-min = [0.0, 0.0, 0.0]
-max = [1.0, 1.0, 1.0]
-facing = "inside"
-material = "wall"
-
-[[luminaires]]
-name = "ceiling_disk"
-type = "disk"
-center = [0.5, 0.5, 1.0]
-normal = [0.0, 0.0, -1.0]
-radius = 0.05
-flux = 1.0
-
-[[detectors]]
-name = "floor_line"
-type = "points"
-normal = [0.0, 0.0, 1.0]
-points = [
-  [0.05, 0.5, 0.0], [0.15, 0.5, 0.0], [0.25, 0.5, 0.0], [0.35, 0.5, 0.0],
-  [0.45, 0.5, 0.0], [0.55, 0.5, 0.0], [0.65, 0.5, 0.0], [0.75, 0.5, 0.0],
-  [0.85, 0.5, 0.0], [0.95, 0.5, 0.0], [0.5, 0.5, 0.0],
-]
-
-[[detectors]]
-name = "floor_off_axis"
-type = "points"
-normal = [0.0, 0.0, 1.0]
-points = [[0.2, 0.3, 0.0], [0.7, 0.15, 0.0], [0.85, 0.6, 0.0], [0.4, 0.9, 0.0]]
-
-[[detectors]]
-name = "wall"
-type = "points"
-normal = [1.0, 0.0, 0.0]
-points = [[0.0, 0.3, 0.6], [0.0, 0.8, 0.25]]
-
-[[detectors]]
-name = "air"
-type = "points"
-normal = [-0.5, 0.4, 0.6]
-points = [[0.2, 0.65, 0.4]]
-"#;
-
-/// A floating cube in the room: shadows, and parts that are not clear of each other, so
-/// that visibility must be tested (used by the reproducibility and direct-term tests).
-const BLOCK: &str = r#"
-[[surfaces]]
-name = "block"
-type = "box"
-min = [0.3, 0.35, 0.15]
-max = [0.6, 0.65, 0.45]
-facing = "outside"
-material = "wall"
-"#;
+/// A floating cube (tests/fixtures/block.toml).
+static BLOCK: LazyLock<String> = LazyLock::new(|| common::compose(&["block.toml"]));
 
 fn scene(extra: &str, overrides: &[&str]) -> Scene {
-    let text = format!("{ROOM}{extra}");
+    let text = format!("{}{extra}", *ROOM);
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     Scene::from_str(&text, Path::new("x.toml"), &o).expect("test scene")
 }
@@ -192,7 +134,7 @@ fn check_patches(
 
 #[test]
 fn same_seed_is_bit_identical_for_one_and_two_threads() {
-    let s = scene(BLOCK, &["materials.wall.fresnel_fraction=0.6"]);
+    let s = scene(&BLOCK, &["materials.wall.fresnel_fraction=0.6"]);
     // Not a multiple of the block size: the last block is short.
     let walks = 3 * mc::BLOCK_WALKS + 1234;
     for mode in [Mode::Continuous, Mode::Patches] {
@@ -320,95 +262,12 @@ fn patches_mode_matches_deterministic_polarized_luminaire() {
 }
 
 /// The room built of six quads, its ceiling an emitting surface with a polarized
-/// exitance (B_e) besides the luminaire: walks start on either, in proportion to flux.
-const QUAD_ROOM: &str = r#"
-[mesh]
-divisions = 4
-
-[materials.wall]
-lambert = 0.5
-fresnel_fraction = 0.6
-ior = [0.5, 2.0]
-
-[materials.ceiling]
-lambert = 0.3
-fresnel_fraction = 0.5
-ior = 1.5
-exitance = 0.5
-exitance_stokes = [1.0, 0.0, 0.5, 0.0]
-
-[[surfaces]]
-name = "floor"
-type = "quad"
-origin = [0.0, 0.0, 0.0]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 1.0, 0.0]
-material = "wall"
-
-[[surfaces]]
-name = "ceiling"
-type = "quad"
-origin = [0.0, 0.0, 1.0]
-edge1 = [0.0, 1.0, 0.0]
-edge2 = [1.0, 0.0, 0.0]
-material = "ceiling"
-
-[[surfaces]]
-name = "x0"
-type = "quad"
-origin = [0.0, 0.0, 0.0]
-edge1 = [0.0, 1.0, 0.0]
-edge2 = [0.0, 0.0, 1.0]
-material = "wall"
-
-[[surfaces]]
-name = "x1"
-type = "quad"
-origin = [1.0, 0.0, 0.0]
-edge1 = [0.0, 0.0, 1.0]
-edge2 = [0.0, 1.0, 0.0]
-material = "wall"
-
-[[surfaces]]
-name = "y0"
-type = "quad"
-origin = [0.0, 0.0, 0.0]
-edge1 = [0.0, 0.0, 1.0]
-edge2 = [1.0, 0.0, 0.0]
-material = "wall"
-
-[[surfaces]]
-name = "y1"
-type = "quad"
-origin = [0.0, 1.0, 0.0]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 1.0]
-material = "wall"
-
-[[luminaires]]
-name = "ceiling_disk"
-type = "disk"
-center = [0.5, 0.5, 1.0]
-normal = [0.0, 0.0, -1.0]
-radius = 0.05
-flux = 1.0
-
-[[detectors]]
-name = "floor"
-type = "points"
-normal = [0.0, 0.0, 1.0]
-points = [[0.05, 0.5, 0.0], [0.35, 0.5, 0.0], [0.5, 0.5, 0.0], [0.2, 0.3, 0.0], [0.7, 0.15, 0.0], [0.85, 0.6, 0.0]]
-
-[[detectors]]
-name = "wall"
-type = "points"
-normal = [1.0, 0.0, 0.0]
-points = [[0.0, 0.3, 0.6], [0.0, 0.8, 0.25]]
-"#;
+/// exitance (B_e) besides the luminaire (tests/fixtures/quad_room.toml).
+static QUAD_ROOM: LazyLock<String> = LazyLock::new(|| common::compose(&["quad_room.toml"]));
 
 #[test]
 fn patches_mode_matches_deterministic_emitting_surface() {
-    let s = Scene::from_str(QUAD_ROOM, Path::new("x.toml"), &[]).expect("test scene");
+    let s = Scene::from_str(&QUAD_ROOM, Path::new("x.toml"), &[]).expect("test scene");
     let (_, r, _) = check_patches("emitting ceiling", &s, false, 500_000, 12);
     // The ceiling's own U reaches the floor.
     assert!(r
@@ -432,7 +291,8 @@ fn patches_mode_matches_deterministic_emitting_surface() {
 fn direct_term_matches_brute_force_integral() {
     use polarad::transport::{detector_response, link, SurfacePoint};
     let extra = format!(
-        "{BLOCK}{}",
+        "{}{}",
+        *BLOCK,
         r#"
 [[detectors]]
 name = "facing_the_lamp"
@@ -569,6 +429,6 @@ fn patches_mode_matches_deterministic_with_an_occluding_box() {
     // A floating box shadows the floor and the walls: visibility is tested between most
     // pairs of patches, and the deterministic rules refine the cells that shadow edges
     // cross (assembly.rs). The box's own faces are patches too.
-    let s = scene(BLOCK, &["materials.wall.fresnel_fraction=0.5"]);
+    let s = scene(&BLOCK, &["materials.wall.fresnel_fraction=0.5"]);
     check_patches("room with a box, a=0.5", &s, false, 1_000_000, 11);
 }

@@ -43,7 +43,7 @@ points = [[0.5, 0.5, 0.0], [0.25, 0.75, 0.0]]
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests")
-        .join("data")
+        .join("fixtures")
         .join(name)
 }
 

@@ -243,7 +243,7 @@ mod tests {
     /// Every shape: quads (default and [n1, n2] cuts), a triangle, a disk, a box and a
     /// mesh cut further.
     fn all_shapes() -> Scene {
-        let obj = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pyramid.obj");
+        let obj = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/pyramid.obj");
         let text = format!(
             r#"
 [mesh]
