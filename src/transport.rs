@@ -177,14 +177,22 @@ pub fn transfer(
 ) -> Mueller {
     let mut m = match response {
         Response::Surface(material) => reflection_block(material, polarization, direction, link),
-        Response::Detector => match (polarization, direction) {
-            (Polarization::Scalar, _) => crate::optics::stokes::e11(),
-            (Polarization::Polarized, Direction::Forward) => link.rotation.matrix(),
-            (Polarization::Polarized, Direction::Adjoint) => link.rotation.matrix().transpose(),
-        },
+        Response::Detector => detector_block(polarization, direction, link),
     };
     m *= link.kernel;
     m
+}
+
+/// What a detector makes of a unit Stokes vector arriving along the link, without the
+/// kernel: R(φ) (Forward), Rᵀ = R(−φ) (Adjoint: the first weight Pᵀ_1 of a detector-side
+/// path, eq. 39), or E11 in scalar transport.
+#[inline]
+pub fn detector_block(polarization: Polarization, direction: Direction, link: &Link) -> Mueller {
+    match (polarization, direction) {
+        (Polarization::Scalar, _) => crate::optics::stokes::e11(),
+        (Polarization::Polarized, Direction::Forward) => link.rotation.matrix(),
+        (Polarization::Polarized, Direction::Adjoint) => link.rotation.matrix().transpose(),
+    }
 }
 
 /// The detector's local estimate R(φ)·S·k of a Stokes radiosity S leaving the source end

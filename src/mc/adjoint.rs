@@ -37,11 +37,10 @@
 //! bounded weights, so the variance is finite for every detector, on a wall or in a
 //! corner included. δ = [`COMBINED_SPLIT`] × the scene's size.
 
-use super::{cosine_direction, luminaire_point_clear, scene_scale, uniform, Ctx, ROULETTE};
-use crate::optics::stokes::{e11, Mueller, Stokes};
+use super::{luminaire_point_clear, scene_scale, uniform, Ctx, ROULETTE};
+use crate::optics::stokes::{Mueller, Stokes};
 use crate::transport::{
-    detector_response, link, reflection_block, transfer, Direction, Polarization, Response,
-    SurfacePoint,
+    detector_block, detector_response, link, reflection_block, transfer, Direction, Response,
 };
 use rand_pcg::Pcg64;
 
@@ -183,23 +182,15 @@ impl Ctx<'_> {
 
         // n = 0: the luminaires' direct term E_lum(r_d) (eq. 23), R k (Φ/A) s_e A.
         for (j, lum) in setup.lums.iter().enumerate() {
-            let l = &scene.luminaires[lum.index];
-            let position = l.region.point(uniform(rng), uniform(rng));
+            let src = self.luminaire_point(lum.index, rng);
+            let position = src.position;
             if near_only && det.position.distance_squared(position) >= self.near2 {
                 continue; // the forward walks' share
             }
-            let src = SurfacePoint {
-                position,
-                normal: l.normal,
-                tangent: l.tangent,
-                on: &l.on_parts,
-            };
             connections += 1;
             if let Some(lk) = link(det, &src) {
                 if setup.det_lum_clear[d * nl + j]
-                    || self
-                        .geom
-                        .visible(det.position, det.on, position, &l.on_parts)
+                    || self.geom.visible(det.position, det.on, position, src.on)
                 {
                     *out += detector_response(pol, &lk, &lum.emission);
                 }
@@ -207,37 +198,21 @@ impl Ctx<'_> {
         }
 
         // The first segment: cosine about n_d, density k(r_d, r_1); P_1 = R(φ(r_d, r_1)).
-        let dir = cosine_direction(det.normal, det.tangent, rng);
-        let Some(hit) = self.geom.closest_hit(det.position, dir, det.on) else {
+        let Some((mut vertex, first_part)) = self.next_vertex(det, rng) else {
             return (vertices, connections);
         };
-        let part = &scene.parts[hit.part];
-        let point = hit.point - part.normal * part.region.plane_distance(hit.point);
-        if near_only && det.position.distance_squared(point) >= self.near2 {
+        if near_only && det.position.distance_squared(vertex.position) >= self.near2 {
             return (vertices, connections); // the forward walks' share
         }
-        let mut vertex = SurfacePoint {
-            position: point,
-            normal: part.normal,
-            tangent: part.tangent,
-            on: &self.part_on[hit.part],
-        };
         let Some(lk) = link(det, &vertex) else {
             return (vertices, connections); // the back of a surface
         };
         // Pᵀ_1 = (R k)ᵀ / k: transport's adjoint detector block without its kernel.
-        let mut pt: Mueller = match pol {
-            Polarization::Scalar => e11(),
-            Polarization::Polarized => lk.rotation.matrix().transpose(),
-        };
-        let mut vpart = hit.part;
+        let mut pt: Mueller = detector_block(pol, Direction::Adjoint, &lk);
+        let mut vpart = first_part;
         loop {
             vertices += 1;
-            if self.patches_mode {
-                let k = scene.parts[vpart].layout.locate(vertex.position);
-                let patch = &scene.patches[k];
-                vertex.position = patch.region.point(uniform(rng), uniform(rng));
-            }
+            self.relocate(&mut vertex, vpart, rng);
             let material = &scene.materials[self.part_material[vpart]];
             // Emission on arrival (eq. 41).
             let e = &setup.emission[vpart];
@@ -246,20 +221,14 @@ impl Ctx<'_> {
             }
             // Next-event estimates of the luminaires (eq. 40).
             for (j, lum) in setup.lums.iter().enumerate() {
-                let l = &scene.luminaires[lum.index];
-                let position = l.region.point(uniform(rng), uniform(rng));
-                let src = SurfacePoint {
-                    position,
-                    normal: l.normal,
-                    tangent: l.tangent,
-                    on: &l.on_parts,
-                };
+                let src = self.luminaire_point(lum.index, rng);
+                let position = src.position;
                 connections += 1;
                 if let Some(lk) = link(&vertex, &src) {
                     if setup.part_lum_clear[vpart * nl + j]
                         || self
                             .geom
-                            .visible(vertex.position, vertex.on, position, &l.on_parts)
+                            .visible(vertex.position, vertex.on, position, src.on)
                     {
                         let t = transfer(Response::Surface(material), pol, Direction::Forward, &lk);
                         *out += pt.tr_mul(&(t * lum.emission));
@@ -267,17 +236,8 @@ impl Ctx<'_> {
                 }
             }
             // Continue by the cosine: r_{n+1} with density k(r_n, r_{n+1}).
-            let dir = cosine_direction(vertex.normal, vertex.tangent, rng);
-            let Some(hit) = self.geom.closest_hit(vertex.position, dir, vertex.on) else {
+            let Some((next, next_part)) = self.next_vertex(&vertex, rng) else {
                 break; // escaped
-            };
-            let part = &scene.parts[hit.part];
-            let point = hit.point - part.normal * part.region.plane_distance(hit.point);
-            let next = SurfacePoint {
-                position: point,
-                normal: part.normal,
-                tangent: part.tangent,
-                on: &self.part_on[hit.part],
             };
             // Light travels r_{n+1} → r_n: the link into the current vertex.
             let Some(lk) = link(&vertex, &next) else {
@@ -294,7 +254,7 @@ impl Ctx<'_> {
                 pt /= survive;
             }
             vertex = next;
-            vpart = hit.part;
+            vpart = next_part;
         }
         (vertices, connections)
     }

@@ -575,6 +575,53 @@ impl<'a> Ctx<'a> {
         (node, self.source_state[k] * self.total_flux)
     }
 
+    /// The next vertex of a walk leaving `from`: a cosine-distributed direction about its
+    /// normal (the hit point then has area density k, eq. 30), traced to the closest
+    /// surface and put back onto that part's plane (the ray parameter carries rounding).
+    /// None when the ray escapes. Forward walks and adjoint paths both step with this.
+    pub(crate) fn next_vertex(
+        &self,
+        from: &SurfacePoint,
+        rng: &mut Pcg64,
+    ) -> Option<(SurfacePoint<'_>, usize)> {
+        let dir = cosine_direction(from.normal, from.tangent, rng);
+        let hit = self.geom.closest_hit(from.position, dir, from.on)?;
+        let part = &self.scene.parts[hit.part];
+        let point = hit.point - part.normal * part.region.plane_distance(hit.point);
+        Some((
+            SurfacePoint {
+                position: point,
+                normal: part.normal,
+                tangent: part.tangent,
+                on: &self.part_on[hit.part],
+            },
+            hit.part,
+        ))
+    }
+
+    /// In patch mode, moves `p` (on `part`) to a uniform point of its patch (eq. 35);
+    /// otherwise leaves it.
+    pub(crate) fn relocate(&self, p: &mut SurfacePoint, part: usize, rng: &mut Pcg64) {
+        if self.patches_mode {
+            let k = self.scene.parts[part].layout.locate(p.position);
+            p.position = self.scene.patches[k]
+                .region
+                .point(uniform(rng), uniform(rng));
+        }
+    }
+
+    /// A uniform point of luminaire `i` as the source end of a link (it lies on the
+    /// parts it is set in, which never shadow it).
+    pub(crate) fn luminaire_point(&self, i: usize, rng: &mut Pcg64) -> SurfacePoint<'_> {
+        let l = &self.scene.luminaires[i];
+        SurfacePoint {
+            position: l.region.point(uniform(rng), uniform(rng)),
+            normal: l.normal,
+            tangent: l.tangent,
+            on: &l.on_parts,
+        }
+    }
+
     /// One forward walk, its local estimates added into `acc` (one entry per detector).
     /// Returns (nodes, local estimates).
     fn walk(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64) {
@@ -585,28 +632,16 @@ impl<'a> Ctx<'a> {
         loop {
             estimates += self.score(&node, &q, acc);
             nodes += 1;
-            let dir = cosine_direction(node.point.normal, node.point.tangent, rng);
-            let Some(hit) = self
-                .geom
-                .closest_hit(node.point.position, dir, node.point.on)
-            else {
+            let Some((recv, hit_part)) = self.next_vertex(&node.point, rng) else {
                 break; // escaped
-            };
-            let part = &scene.parts[hit.part];
-            // Put the hit back onto the part's plane (the ray parameter carries rounding).
-            let point = hit.point - part.normal * part.region.plane_distance(hit.point);
-            let recv = SurfacePoint {
-                position: point,
-                normal: part.normal,
-                tangent: part.tangent,
-                on: &self.part_on[hit.part],
             };
             let Some(l) = link(&recv, &node.point) else {
                 break; // the back of a surface: absorbed (k = 0)
             };
-            let material = &scene.materials[self.part_material[hit.part]];
+            let material = &scene.materials[self.part_material[hit_part]];
+            // Q_n = ρ R Q_{n−1} (eq. 31).
             q = reflection_block(material, self.polarization, Direction::Forward, &l) * q;
-            // Russian roulette on Q.I.
+            // Russian roulette on Q.I (eq. 33).
             if q[0] < threshold {
                 let survive = q[0] / threshold;
                 if survive.is_nan() || survive <= 0.0 || uniform(rng) >= survive {
@@ -616,13 +651,9 @@ impl<'a> Ctx<'a> {
             }
             node = Node {
                 point: recv,
-                key: hit.part,
+                key: hit_part,
             };
-            if self.patches_mode {
-                let k = scene.parts[hit.part].layout.locate(point);
-                let patch = &scene.patches[k];
-                node.point.position = patch.region.point(uniform(rng), uniform(rng));
-            }
+            self.relocate(&mut node.point, hit_part, rng);
         }
         (nodes, estimates)
     }
