@@ -15,7 +15,8 @@ use clap::{Parser, Subcommand};
     long_about = "polarad computes how light bounces around a scene while keeping track of its \
 polarization (Stokes vectors I, Q, U, V). It solves the same model two independent ways: a \
 deterministic 4x4-block patch system (`solve`) and Monte Carlo local estimates (`mc`).\n\n\
-Exit codes: 0 success, 2 bad input (scene file or arguments), 1 any other failure.",
+Exit codes: 0 success, 2 bad input (scene file or arguments), 1 any other failure, \
+3 `compare` found a difference above --max-z.",
     after_help = "Examples:\n  polarad check scenes/paper_room.toml\n  polarad solve scenes/paper_room.toml --set materials.wall.fresnel_fraction=0.3\n  polarad mueller --eta 1.5 --cos 1,0.8,0.5"
 )]
 struct Cli {
@@ -36,6 +37,12 @@ enum Command {
     Solve(cli::solve::SolveArgs),
     /// Monte Carlo local estimates: writes detectors.csv (with standard errors) and summary.json.
     Mc(cli::mc::McArgs),
+    /// Add the raw tallies of `mc` runs (shards of --blocks A..B, or runs of other seeds)
+    /// and write detectors.csv and summary.json as `mc` does.
+    Merge(cli::merge::MergeArgs),
+    /// Compare a candidate result (a polarad result directory or a CSV of x,y,z,I,Q,U,V
+    /// [,I_se…]) with a reference: z-scores, RMS %, χ²; exit 3 when any |z| > --max-z.
+    Compare(cli::compare::CompareArgs),
     /// Step one scene value and solve (or run Monte Carlo) at each: writes sweep.csv and sweep.svg.
     Sweep(cli::sweep::SweepArgs),
     /// The seed paper's experiment on scenes/paper_room.toml: a = 0…1, polarized and
@@ -63,6 +70,16 @@ fn main() {
         Command::Mueller(a) => cli::mueller::run(a),
         Command::Solve(a) => cli::solve::run(a, q),
         Command::Mc(a) => cli::mc::run(a, q),
+        Command::Merge(a) => cli::merge::run(a),
+        Command::Compare(a) => match cli::compare::run(a) {
+            Ok(code) => {
+                if code != 0 {
+                    std::process::exit(code);
+                }
+                Ok(())
+            }
+            Err(e) => Err(e),
+        },
         Command::Sweep(a) => cli::sweep::run(a, q),
         Command::Paper(a) => cli::paper::run(a, q),
     };

@@ -9,7 +9,9 @@ use polarad::error::{Error, Result};
 use polarad::mc::{self, Estimator, McOptions, Mode};
 use polarad::optics::Polarization;
 use polarad::report::output;
-use polarad::report::records::{to_json, McSummary};
+use polarad::report::records::{
+    to_json, BlockRange, BlockRecord, BlocksRecord, McSummary, FORMAT_VERSION,
+};
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -40,6 +42,11 @@ pub struct McArgs {
     /// Polarization-blind transport: only ρ11 (Q = U = V = 0).
     #[arg(long)]
     pub scalar: bool,
+    /// Run only blocks A to B-1 of the run of --walks (blocks of 4096 walks, the last may
+    /// be short): a shard for `polarad merge`. Also writes blocks.json (every block's raw
+    /// tallies), so that merged shards are bit for bit one run over all blocks.
+    #[arg(long, value_name = "A..B")]
+    pub blocks: Option<String>,
     /// Output directory (default: results/<scene file stem>-mc).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -63,11 +70,42 @@ pub fn parse_estimator(s: &str) -> Result<Estimator> {
     })
 }
 
+/// "A..B" (B exclusive).
+pub fn parse_blocks(s: &str) -> Result<std::ops::Range<u64>> {
+    let bad = || {
+        Error::input(format!(
+            "--blocks must be A..B with integers A < B (blocks A to B-1), got '{s}'"
+        ))
+    };
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    let a: u64 = a.trim().parse().map_err(|_| bad())?;
+    let b: u64 = b.trim().parse().map_err(|_| bad())?;
+    if a >= b {
+        return Err(bad());
+    }
+    Ok(a..b)
+}
+
 pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
     let mode = parse_mode(&a.mode)?;
     let estimator = parse_estimator(&a.estimator)?;
     check_walks(a.walks)?;
     let threads = check_threads(a.threads)?;
+    let total_blocks = mc::block_count(a.walks);
+    let range = match &a.blocks {
+        Some(b) => {
+            let r = parse_blocks(b)?;
+            if r.end > total_blocks {
+                return Err(Error::input(format!(
+                    "--blocks {b}: a run of {} walks has {total_blocks} blocks (0..{total_blocks}) of {} walks",
+                    a.walks,
+                    mc::BLOCK_WALKS
+                )));
+            }
+            r
+        }
+        None => 0..total_blocks,
+    };
     let scene = a.scene.load()?;
     let out = a
         .out
@@ -83,8 +121,14 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         threads,
         estimator,
     };
-    let r = mc::run_with(&scene, &opts, &TerminalProgress::new(quiet))?;
-    let summary = McSummary::new(
+    let (r, blocks) = mc::run_blocks(
+        &scene,
+        &opts,
+        range.clone(),
+        a.blocks.is_some(),
+        &TerminalProgress::new(quiet),
+    )?;
+    let mut summary = McSummary::new(
         &scene,
         &a.scene.set,
         &a.mode,
@@ -93,6 +137,22 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         a.seed,
         &r,
     );
+    summary.blocks = Some(BlockRange {
+        start: range.start,
+        end: range.end,
+        total: total_blocks,
+        run_walks: a.walks,
+    });
+    if a.blocks.is_some() {
+        let rec = BlocksRecord {
+            format_version: FORMAT_VERSION,
+            fingerprint: summary.fingerprint.clone(),
+            seed: a.seed,
+            walks: a.walks,
+            blocks: blocks.iter().map(BlockRecord::from_block).collect(),
+        };
+        output::write_atomic(&out.join("blocks.json"), &to_json(&rec)?)?;
+    }
     output::write_atomic(
         &out.join("detectors.csv"),
         &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,
@@ -106,6 +166,17 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         "{}",
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
-    println!("wrote {}/{{detectors.csv, summary.json}}", out.display());
+    if a.blocks.is_some() {
+        println!(
+            "shard: blocks {}..{} of {total_blocks} (seed {}, --walks {}); merge the shards with `polarad merge`",
+            range.start, range.end, a.seed, a.walks
+        );
+        println!(
+            "wrote {}/{{detectors.csv, summary.json, blocks.json}}",
+            out.display()
+        );
+    } else {
+        println!("wrote {}/{{detectors.csv, summary.json}}", out.display());
+    }
     Ok(())
 }

@@ -2,7 +2,9 @@
 //! checks and the terminal progress bars. One file per command beside this one.
 
 pub mod check;
+pub mod compare;
 pub mod mc;
+pub mod merge;
 pub mod mueller;
 pub mod paper;
 pub mod progress;

@@ -492,10 +492,34 @@ fn cosine_direction(n: DVec3, t: DVec3, rng: &mut Pcg64) -> DVec3 {
     t * x + b * y + n * (1.0 - r2).sqrt()
 }
 
-struct BlockTally {
-    tally: Tally,
-    collisions: u64,
-    local_estimates: u64,
+/// The tallies of one reproducibility block: what a shard keeps so that a later merge
+/// can add the blocks of all shards in global block order (bit-identical to one run).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockTally {
+    /// The block's index in the full run (its stream is `block_rng(seed, index)`).
+    pub index: u64,
+    pub tally: Tally,
+    pub collisions: u64,
+    pub local_estimates: u64,
+}
+
+/// The number of blocks of a run of `walks` walks (the last may be short).
+pub fn block_count(walks: u64) -> u64 {
+    walks.div_ceil(BLOCK_WALKS)
+}
+
+/// Adds block tallies, in the order given, into one tally starting from zero: the one
+/// summation that both [`run`] and a merge of shards use, so that the same blocks in the
+/// same order give the same bits.
+pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
+    let mut total = Tally::new(detectors);
+    let (mut collisions, mut local_estimates) = (0u64, 0u64);
+    for r in blocks {
+        total.merge(&r.tally)?;
+        collisions += r.collisions;
+        local_estimates += r.local_estimates;
+    }
+    Ok((total, collisions, local_estimates))
 }
 
 /// A walk node: where it is, what it lies on and its clear-table key.
@@ -659,6 +683,7 @@ impl<'a> Ctx<'a> {
         }
         tally.count = n;
         BlockTally {
+            index: b,
             tally,
             collisions,
             local_estimates: estimates,
@@ -674,6 +699,22 @@ pub fn run(scene: &Scene, opts: &McOptions) -> Result<McResult> {
 
 /// [`run`], reporting walks done to `progress` and stopping when it asks.
 pub fn run_with(scene: &Scene, opts: &McOptions, progress: &dyn Progress) -> Result<McResult> {
+    let blocks = 0..block_count(opts.walks.max(1));
+    run_blocks(scene, opts, blocks, false, progress).map(|(r, _)| r)
+}
+
+/// Runs only the blocks `blocks` (a shard) of the run of `opts.walks` walks, with the
+/// same streams as the full run. With `keep`, also returns every block's tallies, in
+/// block order, for [`sum_blocks`] (what `polarad merge` re-adds). The result's tally is
+/// the sum of the shard's blocks in block order from zero; for the full range it is
+/// exactly [`run_with`]'s.
+pub fn run_blocks(
+    scene: &Scene,
+    opts: &McOptions,
+    blocks: std::ops::Range<u64>,
+    keep: bool,
+    progress: &dyn Progress,
+) -> Result<(McResult, Vec<BlockTally>)> {
     if opts.walks == 0 {
         return Err(Error::input(
             "the number of Monte Carlo walks must be at least 1",
@@ -687,18 +728,27 @@ pub fn run_with(scene: &Scene, opts: &McOptions, progress: &dyn Progress) -> Res
         .num_threads(opts.threads.unwrap_or(0))
         .build()
         .map_err(|e| Error::failure(format!("cannot start the worker threads: {e}")))?;
-    pool.install(|| run_in_pool(scene, opts, progress, t0))
+    let total = block_count(opts.walks);
+    if blocks.start >= blocks.end || blocks.end > total {
+        return Err(Error::input(format!(
+            "--blocks {}..{}: a run of {} walks has blocks 0..{total} (of {BLOCK_WALKS} walks); give A..B with A < B <= {total}",
+            blocks.start, blocks.end, opts.walks
+        )));
+    }
+    pool.install(|| run_in_pool(scene, opts, blocks, keep, progress, t0))
 }
 
 fn run_in_pool(
     scene: &Scene,
     opts: &McOptions,
+    range: std::ops::Range<u64>,
+    keep: bool,
     progress: &dyn Progress,
     t0: Instant,
-) -> Result<McResult> {
+) -> Result<(McResult, Vec<BlockTally>)> {
     let ctx = Ctx::new(scene, opts)?;
     let nd = scene.detectors.len();
-    let blocks = opts.walks.div_ceil(BLOCK_WALKS);
+    let blocks = block_count(opts.walks);
     let walks_of = |b: u64| {
         if b + 1 == blocks {
             opts.walks - b * BLOCK_WALKS
@@ -712,14 +762,16 @@ fn run_in_pool(
     let window = (8 * threads).max(16);
     let mut total = Tally::new(nd);
     let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    let mut next = 0u64;
-    progress.begin("mc", opts.walks, "walks");
-    while next < blocks {
+    let mut kept = Vec::new();
+    let mut next = range.start;
+    let shard_walks: u64 = range.clone().map(walks_of).sum();
+    progress.begin("mc", shard_walks, "walks");
+    while next < range.end {
         check_cancelled(progress)?;
-        let size = if next == 0 {
-            threads.min(blocks)
+        let size = if next == range.start {
+            threads.min(range.end - next)
         } else {
-            window.min(blocks - next)
+            window.min(range.end - next)
         };
         let results: Vec<BlockTally> = (next..next + size)
             .into_par_iter()
@@ -729,19 +781,26 @@ fn run_in_pool(
                 r
             })
             .collect();
+        // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
             total.merge(&r.tally)?;
             collisions += r.collisions;
             local_estimates += r.local_estimates;
         }
+        if keep {
+            kept.extend(results);
+        }
         next += size;
     }
     progress.end();
-    Ok(McResult::from_tally(
-        total,
-        collisions,
-        local_estimates,
-        t0.elapsed().as_secs_f64(),
+    Ok((
+        McResult::from_tally(
+            total,
+            collisions,
+            local_estimates,
+            t0.elapsed().as_secs_f64(),
+        ),
+        kept,
     ))
 }
 

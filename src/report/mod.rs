@@ -1,6 +1,7 @@
 //! Reporting: typed output records, CSV/JSON written atomically, plots and sweeps.
 //! Nothing here prints; the command line does.
 
+pub mod compare;
 pub mod output;
 pub mod plot;
 pub mod records;

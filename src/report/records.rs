@@ -154,9 +154,55 @@ pub struct McSummary {
     pub local_estimates_per_second: f64,
     pub detector_sets: BTreeMap<String, SetStats>,
     pub tallies: TallyRecord,
+    /// The blocks this run covers (a shard of `polarad mc --blocks A..B`) and the block
+    /// count of the full run of `walks`. Absent in summaries written before shards
+    /// existed: read those as the full range ([`McSummary::block_range`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blocks: Option<BlockRange>,
+    /// Set by `polarad merge`: what was merged and how.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merge: Option<MergeInfo>,
+}
+
+/// Blocks `start..end` of a run of `total` blocks (of [`crate::mc::BLOCK_WALKS`] walks).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BlockRange {
+    pub start: u64,
+    pub end: u64,
+    pub total: u64,
+    /// Walks of the full run (`--walks`): the size of its last block depends on it.
+    pub run_walks: u64,
+}
+
+/// How a merged result was made (summary.json of `polarad merge`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MergeInfo {
+    /// The merged result directories, in the order given.
+    pub inputs: Vec<String>,
+    /// The distinct seeds, ascending (blocks are added seed by seed, in block order).
+    pub seeds: Vec<u64>,
+    /// Blocks of the full runs that no input had, per seed: [seed, start, end).
+    pub missing_blocks: Vec<[u64; 3]>,
+    /// True when one seed's blocks 0..total were all present: the result is then bit for
+    /// bit the one run `polarad mc --seed S --walks N` over all blocks.
+    pub identical_to_single_run: bool,
+    pub note: String,
 }
 
 impl McSummary {
+    /// The blocks covered; summaries without the field cover their full run.
+    pub fn block_range(&self) -> BlockRange {
+        self.blocks.clone().unwrap_or_else(|| {
+            let total = crate::mc::block_count(self.walks);
+            BlockRange {
+                start: 0,
+                end: total,
+                total,
+                run_walks: self.walks,
+            }
+        })
+    }
+
     /// The record of a run of `mode` and `transport` on `scene`.
     pub fn new(
         scene: &Scene,
@@ -187,7 +233,69 @@ impl McSummary {
             local_estimates_per_second: per_s(r.local_estimates),
             detector_sets: detector_set_stats(scene, &r.irradiance),
             tallies: TallyRecord::from_tally(&r.tally),
+            blocks: None,
+            merge: None,
         }
+    }
+}
+
+/// blocks.json of a shard (`polarad mc --blocks A..B`) or of a single-seed merge: every
+/// block's raw tallies, so that `polarad merge` can add all blocks of all shards in global
+/// block order from zero — the same additions, in the same order, as one run over all
+/// blocks. serde_json writes each f64 in its shortest round-trip form, so the numbers
+/// read back are bit for bit the ones written (tested).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BlocksRecord {
+    pub format_version: u32,
+    /// [`McSummary::fingerprint`] of the run these blocks belong to.
+    pub fingerprint: String,
+    pub seed: u64,
+    /// Walks of the full run.
+    pub walks: u64,
+    pub blocks: Vec<BlockRecord>,
+}
+
+/// One block's tallies: `sum[d]` and `sum_sq[d]` per detector d.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BlockRecord {
+    pub index: u64,
+    pub count: u64,
+    pub collisions: u64,
+    pub local_estimates: u64,
+    pub sum: Vec<[f64; 4]>,
+    pub sum_sq: Vec<[f64; 4]>,
+}
+
+impl BlockRecord {
+    pub fn from_block(b: &crate::mc::BlockTally) -> Self {
+        BlockRecord {
+            index: b.index,
+            count: b.tally.count,
+            collisions: b.collisions,
+            local_estimates: b.local_estimates,
+            sum: b.tally.sum.iter().map(|s| (*s).into()).collect(),
+            sum_sq: b.tally.sum_sq.iter().map(|s| (*s).into()).collect(),
+        }
+    }
+
+    pub fn to_block(&self, detectors: usize) -> Result<crate::mc::BlockTally> {
+        if self.sum.len() != detectors || self.sum_sq.len() != detectors {
+            return Err(Error::input(format!(
+                "block {} has {} detectors, expected {detectors}",
+                self.index,
+                self.sum.len()
+            )));
+        }
+        Ok(crate::mc::BlockTally {
+            index: self.index,
+            tally: Tally {
+                count: self.count,
+                sum: self.sum.iter().map(|s| Stokes::from(*s)).collect(),
+                sum_sq: self.sum_sq.iter().map(|s| Stokes::from(*s)).collect(),
+            },
+            collisions: self.collisions,
+            local_estimates: self.local_estimates,
+        })
     }
 }
 

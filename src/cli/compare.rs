@@ -1,0 +1,174 @@
+//! `polarad compare REFERENCE CANDIDATE [--max-z Z] [--frame F] [--pos-tol D] [--out DIR]`:
+//! the statistics of `polarad::report::compare`, a table on stdout, compare.csv and a
+//! figure (compare.svg, compare.png) of z by row and component with the ±2σ band. Returns
+//! exit code 3 when any |z| > --max-z.
+
+use clap::Args;
+use polarad::error::Result;
+use polarad::report::compare::{self, CompareOptions, Frame, COMPONENTS};
+use polarad::report::output;
+use polarad::report::plot::{self, Series};
+use std::path::PathBuf;
+
+/// The exit code when a difference exceeds --max-z.
+pub const EXIT_DIFFERENT: i32 = 3;
+
+/// |z| beyond this is drawn at the edge of the figure.
+const PLOT_CLIP: f64 = 20.0;
+
+#[derive(Args)]
+pub struct CompareArgs {
+    /// The reference: a polarad result directory (its detectors.csv) or a CSV.
+    pub reference: PathBuf,
+    /// The candidate: a result directory or a CSV of x,y,z,I,Q,U,V[,I_se,Q_se,U_se,V_se]
+    /// [,I_err,…][,nx,ny,nz].
+    pub candidate: PathBuf,
+    /// Exit 3 when any |z| exceeds this.
+    #[arg(long, default_value_t = 5.0)]
+    pub max_z: f64,
+    /// The candidate's Stokes frame: meridian (ours), flip-u (U negated), flip-v (V
+    /// negated). axis:X,Y,Z is refused (not convertible after the fact; see README).
+    #[arg(long, default_value = "meridian")]
+    pub frame: String,
+    /// Largest distance between matched positions (scene units).
+    #[arg(long, default_value_t = 1e-5)]
+    pub pos_tol: f64,
+    /// Write compare.csv, compare.svg and compare.png here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(a: &CompareArgs) -> Result<i32> {
+    let frame = Frame::parse(&a.frame)?;
+    if !(a.max_z.is_finite() && a.max_z > 0.0) {
+        return Err(polarad::error::Error::input(format!(
+            "--max-z must be a positive number, got {}",
+            a.max_z
+        )));
+    }
+    if let Some(out) = &a.out {
+        super::check_out_dir(out)?;
+    }
+    let r = compare::read_table(&a.reference)?;
+    let c = compare::read_table(&a.candidate)?;
+    let opts = CompareOptions {
+        pos_tol: a.pos_tol,
+        frame,
+    };
+    let cmp = compare::compare(&r, &c, &opts)?;
+    println!(
+        "reference: {} ({} rows{}{})",
+        r.source,
+        r.rows.len(),
+        if r.has_se { ", with _se" } else { "" },
+        if r.has_err { ", with _err" } else { "" }
+    );
+    println!(
+        "candidate: {} ({} rows{}{}), frame {}",
+        c.source,
+        c.rows.len(),
+        if c.has_se { ", with _se" } else { "" },
+        if c.has_err { ", with _err" } else { "" },
+        a.frame
+    );
+    println!(
+        "matched {} rows (position tolerance {}); mean |I_ref| = {:.6e}",
+        cmp.pairs.len(),
+        a.pos_tol,
+        cmp.mean_abs_i
+    );
+    println!(
+        "{:<4} {:>5} {:>13} {:>13} {:>10} {:>8} {:>9} {:>7} {:>12} {:>10}",
+        "", "n", "mean|ref|", "mean|cand|", "max|z|", "at row", "RMS %I", "q(2σ)", "χ²", "p"
+    );
+    for s in &cmp.components {
+        let at = &cmp.pairs[s.max_at];
+        println!(
+            "{:<4} {:>5} {:>13.6e} {:>13.6e} {:>10.3} {:>8} {:>9.4} {:>7.3} {:>12.4} {:>10.3e}",
+            s.name,
+            s.n,
+            s.mean_abs_ref,
+            s.mean_abs_cand,
+            s.max_abs_z,
+            r.rows[at.reference].row,
+            s.rms_diff_pct,
+            s.within_2sigma,
+            s.chi2,
+            s.p_value
+        );
+    }
+    let floored: usize = cmp.components.iter().map(|s| s.floored).sum();
+    if floored > 0 {
+        println!(
+            "note: {floored} row-components have no error in either input (σ = 0): their z uses σ = {:.3e} ({:e} × mean |I_ref|), i.e. it tests near-equality",
+            cmp.sigma_floor,
+            compare::SIGMA_FLOOR_REL
+        );
+    }
+    for (what, list, t) in [
+        ("reference", &cmp.unmatched_reference, &r),
+        ("candidate", &cmp.unmatched_candidate, &c),
+    ] {
+        if !list.is_empty() {
+            println!("unmatched {what} rows: {}", list.len());
+            for &i in list.iter().take(20) {
+                let row = &t.rows[i];
+                println!(
+                    "  row {} {} at ({}, {}, {})",
+                    row.row, row.label, row.pos[0], row.pos[1], row.pos[2]
+                );
+            }
+            if list.len() > 20 {
+                println!("  … {} more (all in compare.csv)", list.len() - 20);
+            }
+        }
+    }
+    if let Some(out) = &a.out {
+        output::write_atomic(
+            &out.join("compare.csv"),
+            &compare::compare_csv(&r, &c, &cmp, frame)?,
+        )?;
+        let n = cmp.pairs.len() as f64;
+        let mut series: Vec<Series> = (0..4)
+            .map(|k| Series {
+                label: format!("z {}", COMPONENTS[k]),
+                points: cmp
+                    .pairs
+                    .iter()
+                    .enumerate()
+                    .map(|(m, p)| (m as f64, p.z[k].clamp(-PLOT_CLIP, PLOT_CLIP)))
+                    .collect(),
+                err: None,
+                markers_only: true,
+            })
+            .collect();
+        for (label, y) in [("+2σ", 2.0), ("−2σ", -2.0)] {
+            series.push(Series {
+                label: label.to_string(),
+                points: vec![(0.0, y), ((n - 1.0).max(1.0), y)],
+                err: None,
+                markers_only: false,
+            });
+        }
+        plot::line_chart(
+            &out.join("compare"),
+            &["svg", "png"],
+            &format!("candidate − reference, z by matched row (|z| clipped at {PLOT_CLIP})"),
+            "matched row",
+            "z = difference / σ",
+            &series,
+        )?;
+        println!(
+            "wrote {}/{{compare.csv, compare.svg, compare.png}}",
+            out.display()
+        );
+    }
+    let worst = cmp.max_abs_z();
+    if worst > a.max_z {
+        println!("DIFFERENT: max |z| = {worst:.3} > --max-z {}", a.max_z);
+        Ok(EXIT_DIFFERENT)
+    } else {
+        println!("AGREE: max |z| = {worst:.3} <= --max-z {}", a.max_z);
+        Ok(0)
+    }
+}

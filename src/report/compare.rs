@@ -1,0 +1,567 @@
+//! Comparison of two detector results (`polarad compare`): a reference and a candidate,
+//! each a polarad detectors.csv or a plain CSV `x,y,z,I,Q,U,V[,I_se,Q_se,U_se,V_se]
+//! [,I_err,Q_err,U_err,V_err][,nx,ny,nz]`, matched by position.
+//!
+//! Per matched row and component c: the difference d = cand − ref and the z-score
+//! z = d / σ with σ = sqrt(se_ref² + se_cand² + err_ref² + err_cand²) (`_se`: Monte Carlo
+//! standard errors; `_err`: a deterministic error bound, absent columns count 0). Where
+//! σ = 0 (two deterministic results) z uses the floor σ = [`SIGMA_FLOOR_REL`] × mean |I_ref|
+//! instead, and the row is flagged: z then measures the difference against that tiny
+//! tolerance. Per component: max |z|, the RMS difference in % of mean |I_ref|, the
+//! fraction of rows with |z| ≤ 2, the mean absolute values, χ² = Σ z² and its p-value
+//! P(χ²_n ≥ χ²) for n rows (the upper regularized incomplete gamma Q(n/2, χ²/2)).
+
+#![allow(clippy::needless_range_loop)] // component loops index several arrays at once
+
+use crate::error::{Error, Result};
+use std::path::Path;
+
+/// σ floor, relative to mean |I_ref|, where both errors are 0.
+pub const SIGMA_FLOOR_REL: f64 = 1e-9;
+
+pub const COMPONENTS: [&str; 4] = ["I", "Q", "U", "V"];
+
+/// One row of an input table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// 1-based data row number in its file.
+    pub row: usize,
+    /// The `name` column (a detector set), or empty.
+    pub label: String,
+    pub pos: [f64; 3],
+    pub normal: Option<[f64; 3]>,
+    pub s: [f64; 4],
+    /// Standard errors (0 when absent).
+    pub se: [f64; 4],
+    /// Deterministic error bounds (0 when absent).
+    pub err: [f64; 4],
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    /// The file read.
+    pub source: String,
+    pub rows: Vec<Row>,
+    pub has_se: bool,
+    pub has_err: bool,
+}
+
+/// Reads a CSV, or `DIR/detectors.csv` when `path` is a directory. Header names are
+/// matched case-insensitively; lines starting with `#` are comments.
+pub fn read_table(path: &Path) -> Result<Table> {
+    let file = if path.is_dir() {
+        path.join("detectors.csv")
+    } else {
+        path.to_path_buf()
+    };
+    let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
+    read_table_str(&text, &file.display().to_string())
+}
+
+/// [`read_table`] on text; `source` names it in errors.
+pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
+    let mut rd = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let headers: Vec<String> = rd
+        .headers()
+        .map_err(|e| Error::input(format!("{source}: {e}")))?
+        .iter()
+        .map(|h| h.to_ascii_lowercase())
+        .collect();
+    let col = |name: &str| headers.iter().position(|h| h == name);
+    let need = |name: &str| {
+        col(name).ok_or_else(|| {
+            Error::input(format!(
+                "{source}: no column '{name}' (need x,y,z,I,Q,U,V; optional I_se…V_se, I_err…V_err, nx,ny,nz)"
+            ))
+        })
+    };
+    let pos = [need("x")?, need("y")?, need("z")?];
+    let s = [need("i")?, need("q")?, need("u")?, need("v")?];
+    let group = |suffix: &str| -> Result<Option<[usize; 4]>> {
+        let c: Vec<Option<usize>> = ["i", "q", "u", "v"]
+            .iter()
+            .map(|k| col(&format!("{k}_{suffix}")))
+            .collect();
+        match c.iter().filter(|x| x.is_some()).count() {
+            0 => Ok(None),
+            4 => Ok(Some([
+                c[0].unwrap(),
+                c[1].unwrap(),
+                c[2].unwrap(),
+                c[3].unwrap(),
+            ])),
+            _ => Err(Error::input(format!(
+                "{source}: give all four of I_{suffix},Q_{suffix},U_{suffix},V_{suffix} or none"
+            ))),
+        }
+    };
+    let se = group("se")?;
+    let err = group("err")?;
+    let normal = match (col("nx"), col("ny"), col("nz")) {
+        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+        (None, None, None) => None,
+        _ => {
+            return Err(Error::input(format!(
+                "{source}: give all of nx,ny,nz or none"
+            )))
+        }
+    };
+    let label = col("name");
+    let mut rows = Vec::new();
+    for (k, rec) in rd.records().enumerate() {
+        let rec = rec.map_err(|e| Error::input(format!("{source}: {e}")))?;
+        let num = |c: usize| -> Result<f64> {
+            let f = rec.get(c).unwrap_or("");
+            f.parse::<f64>().map_err(|_| {
+                Error::input(format!(
+                    "{source}: data row {}: column '{}' is not a number: '{f}'",
+                    k + 1,
+                    headers[c]
+                ))
+            })
+        };
+        let four = |c: Option<[usize; 4]>| -> Result<[f64; 4]> {
+            match c {
+                None => Ok([0.0; 4]),
+                Some(c) => Ok([num(c[0])?, num(c[1])?, num(c[2])?, num(c[3])?]),
+            }
+        };
+        rows.push(Row {
+            row: k + 1,
+            label: label.and_then(|c| rec.get(c)).unwrap_or("").to_string(),
+            pos: [num(pos[0])?, num(pos[1])?, num(pos[2])?],
+            normal: match normal {
+                Some(n) => Some([num(n[0])?, num(n[1])?, num(n[2])?]),
+                None => None,
+            },
+            s: four(Some(s))?,
+            se: four(se)?,
+            err: four(err)?,
+        });
+    }
+    if rows.is_empty() {
+        return Err(Error::input(format!("{source}: no data rows")));
+    }
+    Ok(Table {
+        source: source.to_string(),
+        rows,
+        has_se: se.is_some(),
+        has_err: err.is_some(),
+    })
+}
+
+/// The candidate's Stokes frame (`--frame`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Frame {
+    /// polarad's: each detector's incidence meridian frame (docs/model.md §1–2).
+    Meridian,
+    /// The same frames with U negated (the other handedness of the reference axis).
+    FlipU,
+    /// The same frames with V negated (the other circular sign convention).
+    FlipV,
+}
+
+impl Frame {
+    /// `meridian`, `flip-u` or `flip-v`. `axis:X,Y,Z` is refused: see the README
+    /// ("Frames"): a detector's Stokes irradiance sums directions whose meridian planes
+    /// differ, so a fixed-axis Q, U cannot be rotated into meridian ones afterwards.
+    pub fn parse(s: &str) -> Result<Frame> {
+        match s {
+            "meridian" => Ok(Frame::Meridian),
+            "flip-u" => Ok(Frame::FlipU),
+            "flip-v" => Ok(Frame::FlipV),
+            a if a.starts_with("axis:") => Err(Error::input(format!(
+                "--frame {a}: Q and U measured against a fixed axis cannot be converted after the fact: a detector's Stokes irradiance is a sum over incoming directions, each with its own rotation angle between the axis plane and our meridian plane, and only the sum is stored. Compute the candidate's quantity in our convention instead (tally Q, U in the detector's incidence meridian frame, README \"Checking your own Monte Carlo code\"); `polarad mc --frame axis:` is not implemented yet"
+            ))),
+            other => Err(Error::input(format!(
+                "--frame must be meridian, flip-u, flip-v (or axis:X,Y,Z, which is refused), got '{other}'"
+            ))),
+        }
+    }
+
+    /// The candidate's Stokes vector in our frame.
+    pub fn apply(self, s: [f64; 4]) -> [f64; 4] {
+        match self {
+            Frame::Meridian => s,
+            Frame::FlipU => [s[0], s[1], -s[2], s[3]],
+            Frame::FlipV => [s[0], s[1], s[2], -s[3]],
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct CompareOptions {
+    /// Largest distance between matched positions.
+    pub pos_tol: f64,
+    pub frame: Frame,
+}
+
+impl Default for CompareOptions {
+    fn default() -> Self {
+        CompareOptions {
+            pos_tol: 1e-5,
+            frame: Frame::Meridian,
+        }
+    }
+}
+
+/// One matched pair (indices into the tables' rows).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pair {
+    pub reference: usize,
+    pub candidate: usize,
+    /// Candidate (in our frame) − reference.
+    pub diff: [f64; 4],
+    /// The σ used (the floor where the errors are all 0).
+    pub sigma: [f64; 4],
+    pub z: [f64; 4],
+    /// σ was 0 and the floor was used.
+    pub floored: [bool; 4],
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ComponentStats {
+    pub name: &'static str,
+    pub n: usize,
+    pub mean_abs_ref: f64,
+    pub mean_abs_cand: f64,
+    pub max_abs_z: f64,
+    /// Index into [`Comparison::pairs`] of the largest |z|.
+    pub max_at: usize,
+    /// 100 × sqrt(mean d²) / mean |I_ref|.
+    pub rms_diff_pct: f64,
+    /// Fraction of rows with |z| ≤ 2.
+    pub within_2sigma: f64,
+    pub chi2: f64,
+    pub p_value: f64,
+    /// Rows where σ was 0 and the floor was used.
+    pub floored: usize,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Comparison {
+    pub pairs: Vec<Pair>,
+    /// Reference rows without a candidate within the tolerance (indices into rows).
+    pub unmatched_reference: Vec<usize>,
+    pub unmatched_candidate: Vec<usize>,
+    pub components: Vec<ComponentStats>,
+    /// Mean |I_ref| over the matched rows.
+    pub mean_abs_i: f64,
+    pub sigma_floor: f64,
+}
+
+impl Comparison {
+    pub fn max_abs_z(&self) -> f64 {
+        self.components
+            .iter()
+            .map(|c| c.max_abs_z)
+            .fold(0.0, f64::max)
+    }
+}
+
+fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum()
+}
+
+fn normals_agree(a: Option<[f64; 3]>, b: Option<[f64; 3]>) -> bool {
+    match (a, b) {
+        (Some(a), Some(b)) => {
+            let dot: f64 = (0..3).map(|k| a[k] * b[k]).sum();
+            let na = dist2(a, [0.0; 3]).sqrt();
+            let nb = dist2(b, [0.0; 3]).sqrt();
+            dot > 0.999 * na * nb
+        }
+        _ => true,
+    }
+}
+
+/// Matches rows by position (each reference row takes the nearest unused candidate row
+/// within `pos_tol` whose normal, when both give one, agrees) and forms the statistics.
+pub fn compare(r: &Table, c: &Table, opts: &CompareOptions) -> Result<Comparison> {
+    if !(opts.pos_tol.is_finite() && opts.pos_tol >= 0.0) {
+        return Err(Error::input(format!(
+            "the position tolerance must be finite and >= 0, got {}",
+            opts.pos_tol
+        )));
+    }
+    let tol2 = opts.pos_tol * opts.pos_tol;
+    let mut used = vec![false; c.rows.len()];
+    let mut matched: Vec<(usize, usize)> = Vec::new();
+    let mut unmatched_reference = Vec::new();
+    for (i, rr) in r.rows.iter().enumerate() {
+        let best = c
+            .rows
+            .iter()
+            .enumerate()
+            .filter(|(j, cr)| !used[*j] && normals_agree(rr.normal, cr.normal))
+            .map(|(j, cr)| (j, dist2(rr.pos, cr.pos)))
+            .filter(|&(_, d)| d <= tol2)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        match best {
+            Some((j, _)) => {
+                used[j] = true;
+                matched.push((i, j));
+            }
+            None => unmatched_reference.push(i),
+        }
+    }
+    let unmatched_candidate: Vec<usize> = (0..c.rows.len()).filter(|&j| !used[j]).collect();
+    if matched.is_empty() {
+        return Err(Error::input(format!(
+            "no row of {} matches a row of {} within {} in position",
+            c.source, r.source, opts.pos_tol
+        )));
+    }
+    let n = matched.len();
+    let mean_abs_i = matched
+        .iter()
+        .map(|&(i, _)| r.rows[i].s[0].abs())
+        .sum::<f64>()
+        / n as f64;
+    let sigma_floor = if mean_abs_i > 0.0 {
+        SIGMA_FLOOR_REL * mean_abs_i
+    } else {
+        f64::MIN_POSITIVE
+    };
+    let pairs: Vec<Pair> = matched
+        .iter()
+        .map(|&(i, j)| {
+            let (rr, cr) = (&r.rows[i], &c.rows[j]);
+            let cs = opts.frame.apply(cr.s);
+            let mut p = Pair {
+                reference: i,
+                candidate: j,
+                diff: [0.0; 4],
+                sigma: [0.0; 4],
+                z: [0.0; 4],
+                floored: [false; 4],
+            };
+            for k in 0..4 {
+                let d = cs[k] - rr.s[k];
+                let s2 =
+                    rr.se[k].powi(2) + cr.se[k].powi(2) + rr.err[k].powi(2) + cr.err[k].powi(2);
+                let mut sigma = s2.sqrt();
+                if sigma == 0.0 {
+                    sigma = sigma_floor;
+                    p.floored[k] = true;
+                }
+                p.diff[k] = d;
+                p.sigma[k] = sigma;
+                p.z[k] = d / sigma;
+            }
+            p
+        })
+        .collect();
+    let components = (0..4)
+        .map(|k| {
+            let (mut max_abs_z, mut max_at) = (0.0f64, 0usize);
+            let (mut chi2, mut d2, mut within, mut floored) = (0.0, 0.0, 0usize, 0usize);
+            let (mut ar, mut ac) = (0.0, 0.0);
+            for (m, p) in pairs.iter().enumerate() {
+                let z = p.z[k];
+                // NaN (a NaN input) counts as the largest possible |z|.
+                let az = if z.is_nan() { f64::INFINITY } else { z.abs() };
+                if az > max_abs_z {
+                    max_abs_z = az;
+                    max_at = m;
+                }
+                chi2 += z * z;
+                d2 += p.diff[k] * p.diff[k];
+                if az <= 2.0 {
+                    within += 1;
+                }
+                if p.floored[k] {
+                    floored += 1;
+                }
+                ar += r.rows[p.reference].s[k].abs();
+                ac += opts.frame.apply(c.rows[p.candidate].s)[k].abs();
+            }
+            ComponentStats {
+                name: COMPONENTS[k],
+                n,
+                mean_abs_ref: ar / n as f64,
+                mean_abs_cand: ac / n as f64,
+                max_abs_z,
+                max_at,
+                rms_diff_pct: 100.0 * (d2 / n as f64).sqrt() / mean_abs_i,
+                within_2sigma: within as f64 / n as f64,
+                chi2,
+                p_value: chi2_sf(chi2, n as f64),
+                floored,
+            }
+        })
+        .collect();
+    Ok(Comparison {
+        pairs,
+        unmatched_reference,
+        unmatched_candidate,
+        components,
+        mean_abs_i,
+        sigma_floor,
+    })
+}
+
+/// compare.csv: one row per matched pair (status `matched`) and per unmatched row
+/// (`reference_only`, `candidate_only`), with reference and candidate values (the
+/// candidate in our frame), difference, σ and z per component.
+pub fn compare_csv(r: &Table, c: &Table, cmp: &Comparison, frame: Frame) -> Result<Vec<u8>> {
+    let mut header: Vec<String> = ["status", "ref_row", "cand_row", "name", "x", "y", "z"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for k in COMPONENTS {
+        for what in ["ref", "cand", "diff", "sigma", "z"] {
+            header.push(format!("{k}_{what}"));
+        }
+    }
+    let num = crate::report::output::num;
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    for p in &cmp.pairs {
+        let (rr, cr) = (&r.rows[p.reference], &c.rows[p.candidate]);
+        let cs = frame.apply(cr.s);
+        let mut v = vec![
+            "matched".to_string(),
+            rr.row.to_string(),
+            cr.row.to_string(),
+            rr.label.clone(),
+            num(rr.pos[0]),
+            num(rr.pos[1]),
+            num(rr.pos[2]),
+        ];
+        for k in 0..4 {
+            v.extend([
+                num(rr.s[k]),
+                num(cs[k]),
+                num(p.diff[k]),
+                num(p.sigma[k]),
+                num(p.z[k]),
+            ]);
+        }
+        rows.push(v);
+    }
+    let lone = |status: &str, row: &Row, is_ref: bool, s: [f64; 4]| {
+        let mut v = vec![
+            status.to_string(),
+            if is_ref {
+                row.row.to_string()
+            } else {
+                String::new()
+            },
+            if is_ref {
+                String::new()
+            } else {
+                row.row.to_string()
+            },
+            row.label.clone(),
+            num(row.pos[0]),
+            num(row.pos[1]),
+            num(row.pos[2]),
+        ];
+        for x in s {
+            if is_ref {
+                v.extend([num(x), String::new()]);
+            } else {
+                v.extend([String::new(), num(x)]);
+            }
+            v.extend([String::new(), String::new(), String::new()]);
+        }
+        v
+    };
+    for &i in &cmp.unmatched_reference {
+        rows.push(lone("reference_only", &r.rows[i], true, r.rows[i].s));
+    }
+    for &j in &cmp.unmatched_candidate {
+        let row = &c.rows[j];
+        rows.push(lone("candidate_only", row, false, frame.apply(row.s)));
+    }
+    let h: Vec<&str> = header.iter().map(|s| s.as_str()).collect();
+    crate::report::output::csv_bytes(&h, rows.into_iter())
+}
+
+/// ln Γ(x) for x > 0 (Lanczos, g = 7, 9 terms; relative error below 1e-14).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Γ(x)Γ(1−x) = π / sin(πx).
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The upper regularized incomplete gamma Q(a, x) = Γ(a, x)/Γ(a), a > 0, x ≥ 0: the
+/// series of P for x < a + 1, else the continued fraction of Q (modified Lentz).
+pub fn gamma_q(a: f64, x: f64) -> f64 {
+    if x.is_nan() || a.is_nan() {
+        return f64::NAN;
+    }
+    if x <= 0.0 {
+        return 1.0;
+    }
+    if x.is_infinite() {
+        return 0.0;
+    }
+    let lnpre = a * x.ln() - x - ln_gamma(a);
+    if x < a + 1.0 {
+        let (mut ap, mut del) = (a, 1.0 / a);
+        let mut sum = del;
+        for _ in 0..10_000 {
+            ap += 1.0;
+            del *= x / ap;
+            sum += del;
+            if del.abs() < sum.abs() * 1e-16 {
+                break;
+            }
+        }
+        (1.0 - sum * lnpre.exp()).clamp(0.0, 1.0)
+    } else {
+        let tiny = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / tiny;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..10_000 {
+            let an = -(i as f64) * (i as f64 - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = b + an / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            let del = d * c;
+            h *= del;
+            if (del - 1.0).abs() < 1e-16 {
+                break;
+            }
+        }
+        (lnpre.exp() * h).clamp(0.0, 1.0)
+    }
+}
+
+/// P(χ²_k ≥ x): the chi-square survival function with k degrees of freedom.
+pub fn chi2_sf(x: f64, k: f64) -> f64 {
+    gamma_q(0.5 * k, 0.5 * x)
+}
