@@ -97,6 +97,7 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
             s.p_value
         );
     }
+    println!("note: χ² and p treat rows as independent; Monte Carlo estimates at different detectors share walks and are positively correlated, so read p as indicative");
     let floored: usize = cmp.components.iter().map(|s| s.floored).sum();
     if floored > 0 {
         println!(
