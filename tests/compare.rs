@@ -261,7 +261,11 @@ fn json_round_trips_f64_exactly() {
 fn shards_merged_are_bit_identical_to_one_run() {
     let d = tmp("shards");
     let (full, s0, s1, m) = (d.join("full"), d.join("s0"), d.join("s1"), d.join("m"));
+    // A whole run into a directory that held a shard: the stale blocks.json goes.
+    mc(&full, &["--seed", "7", "--blocks", "0..1"]);
+    assert!(full.join("blocks.json").exists());
     mc(&full, &["--seed", "7"]);
+    assert!(!full.join("blocks.json").exists());
     let o = mc(&s0, &["--seed", "7", "--blocks", "0..2", "--threads", "1"]);
     assert!(text(&o.stdout).contains("shard: blocks 0..2 of 5"));
     mc(&s1, &["--seed", "7", "--blocks", "2..5", "--threads", "2"]);

@@ -152,6 +152,9 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
             blocks: blocks.iter().map(BlockRecord::from_block).collect(),
         };
         output::write_atomic(&out.join("blocks.json"), &to_json(&rec)?)?;
+    } else {
+        // A blocks.json left by an earlier shard in this directory would not match.
+        let _ = std::fs::remove_file(out.join("blocks.json"));
     }
     output::write_atomic(
         &out.join("detectors.csv"),

@@ -93,6 +93,18 @@ fn load(dir: &Path) -> Result<Input> {
             .collect::<Result<Vec<_>>>()
             .map_err(|e| Error::input(format!("{}: blocks.json: {e}", dir.display())))?;
         let indices: Vec<u64> = chunks.iter().map(|b| b.index).collect();
+        let walks: u64 = chunks.iter().map(|b| b.tally.count).sum();
+        let sorted = indices.windows(2).all(|w| w[0] < w[1]);
+        let inside = indices.iter().all(|&i| i >= range.start && i < range.end);
+        if walks != summary.walks || !sorted || !inside {
+            return Err(Error::input(format!(
+                "{}: blocks.json does not match summary.json (its blocks hold {walks} walks, the summary {} in blocks {}..{})",
+                dir.display(),
+                summary.walks,
+                range.start,
+                range.end
+            )));
+        }
         (chunks, indices, true)
     } else {
         if summary.merge.is_some() && range.end - range.start > 1 {
