@@ -4,6 +4,7 @@ use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::optics::material::Material;
 use polarad::report::output;
+use polarad::scene::limits::{MAX_IOR, MAX_IOR_K, MIN_IOR};
 
 #[derive(Args)]
 pub struct MuellerArgs {
@@ -30,11 +31,17 @@ pub struct MuellerArgs {
 }
 
 pub fn run(a: &MuellerArgs) -> Result<()> {
-    if !(a.eta.is_finite() && a.eta > 0.0) {
-        return Err(Error::input(format!("--eta must be > 0, got {}", a.eta)));
+    if !(MIN_IOR..=MAX_IOR).contains(&a.eta) {
+        return Err(Error::input(format!(
+            "--eta must be > 0, from {MIN_IOR:e} to {MAX_IOR:e} (the scene's ior bounds), got {:e}",
+            a.eta
+        )));
     }
-    if !(a.k.is_finite() && a.k >= 0.0) {
-        return Err(Error::input(format!("--k must be >= 0, got {}", a.k)));
+    if !(0.0..=MAX_IOR_K).contains(&a.k) {
+        return Err(Error::input(format!(
+            "--k must be >= 0 and at most {MAX_IOR_K:e} (the scene's ior bounds), got {:e}",
+            a.k
+        )));
     }
     for &c in &a.cos {
         if !(0.0..=1.0).contains(&c) {
@@ -71,6 +78,12 @@ pub fn run(a: &MuellerArgs) -> Result<()> {
             Some(mat) => mat.reflection_matrix(c),
             None => polarad::optics::fresnel::mueller(c, a.eta, a.k),
         };
+        if (0..4).any(|r| (0..4).any(|col| !m[(r, col)].is_finite())) {
+            return Err(Error::failure(format!(
+                "the Mueller matrix at cos {c} with eta {:e}, k {:e} is not finite",
+                a.eta, a.k
+            )));
+        }
         out.push_str(&output::num(c));
         for r in 0..4 {
             for col in 0..4 {

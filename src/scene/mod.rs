@@ -15,7 +15,10 @@ pub mod overrides;
 pub mod patch;
 mod schema;
 
-pub use limits::{DEFAULT_DIVISIONS, DEFAULT_IOR, MAX_COORDINATE, MAX_DIVISIONS, MAX_GRID_COUNT};
+pub use limits::{
+    DEFAULT_DIVISIONS, DEFAULT_IOR, MAX_COORDINATE, MAX_DETECTORS, MAX_DIVISIONS, MAX_GRID_COUNT,
+    MAX_PATCHES,
+};
 pub use overrides::{apply_overrides, parse_override};
 
 use crate::error::{Error, Result};

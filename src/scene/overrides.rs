@@ -18,6 +18,8 @@ pub(super) enum Line {
     File(usize),
     /// Added by the override with this index (a key the file does not have).
     Set(usize),
+    /// This (0-based) line of the file, changed by the override with this index.
+    Changed(usize, usize),
 }
 
 /// [`apply_overrides`], and (when there are overrides) the origin of each line of the
@@ -67,7 +69,10 @@ pub(super) fn apply_overrides_mapped(
                 j if j < pre => lines[j],
                 j if j >= new_end => lines[j + a.len() - b.len()],
                 _ if old_run == 0 => Line::Set(i),
-                j => lines[pre + (j - pre).min(old_run - 1)],
+                j => match lines[pre + (j - pre).min(old_run - 1)] {
+                    Line::File(l) | Line::Changed(l, _) => Line::Changed(l, i),
+                    Line::Set(_) => Line::Set(i),
+                },
             })
             .collect();
         out = next;

@@ -4,9 +4,79 @@
 //! Surfaces are typed by their `type` key ([`SURFACE_TYPES`]): [`SurfaceDef::shape`] turns
 //! an entry into a [`Shape`], one variant per surface type holding the keys that type takes.
 
+use serde::de::{self, Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::Deserialize;
 use std::collections::BTreeMap;
+use std::marker::PhantomData;
 use toml::Spanned;
+
+/// An array of exactly N elements. serde's `[T; N]` reads the first N elements of a
+/// TOML array and ignores the rest, so `counts = [3, 3, 3]` would pass as `[3, 3]`; this
+/// rejects a longer array as a shorter one is ("invalid length 3, expected an array of
+/// length 2", at the array).
+pub(super) struct Exact<T, const N: usize>(pub(super) [T; N]);
+
+impl<'de, T: Deserialize<'de>, const N: usize> Deserialize<'de> for Exact<T, N> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<T, const N: usize>(PhantomData<T>);
+        impl<'de, T: Deserialize<'de>, const N: usize> Visitor<'de> for V<T, N> {
+            type Value = Exact<T, N>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "an array of length {N}")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+                let mut v: Vec<T> = Vec::with_capacity(N);
+                while v.len() < N {
+                    match seq.next_element()? {
+                        Some(x) => v.push(x),
+                        None => return Err(de::Error::invalid_length(v.len(), &self)),
+                    }
+                }
+                let mut extra = 0;
+                while seq.next_element::<IgnoredAny>()?.is_some() {
+                    extra += 1;
+                }
+                if extra > 0 {
+                    return Err(de::Error::invalid_length(N + extra, &self));
+                }
+                match v.try_into() {
+                    Ok(a) => Ok(Exact(a)),
+                    Err(_) => unreachable!("N elements were read"),
+                }
+            }
+        }
+        d.deserialize_seq(V(PhantomData))
+    }
+}
+
+/// `deserialize_with` for an optional `Spanned<[T; N]>` of exactly N elements.
+fn exact_opt<'de, D, T, const N: usize>(d: D) -> Result<Option<Spanned<[T; N]>>, D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    let v = Option::<Spanned<Exact<T, N>>>::deserialize(d)?;
+    Ok(v.map(|s| {
+        let span = s.span();
+        Spanned::new(span, s.into_inner().0)
+    }))
+}
+
+/// An optional list of arrays with its position.
+type SpannedList<T, const N: usize> = Option<Spanned<Vec<[T; N]>>>;
+
+/// `deserialize_with` for an optional `Spanned<Vec<[T; N]>>` of exactly N each.
+fn exact_vec_opt<'de, D, T, const N: usize>(d: D) -> Result<SpannedList<T, N>, D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    let v = Option::<Spanned<Vec<Exact<T, N>>>>::deserialize(d)?;
+    Ok(v.map(|s| {
+        let span = s.span();
+        Spanned::new(span, s.into_inner().into_iter().map(|e| e.0).collect())
+    }))
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -36,7 +106,7 @@ pub(super) struct MeshDefaults {
 )]
 pub(super) enum IorDef {
     Real(f64),
-    Complex([f64; 2]),
+    Complex(Exact<f64, 2>),
 }
 
 #[derive(Deserialize)]
@@ -46,6 +116,7 @@ pub(super) struct MaterialDef {
     pub(super) fresnel_fraction: Option<Spanned<f64>>,
     pub(super) ior: Option<Spanned<IorDef>>,
     pub(super) exitance: Option<Spanned<f64>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) exitance_stokes: Option<Spanned<[f64; 4]>>,
 }
 
@@ -56,7 +127,7 @@ pub(super) struct MaterialDef {
 )]
 pub(super) enum DivisionsDef {
     One(i64),
-    Two([i64; 2]),
+    Two(Exact<i64, 2>),
 }
 
 #[derive(Deserialize)]
@@ -66,7 +137,7 @@ pub(super) enum DivisionsDef {
 )]
 pub(super) enum ScaleDef {
     Uniform(f64),
-    PerAxis([f64; 3]),
+    PerAxis(Exact<f64, 3>),
 }
 
 /// One `[[surfaces]]` entry as written: every key that some surface type takes. serde
@@ -81,19 +152,29 @@ pub(super) struct SurfaceDef {
     pub(super) kind: Spanned<String>,
     pub(super) name: Option<String>,
     pub(super) material: Spanned<String>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) origin: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) edge1: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) edge2: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_vec_opt")]
     pub(super) vertices: Option<Spanned<Vec<[f64; 3]>>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) center: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) normal: Option<Spanned<[f64; 3]>>,
     pub(super) radius: Option<Spanned<f64>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) min: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) max: Option<Spanned<[f64; 3]>>,
     pub(super) facing: Option<Spanned<String>>,
     pub(super) file: Option<Spanned<String>>,
     pub(super) scale: Option<Spanned<ScaleDef>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) rotate: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) translate: Option<Spanned<[f64; 3]>>,
     pub(super) divisions: Option<Spanned<DivisionsDef>>,
     pub(super) patch_size: Option<Spanned<f64>>,
@@ -108,12 +189,18 @@ pub(super) struct LuminaireDef {
     pub(super) kind: Spanned<String>,
     pub(super) name: Option<String>,
     pub(super) flux: Spanned<f64>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) stokes: Option<Spanned<[f64; 4]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) center: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) normal: Option<Spanned<[f64; 3]>>,
     pub(super) radius: Option<Spanned<f64>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) origin: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) edge1: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) edge2: Option<Spanned<[f64; 3]>>,
 }
 
@@ -123,12 +210,19 @@ pub(super) struct DetectorDef {
     #[serde(rename = "type")]
     pub(super) kind: Spanned<String>,
     pub(super) name: Spanned<String>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) normal: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) tangent: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_vec_opt")]
     pub(super) points: Option<Spanned<Vec<[f64; 3]>>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) origin: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) edge1: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) edge2: Option<Spanned<[f64; 3]>>,
+    #[serde(default, deserialize_with = "exact_opt")]
     pub(super) counts: Option<Spanned<[i64; 2]>>,
 }
 

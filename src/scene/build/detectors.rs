@@ -4,7 +4,7 @@
 use super::Builder;
 use crate::error::Result;
 use crate::optics::frames::any_perpendicular;
-use crate::scene::limits::{MAX_COORDINATE, MAX_GRID_COUNT};
+use crate::scene::limits::{memory_allowed, MAX_COORDINATE, MAX_DETECTORS, MAX_GRID_COUNT};
 use crate::scene::schema::DetectorDef;
 use crate::scene::{Detector, DetectorSet, Part, Surface};
 use glam::DVec3;
@@ -45,6 +45,12 @@ impl Builder<'_> {
                             format!("detector set '{name}' has an empty point list"),
                         );
                     }
+                    self.check_detector_count(
+                        detectors.len(),
+                        p.get_ref().len() as u64,
+                        p.span(),
+                        &name,
+                    )?;
                     let pts: Vec<DVec3> =
                         p.get_ref().iter().map(|a| DVec3::from_array(*a)).collect();
                     if pts
@@ -82,7 +88,8 @@ impl Builder<'_> {
                             ),
                         );
                     }
-                    let mut pts = Vec::new();
+                    self.check_detector_count(detectors.len(), (n1 * n2) as u64, c.span(), &name)?;
+                    let mut pts = Vec::with_capacity((n1 * n2) as usize);
                     for j in 0..n2 {
                         for i in 0..n1 {
                             pts.push(
@@ -143,6 +150,38 @@ impl Builder<'_> {
             });
         }
         Ok((detectors, detector_sets))
+    }
+
+    /// Refuses, before the points are made, a set that would take the scene past
+    /// [`MAX_DETECTORS`] points or past the memory allowed.
+    fn check_detector_count(
+        &self,
+        before: usize,
+        count: u64,
+        span: Range<usize>,
+        name: &str,
+    ) -> Result<()> {
+        let total = before as u64 + count;
+        if total > MAX_DETECTORS {
+            return self.err(
+                span,
+                format!("detector set '{name}' has {count} points, and the scene would have {total}, more than the limit of {MAX_DETECTORS} detector points (MAX_DETECTORS)"),
+            );
+        }
+        // The point, and its record with the parts it lies on (usually none or one).
+        let each = (std::mem::size_of::<DVec3>() + std::mem::size_of::<Detector>() + 16) as u64;
+        let (need, allowed) = (total * each, memory_allowed());
+        if need > allowed {
+            return self.err(
+                span,
+                format!(
+                    "detector set '{name}': the scene's {total} detector points need {:.2} GiB, more than the {:.2} GiB allowed (80 % of MemAvailable)",
+                    need as f64 / (1u64 << 30) as f64,
+                    allowed as f64 / (1u64 << 30) as f64
+                ),
+            );
+        }
+        Ok(())
     }
 
     fn check_detector(

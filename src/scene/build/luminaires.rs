@@ -6,6 +6,7 @@ use crate::error::Result;
 use crate::geom::region::{disk, Region};
 use crate::optics::frames::any_perpendicular;
 use crate::optics::stokes::Stokes;
+use crate::scene::limits::MAX_FLUX;
 use crate::scene::schema::LuminaireDef;
 use crate::scene::{Luminaire, Part};
 use toml::Spanned;
@@ -22,6 +23,12 @@ impl Builder<'_> {
             let l = ldef.get_ref();
             let name = l.name.clone().unwrap_or_else(|| format!("luminaire{li}"));
             let flux = self.positive(&l.flux, &format!("luminaire '{name}': flux"))?;
+            if flux > MAX_FLUX {
+                return self.err(
+                    l.flux.span(),
+                    format!("luminaire '{name}': flux must be at most {MAX_FLUX:e} (MAX_FLUX), got {flux:e}"),
+                );
+            }
             let stokes = match &l.stokes {
                 Some(s) => self.stokes_state(s, &format!("luminaire '{name}': stokes"))?,
                 None => Stokes::new(1.0, 0.0, 0.0, 0.0),
@@ -46,9 +53,9 @@ impl Builder<'_> {
                         self.need(&l.normal, &span, "normal", "disk luminaire")?,
                         "normal",
                     )?;
-                    let r = self.positive(
+                    let r = self.radius(
                         self.need(&l.radius, &span, "radius", "disk luminaire")?,
-                        "radius",
+                        &format!("luminaire '{name}': radius"),
                     )?;
                     disk(c, n, r, any_perpendicular(n))
                 }

@@ -5,8 +5,8 @@ use super::Builder;
 use crate::error::Result;
 use crate::optics::material::Material;
 use crate::optics::stokes::Stokes;
-use crate::scene::limits::DEFAULT_IOR;
-use crate::scene::schema::{IorDef, MaterialDef};
+use crate::scene::limits::{DEFAULT_IOR, MAX_FLUX, MAX_IOR, MAX_IOR_K, MIN_IOR};
+use crate::scene::schema::{Exact, IorDef, MaterialDef};
 use std::collections::BTreeMap;
 use toml::Spanned;
 
@@ -38,18 +38,18 @@ impl Builder<'_> {
                 Some(ior) => {
                     let (n, k) = match ior.get_ref() {
                         IorDef::Real(n) => (*n, 0.0),
-                        IorDef::Complex([n, k]) => (*n, *k),
+                        IorDef::Complex(Exact([n, k])) => (*n, *k),
                     };
-                    if !(n.is_finite() && n > 0.0) {
+                    if !(MIN_IOR..=MAX_IOR).contains(&n) {
                         return self.err(
                             ior.span(),
-                            format!("materials.{name}.ior: n must be > 0, got {n}"),
+                            format!("materials.{name}.ior: n must be > 0, from {MIN_IOR:e} to {MAX_IOR:e} (MIN_IOR, MAX_IOR), got {n:e}"),
                         );
                     }
-                    if !(k.is_finite() && k >= 0.0) {
+                    if !(0.0..=MAX_IOR_K).contains(&k) {
                         return self.err(
                             ior.span(),
-                            format!("materials.{name}.ior: k must be >= 0 (η = n + ik), got {k}"),
+                            format!("materials.{name}.ior: k must be >= 0 and at most {MAX_IOR_K:e} (η = n + ik; MAX_IOR_K), got {k:e}"),
                         );
                     }
                     (n, k)
@@ -62,10 +62,10 @@ impl Builder<'_> {
             };
             if let Some(e) = &m.exitance {
                 let x = *e.get_ref();
-                if !(x.is_finite() && x >= 0.0) {
+                if !(0.0..=MAX_FLUX).contains(&x) {
                     return self.err(
                         e.span(),
-                        format!("materials.{name}.exitance must be >= 0 (flux per area), got {x}"),
+                        format!("materials.{name}.exitance must be >= 0 (flux per area) and at most {MAX_FLUX:e} (MAX_FLUX), got {x:e}"),
                     );
                 }
                 mat.exitance = state * x;

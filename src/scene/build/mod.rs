@@ -5,9 +5,10 @@
 mod detectors;
 mod luminaires;
 mod materials;
+mod overlap;
 mod surfaces;
 
-use super::limits::{DEFAULT_DIVISIONS, MAX_COORDINATE, MAX_DIVISIONS};
+use super::limits::{DEFAULT_DIVISIONS, MAX_COORDINATE, MAX_DIVISIONS, MIN_RADIUS};
 use super::overrides::Line;
 use super::schema::SceneFile;
 use super::Scene;
@@ -41,7 +42,9 @@ impl Builder<'_> {
     }
 
     /// "FILE:LINE:COL: MESSAGE" for a span of `text`, with the line of the file as
-    /// written; "FILE: --set 'PATH=VALUE': MESSAGE" for a value that only an override gave.
+    /// written; "FILE: --set 'PATH=VALUE': MESSAGE" for a value that only an override gave;
+    /// "FILE:LINE:COL: --set 'PATH=VALUE': MESSAGE" for a value of the file that an
+    /// override replaced.
     fn at(&self, span: Range<usize>, msg: &str) -> Error {
         let Some(lines) = self.lines else {
             return at_span(self.path, self.text, span, msg);
@@ -54,6 +57,13 @@ impl Builder<'_> {
                 self.overrides[*i]
             )),
             Some(Line::File(l)) => parse_at(self.path, l + 1, col, msg),
+            // The file's line, but the value there is the override's.
+            Some(Line::Changed(l, i)) => parse_at(
+                self.path,
+                l + 1,
+                col,
+                &format!("--set '{}': {msg}", self.overrides[*i]),
+            ),
             None => Error::input(format!("{}: {msg}", self.path.display())),
         }
     }
@@ -102,6 +112,21 @@ impl Builder<'_> {
             );
         }
         Ok(x)
+    }
+
+    /// A disk radius: finite, from [`MIN_RADIUS`] to [`MAX_COORDINATE`] (so that its
+    /// area π r² is positive and finite).
+    fn radius(&self, v: &Spanned<f64>, what: &str) -> Result<f64> {
+        let r = *v.get_ref();
+        let area = std::f64::consts::PI * r * r;
+        let ok = (MIN_RADIUS..=MAX_COORDINATE).contains(&r) && area.is_finite() && area > 0.0;
+        if !ok {
+            return self.err(
+                v.span(),
+                format!("{what} must be a positive finite number from {MIN_RADIUS:e} to {MAX_COORDINATE:e} (MIN_RADIUS, MAX_COORDINATE), got {r:e}"),
+            );
+        }
+        Ok(r)
     }
 
     fn fraction(&self, v: &Spanned<f64>, what: &str) -> Result<f64> {
@@ -194,9 +219,23 @@ impl Builder<'_> {
         })
     }
 
-    /// The scene-wide default cut (`[mesh]`).
-    fn default_cut(&self, defaults: super::schema::MeshDefaults) -> Result<Cut> {
-        Ok(match (&defaults.divisions, &defaults.patch_size) {
+    /// The line of the file (as written) of a byte offset of `text`.
+    fn file_line(&self, pos: usize) -> usize {
+        let (line, _) = line_col(self.text, pos);
+        match self.lines.and_then(|l| l.get(line - 1)) {
+            Some(Line::File(l)) | Some(Line::Changed(l, _)) => l + 1,
+            _ => line,
+        }
+    }
+
+    /// The scene-wide default cut (`[mesh]`), and the span of the value that gives it.
+    fn default_cut(
+        &self,
+        defaults: super::schema::MeshDefaults,
+    ) -> Result<(Cut, Option<Range<usize>>)> {
+        let span = (defaults.divisions.as_ref().map(|d| d.span()))
+            .or_else(|| defaults.patch_size.as_ref().map(|p| p.span()));
+        let cut = match (&defaults.divisions, &defaults.patch_size) {
             (Some(_), Some(p)) => {
                 return self.err(
                     p.span(),
@@ -209,7 +248,8 @@ impl Builder<'_> {
             }
             (None, Some(p)) => Cut::Size(self.positive(p, "mesh.patch_size")?),
             (None, None) => Cut::Divisions(DEFAULT_DIVISIONS, DEFAULT_DIVISIONS),
-        })
+        };
+        Ok((cut, span))
     }
 
     fn check_parallelogram(

@@ -2,18 +2,39 @@
 //! one per triangle) → their patches, cut as the surface or `[mesh]` asks.
 
 use super::materials::Materials;
+use super::overlap::coplanar_overlap;
 use super::{is_degenerate, Builder, Cut};
 use crate::error::Result;
 use crate::geom::mesh::{Layout, PatchLayout};
 use crate::geom::region::{disk, Region};
 use crate::optics::frames::any_perpendicular;
-use crate::scene::limits::{MAX_COORDINATE, MAX_DIVISIONS};
-use crate::scene::patch::Patch;
-use crate::scene::schema::{DivisionsDef, ScaleDef, Shape, ShapeError, ShapeKind, SurfaceDef};
+use crate::scene::limits::{
+    memory_allowed, MAX_COORDINATE, MAX_DIVISIONS, MAX_OBJ_BYTES, MAX_PATCHES,
+};
+use crate::scene::patch::{Patch, PATCH_RULE_ORDER};
+use crate::scene::schema::{
+    DivisionsDef, Exact, ScaleDef, Shape, ShapeError, ShapeKind, SurfaceDef,
+};
 use crate::scene::{Part, Surface};
 use glam::{DMat3, DVec3};
+use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
+
+/// Bytes one patch takes while the scene is built: the record, its Gauss rule and the
+/// region it is cut from.
+pub(super) const PATCH_BYTES: u64 = (std::mem::size_of::<Patch>()
+    + (PATCH_RULE_ORDER * PATCH_RULE_ORDER) * std::mem::size_of::<(DVec3, f64)>()
+    + std::mem::size_of::<Region>()) as u64;
+
+/// A surface checked but not yet cut: its parts with their layouts.
+struct Laid {
+    surface: Surface,
+    span: Range<usize>,
+    cut_span: Range<usize>,
+    patches: u64,
+    parts: Vec<(Region, String, Layout)>,
+}
 
 impl Builder<'_> {
     /// The surfaces, their parts and their patches (in surface, then part order; the
@@ -22,11 +43,13 @@ impl Builder<'_> {
         &self,
         defs: Vec<Spanned<SurfaceDef>>,
         materials: &Materials,
-        default_cut: Cut,
+        default_cut: (Cut, Option<Range<usize>>),
     ) -> Result<(Vec<Surface>, Vec<Part>, Vec<Patch>)> {
-        let mut surfaces = Vec::new();
-        let mut parts: Vec<Part> = Vec::new();
-        let mut patches = Vec::new();
+        // First every surface is checked and its layouts counted: nothing is cut (or
+        // allocated per patch) before the scene's patch count and memory are known.
+        let mut laid: Vec<Laid> = Vec::new();
+        let mut total: u64 = 0;
+        let mut n_parts = 0;
         for (si, sdef) in defs.into_iter().enumerate() {
             let span = sdef.span();
             let mut s = sdef.into_inner();
@@ -52,9 +75,10 @@ impl Builder<'_> {
                 ShapeError::Entry(msg) => self.at(span.clone(), &msg),
             };
             let kind_of = s.check_keys().map_err(shape_error)?;
-            let cut = self.surface_cut(&s, kind_of == Some(ShapeKind::Mesh), default_cut)?;
+            let (cut, cut_span) =
+                self.surface_cut(&s, kind_of == Some(ShapeKind::Mesh), default_cut.clone())?;
+            let cut_span = cut_span.unwrap_or_else(|| span.clone());
             let shape = s.shape(kind_of).map_err(shape_error)?;
-            let first = parts.len();
             let mut box_bounds = None;
             let (mut rings, mut sectors) = (None, None);
             let pieces: Vec<(Region, String)> = match &shape {
@@ -103,7 +127,7 @@ impl Builder<'_> {
                 } => {
                     let c = self.vec3(center, "center")?;
                     let n0 = self.unit(normal, "normal")?;
-                    let rad = self.positive(radius, "radius")?;
+                    let rad = self.radius(radius, &format!("surface '{name}': radius"))?;
                     for (v, what) in [(r, "rings"), (n, "sectors")] {
                         if let Some(v) = v {
                             self.count(v, what)?;
@@ -152,14 +176,72 @@ impl Builder<'_> {
                     &name,
                 )?,
             };
+            let mut own: u64 = 0;
+            let mut laid_parts = Vec::with_capacity(pieces.len());
             for (region, label) in pieces {
+                let (n1, n2) = cut_counts(&region, cut, rings, sectors);
+                let count = match region {
+                    Region::Triangle { .. } => n1.saturating_mul(n1),
+                    _ => n1.saturating_mul(n2),
+                };
+                own = own.saturating_add(count);
+                laid_parts.push((
+                    region,
+                    label,
+                    Layout::for_region(&region, n1 as usize, n2 as usize),
+                ));
+            }
+            if total.saturating_add(own) > MAX_PATCHES {
+                return self.err(
+                    cut_span,
+                    format!(
+                        "surface '{name}' would be cut into {} patches, and the scene into more than the limit of {MAX_PATCHES} patches (MAX_PATCHES); cut it more coarsely (fewer divisions, a larger patch_size)",
+                        count_text(own)
+                    ),
+                );
+            }
+            total += own;
+            let first = n_parts;
+            n_parts += laid_parts.len();
+            laid.push(Laid {
+                surface: Surface {
+                    name,
+                    kind,
+                    material,
+                    parts: first..n_parts,
+                    box_bounds,
+                },
+                span,
+                cut_span,
+                patches: own,
+                parts: laid_parts,
+            });
+        }
+        let need = total.saturating_mul(PATCH_BYTES);
+        let allowed = memory_allowed();
+        if need > allowed {
+            let big = laid.iter().max_by_key(|l| l.patches).expect("patches > 0");
+            return self.err(
+                big.cut_span.clone(),
+                format!(
+                    "the scene's {total} patches need {:.2} GiB to build, more than the {:.2} GiB allowed (80 % of MemAvailable); cut surface '{}' ({} patches) more coarsely",
+                    gib(need),
+                    gib(allowed),
+                    big.surface.name,
+                    big.patches
+                ),
+            );
+        }
+        self.check_overlaps(&laid)?;
+        let mut surfaces = Vec::with_capacity(laid.len());
+        let mut parts: Vec<Part> = Vec::with_capacity(n_parts);
+        let mut patches = Vec::with_capacity(total as usize);
+        for (si, l) in laid.into_iter().enumerate() {
+            let material = l.surface.material;
+            for (region, label, layout) in l.parts {
                 let part = parts.len();
                 let tangent = region.tangent();
-                let layout = PatchLayout::new(
-                    &region,
-                    cut_layout(&region, cut, rings, sectors),
-                    patches.len(),
-                );
+                let layout = PatchLayout::new(&region, layout, patches.len());
                 for r in PatchLayout::cut(&region, layout.layout) {
                     patches.push(Patch::new(r, si, part, material, tangent));
                 }
@@ -172,24 +254,66 @@ impl Builder<'_> {
                     layout,
                 });
             }
-            surfaces.push(Surface {
-                name,
-                kind,
-                material,
-                parts: first..parts.len(),
-                box_bounds,
-            });
+            surfaces.push(l.surface);
         }
         Ok((surfaces, parts, patches))
     }
 
-    fn surface_cut(&self, s: &SurfaceDef, is_mesh: bool, default: Cut) -> Result<Cut> {
+    /// Refuses parts of two surfaces that overlap in one plane, facing the same way.
+    fn check_overlaps(&self, laid: &[Laid]) -> Result<()> {
+        let mut all: Vec<(Region, usize)> = Vec::new();
+        let mut owner: Vec<(usize, usize)> = Vec::new();
+        for (si, l) in laid.iter().enumerate() {
+            for (k, (r, ..)) in l.parts.iter().enumerate() {
+                all.push((*r, si));
+                owner.push((si, k));
+            }
+        }
+        let Some((i, j)) = coplanar_overlap(&all) else {
+            return Ok(());
+        };
+        let ((sa, ka), (sb, kb)) = (owner[i], owner[j]);
+        let (first, second) = if sa <= sb {
+            ((sa, ka), (sb, kb))
+        } else {
+            ((sb, kb), (sa, ka))
+        };
+        let (a, b) = (&laid[first.0], &laid[second.0]);
+        let name = |l: &Laid, k: usize| {
+            let label = &l.parts[k].1;
+            if *label == l.surface.name {
+                format!("surface '{label}'")
+            } else {
+                format!("surface '{}' (part '{label}')", l.surface.name)
+            }
+        };
+        self.err(
+            b.span.clone(),
+            format!(
+                "{} overlaps {}, defined at line {}, in the same plane and facing the same way; the light on the shared area would be ambiguous: move one off the plane or cut the other around it",
+                name(b, second.1),
+                name(a, first.1),
+                self.file_line(a.span.start)
+            ),
+        )
+    }
+
+    /// The surface's cut, and the span of the value that chose it (None: the default).
+    fn surface_cut(
+        &self,
+        s: &SurfaceDef,
+        is_mesh: bool,
+        default: (Cut, Option<Range<usize>>),
+    ) -> Result<(Cut, Option<Range<usize>>)> {
+        let chosen = (s.divisions.as_ref().map(|d| d.span()))
+            .or_else(|| s.patch_size.as_ref().map(|p| p.span()));
+        let here = |c| Ok((c, chosen.clone()));
         match (&s.divisions, &s.patch_size) {
             (Some(_), Some(p)) => self.err(p.span(), "give 'divisions' or 'patch_size', not both"),
             (Some(d), None) => {
                 let (a, b) = match d.get_ref() {
                     DivisionsDef::One(n) => (*n, *n),
-                    DivisionsDef::Two([a, b]) => (*a, *b),
+                    DivisionsDef::Two(Exact([a, b])) => (*a, *b),
                 };
                 let range = 1..=MAX_DIVISIONS as i64;
                 if !range.contains(&a) || !range.contains(&b) {
@@ -198,12 +322,12 @@ impl Builder<'_> {
                         format!("divisions must be integers from 1 to {MAX_DIVISIONS}"),
                     );
                 }
-                Ok(Cut::Divisions(a as usize, b as usize))
+                here(Cut::Divisions(a as usize, b as usize))
             }
-            (None, Some(p)) => Ok(Cut::Size(self.positive(p, "patch_size")?)),
+            (None, Some(p)) => here(Cut::Size(self.positive(p, "patch_size")?)),
             (None, None) if is_mesh => Ok(match default {
                 // A mesh is already cut: one patch per triangle unless asked.
-                Cut::Divisions(..) => Cut::Divisions(1, 1),
+                (Cut::Divisions(..), _) => (Cut::Divisions(1, 1), None),
                 size => size,
             }),
             (None, None) => Ok(default),
@@ -228,18 +352,22 @@ impl Builder<'_> {
             single_index: true,
             ..Default::default()
         };
-        let (models, _) = tobj::load_obj(&file, &opts).map_err(|e| {
-            self.at(
-                f.span(),
-                &format!("cannot read OBJ file {}: {e}", file.display()),
-            )
-        })?;
+        let bytes = self.read_obj(&file, f.span())?;
+        // Material libraries are not read: only the geometry is used.
+        let no_materials = |_: &Path| Err(tobj::LoadError::OpenFileFailed);
+        let (models, _) =
+            tobj::load_obj_buf(&mut bytes.as_slice(), &opts, no_materials).map_err(|e| {
+                self.at(
+                    f.span(),
+                    &format!("cannot read OBJ file {}: {e}", file.display()),
+                )
+            })?;
         let scale = match scale {
             None => DVec3::ONE,
             Some(sc) => {
                 let v = match sc.get_ref() {
                     ScaleDef::Uniform(x) => DVec3::splat(*x),
-                    ScaleDef::PerAxis(a) => DVec3::from_array(*a),
+                    ScaleDef::PerAxis(Exact(a)) => DVec3::from_array(*a),
                 };
                 if !v.is_finite() || v.min_element() <= 0.0 {
                     return self.err(
@@ -266,13 +394,23 @@ impl Builder<'_> {
         let mut out = Vec::new();
         for m in &models {
             let pos = &m.mesh.positions;
-            let vert = |i: u32| -> DVec3 {
+            let vert = |i: u32| -> Option<DVec3> {
                 let i = i as usize * 3;
-                let p = DVec3::new(pos[i] as f64, pos[i + 1] as f64, pos[i + 2] as f64);
-                rot * (p * scale) + tr
+                let p = pos.get(i..i + 3)?;
+                let p = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                Some(rot * (p * scale) + tr)
             };
             for (fi, tri) in m.mesh.indices.chunks_exact(3).enumerate() {
-                let (a, b, c) = (vert(tri[0]), vert(tri[1]), vert(tri[2]));
+                let (Some(a), Some(b), Some(c)) = (vert(tri[0]), vert(tri[1]), vert(tri[2])) else {
+                    return self.err(
+                        f.span(),
+                        format!(
+                            "OBJ {}: object '{}' face {fi} refers to a vertex that does not exist",
+                            file.display(),
+                            m.name
+                        ),
+                    );
+                };
                 if !(a.is_finite() && b.is_finite() && c.is_finite()) {
                     return self.err(
                         f.span(),
@@ -309,6 +447,67 @@ impl Builder<'_> {
     }
 }
 
+impl Builder<'_> {
+    /// The bytes of an OBJ file: a regular file (not a device, a FIFO or a directory) of
+    /// at most [`MAX_OBJ_BYTES`], checked from its metadata before it is opened, and read
+    /// no further than that.
+    fn read_obj(&self, file: &Path, span: Range<usize>) -> Result<Vec<u8>> {
+        use std::io::Read;
+        let refuse = |why: String| {
+            self.err(
+                span.clone(),
+                format!("cannot read OBJ file {}: {why}", file.display()),
+            )
+        };
+        let meta = match std::fs::metadata(file) {
+            Ok(m) => m,
+            Err(e) => return refuse(e.to_string()),
+        };
+        if !meta.is_file() {
+            return refuse(format!(
+                "is not a regular file ({}); only regular files are read",
+                file_kind(&meta)
+            ));
+        }
+        if meta.len() > MAX_OBJ_BYTES {
+            return refuse(format!(
+                "is {} bytes, more than the limit of {MAX_OBJ_BYTES} bytes (MAX_OBJ_BYTES, 256 MiB)",
+                meta.len()
+            ));
+        }
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        let read = std::fs::File::open(file)
+            .and_then(|f| f.take(MAX_OBJ_BYTES + 1).read_to_end(&mut bytes));
+        if let Err(e) = read {
+            return refuse(e.to_string());
+        }
+        if bytes.len() as u64 > MAX_OBJ_BYTES {
+            return refuse(format!(
+                "grew past the limit of {MAX_OBJ_BYTES} bytes (MAX_OBJ_BYTES) while it was read"
+            ));
+        }
+        Ok(bytes)
+    }
+}
+
+fn file_kind(meta: &std::fs::Metadata) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    let t = meta.file_type();
+    if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a regular file"
+    }
+}
+
 /// The six faces of an axis-aligned box, normals inward (`inside`) or outward.
 fn box_faces(lo: DVec3, hi: DVec3, inside: bool) -> Vec<(Region, &'static str)> {
     let d = hi - lo;
@@ -331,49 +530,63 @@ fn box_faces(lo: DVec3, hi: DVec3, inside: bool) -> Vec<(Region, &'static str)> 
         .collect()
 }
 
-/// How a part with `region` is cut: the layout that `cut` (and, for disks, the surface's
-/// `rings` and `sectors`, already checked) asks for.
-fn cut_layout(
+/// The cut of a part with `region` as `cut` (and, for disks, the surface's `rings` and
+/// `sectors`, already checked) asks for: (n1, n2) as [`Layout::for_region`] reads them,
+/// each at least 1, computed without overflow (a huge count saturates).
+fn cut_counts(
     region: &Region,
     cut: Cut,
     rings_key: Option<&Spanned<i64>>,
     sectors_key: Option<&Spanned<i64>>,
-) -> Layout {
-    let (n1, n2) = match *region {
+) -> (u64, u64) {
+    // `as u64` saturates (and maps NaN to 0).
+    let per = |l: f64, h: f64| ((l / h).ceil() as u64).max(1);
+    match *region {
         Region::Parallelogram { e1, e2, .. } => match cut {
-            Cut::Divisions(a, b) => (a, b),
-            Cut::Size(h) => (
-                ((e1.length() / h).ceil() as usize).max(1),
-                ((e2.length() / h).ceil() as usize).max(1),
-            ),
+            Cut::Divisions(a, b) => (a as u64, b as u64),
+            Cut::Size(h) => (per(e1.length(), h), per(e2.length(), h)),
         },
         Region::Triangle { e1, e2, .. } => match cut {
-            Cut::Divisions(a, _) => (a, a),
+            Cut::Divisions(a, _) => (a as u64, a as u64),
             Cut::Size(h) => {
                 let l = e1.length().max(e2.length()).max((e1 - e2).length());
-                (((l / h).ceil() as usize).max(1), 1)
+                (per(l, h), 1)
             }
         },
         Region::Sector { r1, .. } => {
             let (mut rings, mut sectors) = match cut {
                 Cut::Divisions(a, _) => {
-                    let r = a.div_ceil(2).max(1);
+                    let r = (a as u64).div_ceil(2).max(1);
                     (r, 4 * r)
                 }
                 Cut::Size(h) => {
-                    let r = ((r1 / h).ceil() as usize).max(1);
-                    let n = (std::f64::consts::PI * r1 * r1 / (h * h)).round() as usize;
+                    let r = per(r1, h);
+                    let n = (std::f64::consts::PI * r1 * r1 / (h * h)).round() as u64;
                     (r, n.div_ceil(r).max(4))
                 }
             };
             if let Some(r) = rings_key {
-                rings = (*r.get_ref()).clamp(1, MAX_DIVISIONS as i64) as usize;
+                rings = (*r.get_ref()).clamp(1, MAX_DIVISIONS as i64) as u64;
             }
             if let Some(n) = sectors_key {
-                sectors = (*n.get_ref()).clamp(1, MAX_DIVISIONS as i64) as usize;
+                sectors = (*n.get_ref()).clamp(1, MAX_DIVISIONS as i64) as u64;
             }
             (rings, sectors)
         }
-    };
-    Layout::for_region(region, n1, n2)
+    }
+}
+
+/// A patch count as a person reads it (1.0e18 rather than 1000000000000000000).
+fn count_text(n: u64) -> String {
+    if n < 10_000_000 {
+        n.to_string()
+    } else if n == u64::MAX {
+        "more than 1.8e19".to_string()
+    } else {
+        format!("{:.1e}", n as f64)
+    }
+}
+
+fn gib(b: u64) -> f64 {
+    b as f64 / (1u64 << 30) as f64
 }
