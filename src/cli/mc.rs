@@ -58,6 +58,8 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, "-mc"));
     check_out_dir(&out)?;
+    // Taken before any work: a second run into the same --out fails at once.
+    let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = McOptions {
         walks: a.walks,
@@ -68,11 +70,11 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
     };
     let r = mc::run_with(&scene, &opts, &TerminalProgress::new(quiet))?;
     let summary = McSummary::new(&scene, &a.scene.set, &a.mode, polarization, a.seed, &r);
-    output::write_atomic(
-        &out.join("detectors.csv"),
+    set.write(
+        "detectors.csv",
         &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,
     )?;
-    output::write_atomic(&out.join("summary.json"), &to_json(&summary)?)?;
+    set.write("summary.json", &to_json(&summary)?)?;
     println!(
         "{} walks, {} collisions, {} local estimates in {:.2} s ({:.3e} local estimates/s)",
         r.walks, r.collisions, r.local_estimates, r.seconds, summary.local_estimates_per_second
@@ -81,6 +83,7 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         "{}",
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
+    set.commit()?;
     println!("wrote {}/{{detectors.csv, summary.json}}", out.display());
     Ok(())
 }

@@ -39,6 +39,8 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, ""));
     check_out_dir(&out)?;
+    // Taken before any work: a second run into the same --out fails at once.
+    let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = radiosity::Options {
         solver,
@@ -68,15 +70,12 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         peak_memory_bytes: output::peak_memory_bytes(),
         detector_sets: detector_set_stats(&scene, &sol.detectors),
     };
-    output::write_atomic(
-        &out.join("detectors.csv"),
+    set.write(
+        "detectors.csv",
         &output::detectors_csv(&scene, &sol.detectors, None)?,
     )?;
-    output::write_atomic(
-        &out.join("patches.csv"),
-        &output::patches_csv(&scene, &sol.radiosity)?,
-    )?;
-    output::write_atomic(&out.join("summary.json"), &to_json(&summary)?)?;
+    set.write("patches.csv", &output::patches_csv(&scene, &sol.radiosity)?)?;
+    set.write("summary.json", &to_json(&summary)?)?;
     println!(
         "{} patches ({} unknowns), solver {}: {} iterations, residual {:.2e}; assembly {:.2} s, solve {:.2} s, gather {:.2} s",
         scene.patches.len(),
@@ -98,6 +97,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
             s.e_min, s.e_avg, s.e_max, s.uniformity
         );
     }
+    set.commit()?;
     println!(
         "wrote {}/{{detectors.csv, patches.csv, summary.json}}",
         out.display()

@@ -82,6 +82,8 @@ pub fn run(a: &SweepArgs, quiet: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_out(&a.scene, "-sweep"));
     check_out_dir(&out)?;
+    // Taken before any work: a second run into the same --out fails at once.
+    let set = output::OutputSet::begin(&out)?;
     let first = sweep::scene_at(&a.scene, &fixed, &spec, spec.values[0])?;
     let points = match a.method.as_str() {
         "solve" => sweep::sweep_solve(
@@ -113,13 +115,10 @@ pub fn run(a: &SweepArgs, quiet: bool) -> Result<()> {
             )))
         }
     };
-    output::write_atomic(
-        &out.join("sweep.csv"),
-        &sweep::sweep_csv(&first, &points, false)?,
-    )?;
+    set.write("sweep.csv", &sweep::sweep_csv(&first, &points, false)?)?;
     let series = sweep::sweep_series(&first, &points);
     polarad::report::plot::line_chart(
-        &out.join("sweep"),
+        &set.path("sweep"),
         &["svg"],
         &format!("Illuminance against {}", spec.path),
         &spec.path,
@@ -147,6 +146,7 @@ pub fn run(a: &SweepArgs, quiet: bool) -> Result<()> {
             row.join(" ")
         );
     }
+    set.commit()?;
     println!("wrote {}/{{sweep.csv, sweep.svg}}", out.display());
     Ok(())
 }
