@@ -112,6 +112,8 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, "-mc"));
     check_out_dir(&out)?;
+    // Taken before any work: a second run into the same --out fails at once.
+    let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = McOptions {
         walks: a.walks,
@@ -151,16 +153,13 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
             walks: a.walks,
             blocks: blocks.iter().map(BlockRecord::from_block).collect(),
         };
-        output::write_atomic(&out.join("blocks.json"), &to_json(&rec)?)?;
-    } else {
-        // A blocks.json left by an earlier shard in this directory would not match.
-        let _ = std::fs::remove_file(out.join("blocks.json"));
+        set.write("blocks.json", &to_json(&rec)?)?;
     }
-    output::write_atomic(
-        &out.join("detectors.csv"),
+    set.write(
+        "detectors.csv",
         &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,
     )?;
-    output::write_atomic(&out.join("summary.json"), &to_json(&summary)?)?;
+    set.write("summary.json", &to_json(&summary)?)?;
     println!(
         "{} walks, {} collisions, {} local estimates in {:.2} s ({:.3e} local estimates/s)",
         r.walks, r.collisions, r.local_estimates, r.seconds, summary.local_estimates_per_second
@@ -169,6 +168,7 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         "{}",
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
+    set.commit()?;
     if a.blocks.is_some() {
         println!(
             "shard: blocks {}..{} of {total_blocks} (seed {}, --walks {}); merge the shards with `polarad merge`",
