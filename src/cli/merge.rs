@@ -295,11 +295,12 @@ pub fn run(a: &MergeArgs) -> Result<()> {
         note: note.clone(),
     });
     let per_block_all = inputs.iter().all(|i| i.per_block);
-    output::write_atomic(
-        &a.out.join("detectors.csv"),
+    let set = output::OutputSet::begin(&a.out)?;
+    set.write(
+        "detectors.csv",
         &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,
     )?;
-    output::write_atomic(&a.out.join("summary.json"), &to_json(&summary)?)?;
+    set.write("summary.json", &to_json(&summary)?)?;
     let mut files = "detectors.csv, summary.json".to_string();
     if seeds.len() == 1 && per_block_all {
         let rec = BlocksRecord {
@@ -309,11 +310,10 @@ pub fn run(a: &MergeArgs) -> Result<()> {
             walks: summary.blocks.as_ref().map_or(r.walks, |b| b.run_walks),
             blocks: ordered.iter().map(BlockRecord::from_block).collect(),
         };
-        output::write_atomic(&a.out.join("blocks.json"), &to_json(&rec)?)?;
+        set.write("blocks.json", &to_json(&rec)?)?;
         files.push_str(", blocks.json");
-    } else {
-        let _ = std::fs::remove_file(a.out.join("blocks.json"));
     }
+    set.commit()?;
     if !missing_blocks.is_empty() {
         let list: Vec<String> = missing_blocks
             .iter()

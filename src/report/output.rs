@@ -168,13 +168,17 @@ pub fn detector_table(
 
 /// The files polarad's commands write into an `--out` directory. A directory that holds
 /// anything else is not replaced (see [`OutputSet::begin`]).
-pub const OUTPUT_FILES: [&str; 6] = [
+pub const OUTPUT_FILES: [&str; 10] = [
     "detectors.csv",
     "patches.csv",
     "summary.json",
+    "blocks.json",
     "sweep.csv",
     "sweep.svg",
     "sweep.png",
+    "compare.csv",
+    "compare.svg",
+    "compare.png",
 ];
 
 /// The files of one run, written as a set: into a private temporary sibling of `--out`
