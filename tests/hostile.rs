@@ -622,3 +622,79 @@ fn a_second_run_into_the_same_out_fails_clearly() {
     assert_eq!(names(&out), ["notes.txt"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Finding 6: in a closed lossless box (reflectance 1) a walk never ended, even with
+/// `--walks 1`, and LU returned a number for a singular system. Both solvers now refuse
+/// the scene before any work (`Scene::check_steady_state`), with exit 2; an open box of
+/// the same walls still runs. (Walks are also capped at MAX_COLLISIONS collisions.)
+#[test]
+fn a_closed_lossless_enclosure_is_refused_not_hung() {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/lossless_box.toml");
+    let dir = std::env::temp_dir().join(format!("polarad-lossless-{}", std::process::id()));
+    let o = polarad(&[
+        "mc",
+        scene.to_str().unwrap(),
+        "--walks",
+        "1",
+        "--out",
+        dir.join("mc").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("closed lossless enclosure"), "{err}");
+    assert!(!dir.join("mc").exists(), "no output set from a failed run");
+    for solver in ["gauss-seidel", "lu"] {
+        let o = polarad(&[
+            "solve",
+            scene.to_str().unwrap(),
+            "--solver",
+            solver,
+            "--out",
+            dir.join(solver).to_str().unwrap(),
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{solver}: {}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+        assert!(String::from_utf8_lossy(&o.stderr).contains("closed lossless enclosure"));
+    }
+    // Reflectance 1 − 1e-9: a steady state exists, but a walk lasts ~10⁹ collisions; it is
+    // stopped at MAX_COLLISIONS (10⁶) and the run fails instead of hanging.
+    let long = polarad(&[
+        "mc",
+        scene.to_str().unwrap(),
+        "--set",
+        "materials.white.lambert=0.999999999",
+        "--walks",
+        "1",
+        "--out",
+        dir.join("long").to_str().unwrap(),
+    ]);
+    assert_eq!(long.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&long.stderr).contains("MAX_COLLISIONS"));
+    // The same box with walls of reflectance 0.999: a steady state exists.
+    let open = polarad(&[
+        "mc",
+        scene.to_str().unwrap(),
+        "--set",
+        "materials.white.lambert=0.999",
+        "--walks",
+        "2000",
+        "--out",
+        dir.join("open").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        open.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&open.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -120,6 +120,7 @@ fn load(dir: &Path) -> Result<Input> {
             tally,
             collisions: summary.collisions,
             local_estimates: summary.local_estimates,
+            capped: false,
         };
         (vec![chunk], (range.start..range.end).collect(), false)
     };

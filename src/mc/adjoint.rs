@@ -37,7 +37,7 @@
 //! bounded weights, so the variance is finite for every detector, on a wall or in a
 //! corner included. δ = [`COMBINED_SPLIT`] × the scene's size.
 
-use super::{luminaire_point_clear, scene_scale, uniform, Ctx, ROULETTE};
+use super::{luminaire_point_clear, scene_scale, uniform, Ctx, MAX_COLLISIONS, ROULETTE};
 use crate::optics::stokes::{Mueller, Stokes};
 use crate::transport::{
     detector_block, detector_response, link, reflection_block, transfer, Direction, Response,
@@ -169,7 +169,7 @@ impl Ctx<'_> {
         (vertices, connections)
     }
 
-    /// One adjoint path from detector `d` (MODEL.md eqs. 39–41); in the combined
+    /// One adjoint path from detector `d` (docs/model.md eqs. 39–41); in the combined
     /// estimator only its part nearer than δ to the detector (eq. 42).
     fn adjoint_path(&self, d: usize, rng: &mut Pcg64, out: &mut Stokes) -> (u64, u64) {
         let setup = self.adjoint.as_ref().expect("adjoint set-up");
@@ -212,6 +212,9 @@ impl Ctx<'_> {
         let mut vpart = first_part;
         loop {
             vertices += 1;
+            if vertices > MAX_COLLISIONS {
+                break; // counted by the block, which then fails the run
+            }
             self.relocate(&mut vertex, vpart, rng);
             let material = &scene.materials[self.part_material[vpart]];
             // Emission on arrival (eq. 41).

@@ -57,6 +57,12 @@ use std::time::Instant;
 /// Largest (node key × detector) table of visibility shortcuts that is built (8 bytes each).
 pub const SEEN_TABLE_MAX_PAIRS: usize = 1 << 23;
 
+/// Collisions after which a walk (or an adjoint path) is stopped and the run fails: a
+/// scene where a walk lasts this long reflects almost all light and has no usable
+/// estimate (with reflectance ρ a walk survives n collisions with probability ~ρⁿ:
+/// 10⁶ collisions at ρ = 0.9999 has probability e⁻¹⁰⁰).
+pub const MAX_COLLISIONS: u64 = 1_000_000;
+
 /// Walks per reproducibility block (each block has its own random stream).
 pub const BLOCK_WALKS: u64 = 4096;
 
@@ -501,6 +507,8 @@ pub struct BlockTally {
     pub tally: Tally,
     pub collisions: u64,
     pub local_estimates: u64,
+    /// Whether a walk of the block reached [`MAX_COLLISIONS`] (the run then fails).
+    pub capped: bool,
 }
 
 /// The number of blocks of a run of `walks` walks (the last may be short).
@@ -656,6 +664,9 @@ impl<'a> Ctx<'a> {
         loop {
             estimates += self.score(&node, &q, acc);
             nodes += 1;
+            if nodes > MAX_COLLISIONS {
+                break; // counted by the block, which then fails the run
+            }
             let Some((recv, hit_part)) = self.next_vertex(&node.point, rng) else {
                 break; // escaped
             };
@@ -691,16 +702,20 @@ impl<'a> Ctx<'a> {
         let mut tally = Tally::new(nd);
         let mut acc = vec![Stokes::zeros(); nd];
         let (mut collisions, mut estimates) = (0u64, 0u64);
+        let mut capped = false;
         for _ in 0..n {
             if self.estimator != Estimator::Adjoint {
                 let (nodes, e) = self.walk(&mut rng, &mut acc);
                 collisions += nodes - 1;
                 estimates += e;
+                capped |= nodes > MAX_COLLISIONS;
             }
             if self.adjoint.is_some() {
                 let (vertices, e) = self.adjoint_paths(&mut rng, &mut acc);
                 collisions += vertices;
                 estimates += e;
+                // A capped path of one detector has more vertices than the cap.
+                capped |= vertices > MAX_COLLISIONS;
             }
             for ((a, s), s2) in acc
                 .iter_mut()
@@ -718,6 +733,7 @@ impl<'a> Ctx<'a> {
             tally,
             collisions,
             local_estimates: estimates,
+            capped,
         }
     }
 }
@@ -746,6 +762,7 @@ pub fn run_blocks(
     keep: bool,
     progress: &dyn Progress,
 ) -> Result<(McResult, Vec<BlockTally>)> {
+    scene.check_steady_state()?;
     if opts.walks == 0 {
         return Err(Error::input(
             "the number of Monte Carlo walks must be at least 1",
@@ -812,6 +829,13 @@ fn run_in_pool(
                 r
             })
             .collect();
+        if results.iter().any(|r| r.capped) {
+            return Err(Error::failure(format!(
+                "a random walk made more than {MAX_COLLISIONS} collisions (MAX_COLLISIONS): light \
+                 is hardly ever absorbed or lost in this scene (a closed enclosure whose \
+                 reflectance is 1 has no steady state); lower a reflectance or open the scene"
+            )));
+        }
         // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
             total.merge(&r.tally)?;

@@ -476,6 +476,7 @@ pub fn solve_system_with(
     opts: &Options,
     progress: &dyn Progress,
 ) -> Result<Solution> {
+    scene.check_steady_state()?;
     let matrix_bytes = check_memory(scene, opts)?;
     progress.begin("solve", 0, "iterations");
     let report = solvers::solve(

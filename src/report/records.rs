@@ -295,6 +295,8 @@ impl BlockRecord {
             },
             collisions: self.collisions,
             local_estimates: self.local_estimates,
+            // Only complete blocks are written: a capped run fails before its output.
+            capped: false,
         })
     }
 }

@@ -117,6 +117,9 @@ pub struct Scene {
     pub geometry: Geometry,
 }
 
+/// Rays [`Scene::check_steady_state`] shoots to look for an exit from a lossless scene.
+pub const STEADY_STATE_RAYS: usize = 4096;
+
 impl Scene {
     /// Reads, overrides (`PATH=VALUE` pairs) and validates a scene file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
@@ -139,6 +142,56 @@ impl Scene {
             overrides,
         };
         b.build(b.parse()?)
+    }
+
+    /// Refuses a scene without a steady state before any work: every surface reflects all
+    /// the light it receives (lambert = 1 and no Fresnel part) and no light leaves the
+    /// scene. Then (I − K) is singular and walks never end. Closure is tested with
+    /// [`STEADY_STATE_RAYS`] deterministic rays from the parts in random directions of
+    /// their front hemisphere: one that escapes, or reaches the back of a surface (where
+    /// light is absorbed), proves that light is lost.
+    pub fn check_steady_state(&self) -> Result<()> {
+        let lossless = |m: &Material| m.fresnel_fraction == 0.0 && m.lambert >= 1.0;
+        if self.parts.is_empty()
+            || !self
+                .patches
+                .iter()
+                .all(|p| lossless(&self.materials[p.material]))
+        {
+            return Ok(());
+        }
+        // A small LCG is enough to spread the test rays; the result is deterministic.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..STEADY_STATE_RAYS {
+            let k = i % self.parts.len();
+            let part = &self.parts[k];
+            let origin = part.region.point(next(), next());
+            let d = loop {
+                let v = DVec3::new(2.0 * next() - 1.0, 2.0 * next() - 1.0, 2.0 * next() - 1.0);
+                let l2 = v.length_squared();
+                if l2 > 1e-6 && l2 <= 1.0 {
+                    let v = v / l2.sqrt();
+                    break if v.dot(part.normal) < 0.0 { -v } else { v };
+                }
+            };
+            match self.geometry.closest_hit(origin, d, &[k]) {
+                None => return Ok(()),
+                Some(h) if self.parts[h.part].normal.dot(d) >= 0.0 => return Ok(()),
+                Some(_) => {}
+            }
+        }
+        Err(Error::input(format!(
+            "{}: every surface reflects all light (lambert = 1, no Fresnel part) and none of \
+             {STEADY_STATE_RAYS} test rays left the scene: a closed lossless enclosure has no \
+             steady state; give a surface a reflectance below 1 or open the scene",
+            self.source.display()
+        )))
     }
 
     pub fn total_area(&self) -> f64 {
