@@ -7,13 +7,23 @@ use polarad::error::Error;
 use polarad::optics::Polarization;
 use polarad::progress::{Progress, Silent};
 use polarad::radiosity::assembly::Accuracy;
-use polarad::radiosity::solvers::{self, SolverKind, MAX_ITERATIONS};
+use polarad::radiosity::solvers::{self, SolverKind, SolverOptions, MAX_ITERATIONS};
 use polarad::radiosity::{
     assemble, check_memory, memory_needed, DenseOperator, Operator, Options, System,
 };
 use polarad::scene::Scene;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
+
+const ITERATIVE: [SolverKind; 7] = [
+    SolverKind::Jacobi,
+    SolverKind::GaussSeidel,
+    SolverKind::Bicgstab,
+    SolverKind::Gmres,
+    SolverKind::Sor,
+    SolverKind::BicgstabBj,
+    SolverKind::GmresBj,
+];
 
 fn small_paper_room() -> Scene {
     let path = Path::new(concat!(
@@ -89,6 +99,55 @@ fn every_solver_agrees_with_lu_on_an_assembled_system() {
         assert!(d < 1e-9, "{} differs from LU by {d}", kind.name());
         assert!(r.residual <= 1e-10);
         assert_eq!(r.residual, sys.relative_residual(&r.x));
+        // The history: one entry per iteration plus the start, ending at the true residual.
+        let len = if kind == SolverKind::Lu {
+            2
+        } else {
+            r.iterations + 1
+        };
+        assert_eq!(r.history.len(), len, "{}", kind.name());
+        assert_eq!(r.history_seconds.len(), len);
+        assert_eq!(*r.history.last().unwrap(), r.residual);
+        assert!(r.history_seconds.windows(2).all(|w| w[0] <= w[1]));
+    }
+    // SOR with ω = 1 is Gauss–Seidel, bit for bit; other ω and m also agree with LU.
+    let gs = solvers::solve(op, sys.rhs(), SolverKind::GaussSeidel, 1e-10, &Silent).unwrap();
+    let with = |gmres_restart, sor_omega| SolverOptions {
+        gmres_restart,
+        sor_omega,
+    };
+    let sor1 = solvers::solve_with_options(
+        op,
+        sys.rhs(),
+        SolverKind::Sor,
+        1e-10,
+        &with(30, 1.0),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(sor1.x, gs.x);
+    assert_eq!(sor1.iterations, gs.iterations);
+    for (kind, o) in [
+        (SolverKind::Sor, with(30, 0.8)),
+        (SolverKind::Sor, with(30, 1.5)),
+        (SolverKind::Gmres, with(1, 1.2)),
+        (SolverKind::Gmres, with(3, 1.2)),
+        (SolverKind::GmresBj, with(5, 1.2)),
+    ] {
+        let r = solvers::solve_with_options(op, sys.rhs(), kind, 1e-10, &o, &Silent)
+            .unwrap_or_else(|e| panic!("{} {o:?}: {e}", kind.name()));
+        let d = max_rel_diff(&r.x, &reference.x);
+        assert!(d < 1e-9, "{} {o:?} differs from LU by {d}", kind.name());
+    }
+    for bad in [
+        with(0, 1.2),
+        with(30, 0.0),
+        with(30, 2.0),
+        with(30, f64::NAN),
+    ] {
+        let e = solvers::solve_with_options(op, sys.rhs(), SolverKind::Sor, 1e-10, &bad, &Silent)
+            .unwrap_err();
+        assert!(matches!(e, Error::Input(_)), "{e:?}");
     }
     // Gauss–Seidel's gather form is the same sweep as its column form on the dense matrix.
     let column = solvers::solve(op, sys.rhs(), SolverKind::GaussSeidel, 1e-10, &Silent).unwrap();
@@ -168,6 +227,35 @@ fn a_system_that_does_not_converge_is_refused_with_iterations_and_residual() {
         }
         other => panic!("expected NoConvergence, got {other:?}"),
     }
+    // Every iterative solver refuses with its name, the iterations and the residual when
+    // it stalls or breaks down: a singular system with no solution.
+    for kind in ITERATIVE {
+        let e = solvers::solve(
+            &Stalling,
+            &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            kind,
+            1e-10,
+            &Silent,
+        );
+        match e {
+            Err(Error::NoConvergence {
+                solver,
+                iterations,
+                residual,
+                message,
+            }) => {
+                assert_eq!(solver, kind.name());
+                assert!(residual > 1e-10, "{}: {residual}", kind.name());
+                assert!(
+                    message.contains(&format!("{iterations} iterations")),
+                    "{message}"
+                );
+                assert!(message.contains(&format!("{residual:.3e}")), "{message}");
+                println!("{message}");
+            }
+            other => panic!("{}: expected NoConvergence, got {other:?}", kind.name()),
+        }
+    }
     // Gauss–Seidel solves it in one sweep.
     let r = solvers::solve(
         sys.operator(),
@@ -181,11 +269,7 @@ fn a_system_that_does_not_converge_is_refused_with_iterations_and_residual() {
     // A non-finite system: every iterative solver says so and stops early, without
     // advising LU.
     let nan = dense_system(8, f64::NAN, 1.0);
-    for kind in [
-        SolverKind::Jacobi,
-        SolverKind::GaussSeidel,
-        SolverKind::Bicgstab,
-    ] {
+    for kind in ITERATIVE {
         match solvers::solve(nan.operator(), nan.rhs(), kind, 1e-10, &Silent) {
             Err(Error::NoConvergence {
                 iterations,
@@ -200,6 +284,36 @@ fn a_system_that_does_not_converge_is_refused_with_iterations_and_residual() {
             }
             other => panic!("{}: expected NoConvergence, got {other:?}", kind.name()),
         }
+    }
+}
+
+/// A singular operator (every row of A is zero except a cyclic shift of the I
+/// components between two patches, and zeros on the rest): A x = b has no solution for
+/// b = e_0, so no iterative solver can converge, and each must say so.
+struct Stalling;
+
+impl Operator for Stalling {
+    fn name(&self) -> &'static str {
+        "stalling"
+    }
+    fn nrows(&self) -> usize {
+        8
+    }
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        // A = [[0, 0], [0, 0]] on patch 0's I, ... : y_0 = 0, y_4 = x_0; the rest 0.
+        y.fill(0.0);
+        y[4] = x[0];
+    }
+    fn block_diagonal(&self) -> Vec<Matrix4<f64>> {
+        vec![Matrix4::zeros(); 2]
+    }
+    fn block_row_times(&self, i: usize, x: &[f64]) -> Vector4<f64> {
+        let mut y = vec![0.0; 8];
+        self.apply(x, &mut y);
+        Vector4::from_column_slice(&y[4 * i..4 * i + 4])
+    }
+    fn memory_bytes(&self) -> u64 {
+        0
     }
 }
 
@@ -279,11 +393,7 @@ fn a_matrix_free_operator_plugs_into_the_iterative_solvers() {
     }
     let dense = DenseOperator::from_column_major(n, a);
     let reference = solvers::solve(&dense, &b, SolverKind::Lu, 1e-13, &Silent).unwrap();
-    for kind in [
-        SolverKind::Jacobi,
-        SolverKind::GaussSeidel,
-        SolverKind::Bicgstab,
-    ] {
+    for kind in ITERATIVE {
         let r = solvers::solve(&op, &b, kind, 1e-11, &Silent)
             .unwrap_or_else(|e| panic!("{}: {e}", kind.name()));
         let d = max_rel_diff(&r.x, &reference.x);
@@ -322,11 +432,7 @@ impl Progress for Recorder {
 fn iterative_solvers_report_every_iteration_and_can_be_cancelled() {
     let op = DiagonalPlusRankOne::new(40);
     let b = vec![1.0; 40];
-    for kind in [
-        SolverKind::Jacobi,
-        SolverKind::GaussSeidel,
-        SolverKind::Bicgstab,
-    ] {
+    for kind in ITERATIVE {
         let p = Recorder::default();
         let r = solvers::solve(&op, &b, kind, 1e-10, &p).unwrap();
         assert!(r.iterations > 1);
@@ -385,6 +491,7 @@ fn solver_names_parse_back() {
     }
     assert_eq!(SolverKind::parse("gs").unwrap(), SolverKind::GaussSeidel);
     assert_eq!(SolverKind::parse("krylov").unwrap(), SolverKind::Bicgstab);
+    assert_eq!(SolverKind::parse("gmres-bj").unwrap(), SolverKind::GmresBj);
     let e = SolverKind::parse("cg").unwrap_err();
     assert!(e.to_string().contains("lu, jacobi, gauss-seidel, bicgstab"));
 }

@@ -18,7 +18,7 @@ use crate::progress::{check_cancelled, Progress, Silent};
 use crate::radiosity::assembly::{
     point_from_source, region_from_source, Accuracy, Receiver, Source,
 };
-use crate::radiosity::solvers::{SolveReport, SolverKind};
+use crate::radiosity::solvers::{SolveReport, SolverKind, SolverOptions};
 use crate::scene::Scene;
 use crate::transport::{Polarization, Response, SurfacePoint};
 use rayon::prelude::*;
@@ -27,6 +27,8 @@ use std::time::Instant;
 #[derive(Clone, Debug)]
 pub struct Options {
     pub solver: SolverKind,
+    /// The solvers' tunable parameters (GMRES restart, SOR ω).
+    pub solver_options: SolverOptions,
     /// Relative residual at which iterative solvers stop.
     pub tol: f64,
     /// What the transport carries: full Stokes vectors, or intensity only (ρ11).
@@ -40,6 +42,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             solver: SolverKind::GaussSeidel,
+            solver_options: SolverOptions::default(),
             tol: 1e-10,
             polarization: Polarization::Polarized,
             accuracy: Accuracy::default(),
@@ -478,11 +481,12 @@ pub fn solve_system_with(
 ) -> Result<Solution> {
     let matrix_bytes = check_memory(scene, opts)?;
     progress.begin("solve", 0, "iterations");
-    let report = solvers::solve(
+    let report = solvers::solve_with_options(
         system.operator(),
         system.rhs(),
         opts.solver,
         opts.tol,
+        &opts.solver_options,
         progress,
     )?;
     progress.status(&format!(

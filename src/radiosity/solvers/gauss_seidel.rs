@@ -26,6 +26,11 @@ impl Solver for GaussSeidel {
         &["gs"]
     }
 
+    /// x, r, a residual and the block inverses (4 vectors' worth).
+    fn workspace_vectors(&self, _opts: &super::SolverOptions) -> u64 {
+        7
+    }
+
     fn solve(
         &self,
         op: &dyn Operator,
@@ -33,18 +38,23 @@ impl Solver for GaussSeidel {
         tol: f64,
         progress: &dyn Progress,
     ) -> Result<Solved> {
+        relaxed_sweeps(op, b, 1.0, Monitor::new(self.name(), tol, progress))
+    }
+}
+
+/// Block SOR sweeps: x_i += ω A_ii⁻¹ (b − A x)_i with the newest x_j. ω = 1 is block
+/// Gauss–Seidel, bit for bit (a product by 1.0 is exact).
+pub(crate) fn relaxed_sweeps(op: &dyn Operator, b: &[f64], omega: f64, mon: Monitor) -> Result<Solved> {
         let inv_diag: Vec<Matrix4<f64>> = op
             .block_diagonal()
             .into_iter()
-            .map(|m| m.try_inverse().unwrap_or_else(Matrix4::identity))
+            .map(|m| m.try_inverse().unwrap_or_else(Matrix4::identity) * omega)
             .collect();
-        let mon = Monitor::new(self.name(), tol, progress);
         if op.has_block_columns() {
             column_form(op, b, &inv_diag, mon)
         } else {
             row_form(op, b, &inv_diag, mon)
         }
-    }
 }
 
 fn block(v: &[f64], i: usize) -> Vector4<f64> {

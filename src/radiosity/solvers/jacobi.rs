@@ -13,6 +13,11 @@ impl Solver for Jacobi {
         "jacobi"
     }
 
+    /// x, r and A x.
+    fn workspace_vectors(&self, _opts: &super::SolverOptions) -> u64 {
+        3
+    }
+
     fn solve(
         &self,
         op: &dyn Operator,

@@ -24,6 +24,11 @@ impl Solver for Lu {
         2
     }
 
+    /// The factors are the second dense copy; b and x.
+    fn workspace_vectors(&self, _opts: &super::SolverOptions) -> u64 {
+        2
+    }
+
     fn solve(
         &self,
         op: &dyn Operator,
@@ -44,10 +49,7 @@ impl Solver for Lu {
         let lu = a.partial_piv_lu();
         let x = lu.solve(MatRef::from_column_major_slice(b, n, 1));
         progress.advance(1);
-        Ok(Solved {
-            x: (0..n).map(|i| x[(i, 0)]).collect(),
-            iterations: 1,
-        })
+        Ok(Solved::direct((0..n).map(|i| x[(i, 0)]).collect()))
     }
 
     /// Refuses a non-finite solution or a residual above both `tol` and

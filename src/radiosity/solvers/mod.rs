@@ -52,6 +52,54 @@ registry! {
     GaussSeidel => gauss_seidel::GaussSeidel,
     /// BiCGSTAB (Krylov), unpreconditioned.
     Bicgstab => bicgstab::Bicgstab,
+    /// Restarted GMRES(m) (Krylov; m = [`SolverOptions::gmres_restart`]), unpreconditioned.
+    Gmres => gmres::Gmres,
+    /// Block SOR over the 4×4 patch blocks (ω = [`SolverOptions::sor_omega`]); ω = 1 is
+    /// block Gauss–Seidel.
+    Sor => sor::Sor,
+    /// BiCGSTAB, right-preconditioned by block Jacobi (the inverted 4×4 diagonal blocks).
+    BicgstabBj => bicgstab_bj::BicgstabBj,
+    /// GMRES(m), right-preconditioned by block Jacobi (the inverted 4×4 diagonal blocks).
+    GmresBj => gmres_bj::GmresBj,
+}
+
+pub mod precond;
+
+/// The solvers' tunable parameters. Solvers ignore the ones that are not theirs;
+/// [`solve`] uses [`SolverOptions::default`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverOptions {
+    /// GMRES(m): Krylov vectors kept before a restart (m ≥ 1). Default 30.
+    pub gmres_restart: usize,
+    /// SOR: the relaxation factor ω, 0 < ω < 2. Default 1.2; 1 is Gauss–Seidel.
+    pub sor_omega: f64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            gmres_restart: 30,
+            sor_omega: 1.2,
+        }
+    }
+}
+
+impl SolverOptions {
+    /// Refuses (as bad input) a restart of 0 or an ω outside (0, 2).
+    pub fn check(&self) -> Result<()> {
+        if self.gmres_restart == 0 {
+            return Err(Error::input(
+                "the GMRES restart length m must be at least 1",
+            ));
+        }
+        if !(self.sor_omega > 0.0 && self.sor_omega < 2.0) {
+            return Err(Error::input(format!(
+                "the SOR relaxation factor ω must lie in (0, 2), not {}",
+                self.sor_omega
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// A linear solver of A x = b.
@@ -81,6 +129,26 @@ pub trait Solver: Sync {
         progress: &dyn Progress,
     ) -> Result<Solved>;
 
+    /// [`solve`](Solver::solve) with the tunable parameters of `opts`; the default
+    /// ignores them (solvers without parameters).
+    fn solve_with(
+        &self,
+        op: &dyn Operator,
+        b: &[f64],
+        tol: f64,
+        _opts: &SolverOptions,
+        progress: &dyn Progress,
+    ) -> Result<Solved> {
+        self.solve(op, b, tol, progress)
+    }
+
+    /// Work vectors of n = [`Operator::nrows`] f64 the solver allocates (the answer and
+    /// residual included; 4×4 block inverses count as 4 vectors), for the memory estimate
+    /// of `bench-solvers`. An estimate from the code, not a measurement.
+    fn workspace_vectors(&self, _opts: &SolverOptions) -> u64 {
+        3
+    }
+
     /// Accepts or refuses the answer given its true relative residual. The default (for
     /// iterative solvers) refuses a residual above `tol` or not finite.
     fn accept(&self, residual: f64, tol: f64, iterations: usize) -> Result<()> {
@@ -96,6 +164,23 @@ pub trait Solver: Sync {
 pub struct Solved {
     pub x: Vec<f64>,
     pub iterations: usize,
+    /// The relative residual the solver tested after 0, 1, 2, … iterations (empty for a
+    /// direct solver).
+    pub history: Vec<f64>,
+    /// Seconds since the solver started at each entry of `history`.
+    pub history_seconds: Vec<f64>,
+}
+
+impl Solved {
+    /// The answer of a direct solver (one step, no history).
+    pub fn direct(x: Vec<f64>) -> Solved {
+        Solved {
+            x,
+            iterations: 1,
+            history: Vec::new(),
+            history_seconds: Vec::new(),
+        }
+    }
 }
 
 impl SolverKind {
@@ -141,6 +226,12 @@ pub struct SolveReport {
     /// ‖b − A x‖₂ / ‖b‖₂ at the end, computed from x (not the solver's recurrence).
     pub residual: f64,
     pub seconds: f64,
+    /// The relative residual per iteration: entry k after k iterations (the solver's
+    /// convergence test: true or recurrence residual, see each solver); the last entry is
+    /// the true final residual. A direct solver has the single entry `residual`.
+    pub history: Vec<f64>,
+    /// Seconds since the start of the solve at each entry of `history`.
+    pub history_seconds: Vec<f64>,
 }
 
 /// Iteration cap of the iterative solvers.
@@ -156,6 +247,19 @@ pub fn solve(
     tol: f64,
     progress: &dyn Progress,
 ) -> Result<SolveReport> {
+    solve_with_options(op, b, kind, tol, &SolverOptions::default(), progress)
+}
+
+/// [`solve`] with the solvers' tunable parameters `opts` (GMRES restart, SOR ω).
+pub fn solve_with_options(
+    op: &dyn Operator,
+    b: &[f64],
+    kind: SolverKind,
+    tol: f64,
+    opts: &SolverOptions,
+    progress: &dyn Progress,
+) -> Result<SolveReport> {
+    opts.check()?;
     assert_eq!(
         op.nrows(),
         b.len(),
@@ -170,15 +274,33 @@ pub fn solve(
     }
     let t0 = Instant::now();
     let solver = kind.solver();
-    let Solved { x, iterations } = solver.solve(op, b, tol, progress)?;
+    let Solved {
+        x,
+        iterations,
+        mut history,
+        mut history_seconds,
+    } = solver.solve_with(op, b, tol, opts, progress)?;
     let residual = relative_residual(op, b, &x);
     solver.accept(residual, tol, iterations)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    // The last entry is the honest one.
+    history.pop();
+    history_seconds.pop();
+    if history.is_empty() {
+        // A direct solver: x = 0 (residual 1), then its answer.
+        history.push(1.0);
+        history_seconds.push(0.0);
+    }
+    history.push(residual);
+    history_seconds.push(seconds);
     Ok(SolveReport {
         x,
         solver: kind,
         iterations,
         residual,
-        seconds: t0.elapsed().as_secs_f64(),
+        seconds,
+        history,
+        history_seconds,
     })
 }
 
@@ -209,7 +331,7 @@ pub fn norm(v: &[f64]) -> f64 {
 }
 
 /// ‖b‖₂, kept away from 0 so that iterative solvers can divide by it.
-fn rhs_norm(b: &[f64]) -> f64 {
+pub(crate) fn rhs_norm(b: &[f64]) -> f64 {
     norm(b).max(f64::MIN_POSITIVE)
 }
 
@@ -243,6 +365,9 @@ pub struct Monitor<'a> {
     tol: f64,
     progress: &'a dyn Progress,
     iterations: usize,
+    start: Instant,
+    history: Vec<f64>,
+    history_seconds: Vec<f64>,
 }
 
 impl<'a> Monitor<'a> {
@@ -252,6 +377,9 @@ impl<'a> Monitor<'a> {
             tol,
             progress,
             iterations: 0,
+            start: Instant::now(),
+            history: Vec::new(),
+            history_seconds: Vec::new(),
         }
     }
 
@@ -259,6 +387,9 @@ impl<'a> Monitor<'a> {
     /// `Ok(true)` when it meets the tolerance, `Ok(false)` when the solver should run
     /// one more iteration (then counted), an error when it must stop.
     pub fn converged(&mut self, residual: f64) -> Result<bool> {
+        self.history.push(residual);
+        self.history_seconds
+            .push(self.start.elapsed().as_secs_f64());
         self.progress.status(&format!(
             "{}: iteration {}, residual {residual:.2e}",
             self.solver, self.iterations
@@ -286,15 +417,22 @@ impl<'a> Monitor<'a> {
         self.tol
     }
 
+    /// The name of the solver being monitored.
+    pub fn solver(&self) -> &'static str {
+        self.solver
+    }
+
     pub fn iterations(&self) -> usize {
         self.iterations
     }
 
     /// The answer `x` after the iterations counted so far.
-    pub fn solved(&self, x: Vec<f64>) -> Solved {
+    pub fn solved(self, x: Vec<f64>) -> Solved {
         Solved {
             x,
             iterations: self.iterations,
+            history: self.history,
+            history_seconds: self.history_seconds,
         }
     }
 }
