@@ -41,6 +41,12 @@ enum Command {
     /// The seed paper's experiment on scenes/paper_room.toml: a = 0…1, polarized and
     /// scalar, a Monte Carlo check, paper.csv, figures (SVG and PNG) and a table.
     Paper(cli::paper::PaperArgs),
+    /// Write the assembled system for other solvers: A.mtx, b.mtx, x.mtx (MatrixMarket)
+    /// and system.json (unknowns' order, 4x4 block structure, spectral radius).
+    Export(cli::export::ExportArgs),
+    /// Time every solver on one assembled system: bench.csv, history.csv,
+    /// convergence.svg/.png and a table.
+    BenchSolvers(cli::bench_solvers::BenchArgs),
 }
 
 fn main() {
@@ -65,6 +71,8 @@ fn main() {
         Command::Mc(a) => cli::mc::run(a, q),
         Command::Sweep(a) => cli::sweep::run(a, q),
         Command::Paper(a) => cli::paper::run(a, q),
+        Command::Export(a) => cli::export::run(a, q),
+        Command::BenchSolvers(a) => cli::bench_solvers::run(a, q),
     };
     if let Err(e) = res {
         eprintln!("error: {e}");

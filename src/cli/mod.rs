@@ -1,7 +1,9 @@
 //! The command line's shared parts: scene arguments, default output folders, argument
 //! checks and the terminal progress bars. One file per command beside this one.
 
+pub mod bench_solvers;
 pub mod check;
+pub mod export;
 pub mod mc;
 pub mod mueller;
 pub mod paper;

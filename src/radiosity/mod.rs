@@ -2,7 +2,9 @@
 //! and gather the detectors' Stokes irradiance E(r_d) = E_lum(r_d) + Σ_j G_dj B_j.
 
 pub mod assembly;
+pub mod bench;
 pub mod dense;
+pub mod export;
 pub mod operator;
 pub mod solvers;
 

@@ -309,3 +309,116 @@ pub fn heat_map(
         body!(root)
     })
 }
+
+/// Two panels side by side, both with a log y axis: `left` against `xlabels.0` and
+/// `right` against `xlabels.1` (e.g. residual against iterations and against seconds).
+/// Points with y ≤ 0 are left out (a log axis cannot show them).
+pub fn log_y_pair(
+    stem: &Path,
+    exts: &[&str],
+    title: &str,
+    xlabels: (&str, &str),
+    ylabel: &str,
+    left: &[Series],
+    right: &[Series],
+) -> Result<Vec<PathBuf>> {
+    let bounds = |series: &[Series]| {
+        let (mut x0, mut x1, mut y0, mut y1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for &(x, y) in series.iter().flat_map(|s| &s.points) {
+            if y > 0.0 && y.is_finite() && x.is_finite() {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(y);
+                y1 = y1.max(y);
+            }
+        }
+        if x1 <= x0 {
+            x1 = x0 + 1.0;
+        }
+        if y1 <= y0 {
+            y1 = y0 * 10.0;
+        }
+        (x0, x1, y0 / 2.0, y1 * 2.0)
+    };
+    let (lb, rb) = (bounds(left), bounds(right));
+    if !(lb.0.is_finite() && rb.0.is_finite() && lb.2.is_finite() && rb.2.is_finite()) {
+        return Err(Error::failure(format!(
+            "{}: nothing to plot",
+            stem.display()
+        )));
+    }
+    macro_rules! body {
+        ($root:expr) => {{
+            let root = $root;
+            let p = stem;
+            root.fill(&WHITE).map_err(perr(p))?;
+            let root = root.titled(title, ("sans-serif", 22)).map_err(perr(p))?;
+            let panels = root.split_evenly((1, 2));
+            for ((area, series), (b, xl)) in panels
+                .iter()
+                .zip([left, right])
+                .zip([(lb, xlabels.0), (rb, xlabels.1)])
+            {
+                let mut chart = ChartBuilder::on(area)
+                    .margin(12)
+                    .x_label_area_size(44)
+                    .y_label_area_size(70)
+                    .build_cartesian_2d(b.0..b.1, (b.2..b.3).log_scale())
+                    .map_err(perr(p))?;
+                chart
+                    .configure_mesh()
+                    .x_desc(xl)
+                    .y_desc(ylabel)
+                    .y_label_formatter(&|y| format!("{y:.0e}"))
+                    .label_style(("sans-serif", 14))
+                    .axis_desc_style(("sans-serif", 16))
+                    .light_line_style(RGBColor(235, 235, 235))
+                    .draw()
+                    .map_err(perr(p))?;
+                for (k, s) in series.iter().enumerate() {
+                    let c = PALETTE[k % PALETTE.len()];
+                    let style = ShapeStyle::from(&c).stroke_width(2);
+                    let pts: Vec<(f64, f64)> = s
+                        .points
+                        .iter()
+                        .copied()
+                        .filter(|&(x, y)| y > 0.0 && y.is_finite() && x.is_finite())
+                        .collect();
+                    chart
+                        .draw_series(LineSeries::new(pts.iter().copied(), style))
+                        .map_err(perr(p))?
+                        .label(s.label.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new(
+                                vec![(x, y), (x + 18, y)],
+                                ShapeStyle::from(&c).stroke_width(3),
+                            )
+                        });
+                    chart
+                        .draw_series(
+                            pts.iter()
+                                .map(|&(x, y)| Circle::new((x, y), 2, style.filled())),
+                        )
+                        .map_err(perr(p))?;
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 13))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()
+                    .map_err(perr(p))?;
+            }
+            Ok(())
+        }};
+    }
+    write_both(stem, exts, (1400, 560), &|root| body!(root), &|root| {
+        body!(root)
+    })
+}
