@@ -51,6 +51,12 @@ fn the_exported_system_reads_back_and_matches_polarad_solve() {
         "export",
     );
     assert!(text.contains("exact zeros dropped"), "{text}");
+    let text_a = std::fs::read_to_string(out.join("A.mtx")).unwrap();
+    assert!(
+        text_a.starts_with("%%MatrixMarket matrix coordinate real general\n"),
+        "{}",
+        &text_a[..80]
+    );
     let a = load_mtx(&out.join("A.mtx")).unwrap();
     let b = coo_to_vector(&load_mtx(&out.join("b.mtx")).unwrap());
     let x = coo_to_vector(&load_mtx(&out.join("x.mtx")).unwrap());
@@ -243,4 +249,24 @@ fn bench_solvers_writes_parseable_files_with_every_solver() {
     assert_eq!(bad.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&sub);
+}
+
+#[test]
+fn the_bench_family_loads_at_every_size() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/bench");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 8);
+    for f in &files {
+        let open = f.file_name().unwrap().to_str().unwrap().starts_with("open");
+        for d in [2usize, 3, 5] {
+            let s = polarad::scene::Scene::load(f, &[format!("mesh.divisions={d}")])
+                .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert_eq!(s.patches.len(), if open { 5 } else { 6 } * d * d);
+        }
+    }
 }
