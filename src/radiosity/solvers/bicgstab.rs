@@ -2,7 +2,9 @@
 //! block Jacobi in [`super::bicgstab_bj`]. Needs only [`Operator::apply`].
 //!
 //! (faer 0.24's `matrix_free::bicgstab` returned Ok with a relative residual of 0.9 on
-//! this system in our tests, so the textbook recurrence is used instead.)
+//! this system in our tests, so the textbook recurrence is used instead. faer 0.24.4 is
+//! the newest release; with `InitialGuessStatus::Zero` it never sets r = b and iterates
+//! on uninitialized scratch memory: see `examples/faer_bicgstab_repro.rs` and README.md.)
 
 use super::precond::{self, BlockJacobi};
 use super::{checked_residual, dot, norm, rhs_norm, Monitor, Solved, Solver};
