@@ -3,8 +3,10 @@
 
 pub mod bench_solvers;
 pub mod check;
+pub mod compare;
 pub mod export;
 pub mod mc;
+pub mod merge;
 pub mod mueller;
 pub mod paper;
 pub mod progress;

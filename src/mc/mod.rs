@@ -492,10 +492,34 @@ fn cosine_direction(n: DVec3, t: DVec3, rng: &mut Pcg64) -> DVec3 {
     t * x + b * y + n * (1.0 - r2).sqrt()
 }
 
-struct BlockTally {
-    tally: Tally,
-    collisions: u64,
-    local_estimates: u64,
+/// The tallies of one reproducibility block: what a shard keeps so that a later merge
+/// can add the blocks of all shards in global block order (bit-identical to one run).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockTally {
+    /// The block's index in the full run (its stream is `block_rng(seed, index)`).
+    pub index: u64,
+    pub tally: Tally,
+    pub collisions: u64,
+    pub local_estimates: u64,
+}
+
+/// The number of blocks of a run of `walks` walks (the last may be short).
+pub fn block_count(walks: u64) -> u64 {
+    walks.div_ceil(BLOCK_WALKS)
+}
+
+/// Adds block tallies, in the order given, into one tally starting from zero: the one
+/// summation that both [`run`] and a merge of shards use, so that the same blocks in the
+/// same order give the same bits.
+pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
+    let mut total = Tally::new(detectors);
+    let (mut collisions, mut local_estimates) = (0u64, 0u64);
+    for r in blocks {
+        total.merge(&r.tally)?;
+        collisions += r.collisions;
+        local_estimates += r.local_estimates;
+    }
+    Ok((total, collisions, local_estimates))
 }
 
 /// A walk node: where it is, what it lies on and its clear-table key.
@@ -575,6 +599,53 @@ impl<'a> Ctx<'a> {
         (node, self.source_state[k] * self.total_flux)
     }
 
+    /// The next vertex of a walk leaving `from`: a cosine-distributed direction about its
+    /// normal (the hit point then has area density k, eq. 30), traced to the closest
+    /// surface and put back onto that part's plane (the ray parameter carries rounding).
+    /// None when the ray escapes. Forward walks and adjoint paths both step with this.
+    pub(crate) fn next_vertex(
+        &self,
+        from: &SurfacePoint,
+        rng: &mut Pcg64,
+    ) -> Option<(SurfacePoint<'_>, usize)> {
+        let dir = cosine_direction(from.normal, from.tangent, rng);
+        let hit = self.geom.closest_hit(from.position, dir, from.on)?;
+        let part = &self.scene.parts[hit.part];
+        let point = hit.point - part.normal * part.region.plane_distance(hit.point);
+        Some((
+            SurfacePoint {
+                position: point,
+                normal: part.normal,
+                tangent: part.tangent,
+                on: &self.part_on[hit.part],
+            },
+            hit.part,
+        ))
+    }
+
+    /// In patch mode, moves `p` (on `part`) to a uniform point of its patch (eq. 35);
+    /// otherwise leaves it.
+    pub(crate) fn relocate(&self, p: &mut SurfacePoint, part: usize, rng: &mut Pcg64) {
+        if self.patches_mode {
+            let k = self.scene.parts[part].layout.locate(p.position);
+            p.position = self.scene.patches[k]
+                .region
+                .point(uniform(rng), uniform(rng));
+        }
+    }
+
+    /// A uniform point of luminaire `i` as the source end of a link (it lies on the
+    /// parts it is set in, which never shadow it).
+    pub(crate) fn luminaire_point(&self, i: usize, rng: &mut Pcg64) -> SurfacePoint<'_> {
+        let l = &self.scene.luminaires[i];
+        SurfacePoint {
+            position: l.region.point(uniform(rng), uniform(rng)),
+            normal: l.normal,
+            tangent: l.tangent,
+            on: &l.on_parts,
+        }
+    }
+
     /// One forward walk, its local estimates added into `acc` (one entry per detector).
     /// Returns (nodes, local estimates).
     fn walk(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64) {
@@ -585,28 +656,16 @@ impl<'a> Ctx<'a> {
         loop {
             estimates += self.score(&node, &q, acc);
             nodes += 1;
-            let dir = cosine_direction(node.point.normal, node.point.tangent, rng);
-            let Some(hit) = self
-                .geom
-                .closest_hit(node.point.position, dir, node.point.on)
-            else {
+            let Some((recv, hit_part)) = self.next_vertex(&node.point, rng) else {
                 break; // escaped
-            };
-            let part = &scene.parts[hit.part];
-            // Put the hit back onto the part's plane (the ray parameter carries rounding).
-            let point = hit.point - part.normal * part.region.plane_distance(hit.point);
-            let recv = SurfacePoint {
-                position: point,
-                normal: part.normal,
-                tangent: part.tangent,
-                on: &self.part_on[hit.part],
             };
             let Some(l) = link(&recv, &node.point) else {
                 break; // the back of a surface: absorbed (k = 0)
             };
-            let material = &scene.materials[self.part_material[hit.part]];
+            let material = &scene.materials[self.part_material[hit_part]];
+            // Q_n = ρ R Q_{n−1} (eq. 31).
             q = reflection_block(material, self.polarization, Direction::Forward, &l) * q;
-            // Russian roulette on Q.I.
+            // Russian roulette on Q.I (eq. 33).
             if q[0] < threshold {
                 let survive = q[0] / threshold;
                 if survive.is_nan() || survive <= 0.0 || uniform(rng) >= survive {
@@ -616,13 +675,9 @@ impl<'a> Ctx<'a> {
             }
             node = Node {
                 point: recv,
-                key: hit.part,
+                key: hit_part,
             };
-            if self.patches_mode {
-                let k = scene.parts[hit.part].layout.locate(point);
-                let patch = &scene.patches[k];
-                node.point.position = patch.region.point(uniform(rng), uniform(rng));
-            }
+            self.relocate(&mut node.point, hit_part, rng);
         }
         (nodes, estimates)
     }
@@ -659,6 +714,7 @@ impl<'a> Ctx<'a> {
         }
         tally.count = n;
         BlockTally {
+            index: b,
             tally,
             collisions,
             local_estimates: estimates,
@@ -674,6 +730,22 @@ pub fn run(scene: &Scene, opts: &McOptions) -> Result<McResult> {
 
 /// [`run`], reporting walks done to `progress` and stopping when it asks.
 pub fn run_with(scene: &Scene, opts: &McOptions, progress: &dyn Progress) -> Result<McResult> {
+    let blocks = 0..block_count(opts.walks.max(1));
+    run_blocks(scene, opts, blocks, false, progress).map(|(r, _)| r)
+}
+
+/// Runs only the blocks `blocks` (a shard) of the run of `opts.walks` walks, with the
+/// same streams as the full run. With `keep`, also returns every block's tallies, in
+/// block order, for [`sum_blocks`] (what `polarad merge` re-adds). The result's tally is
+/// the sum of the shard's blocks in block order from zero; for the full range it is
+/// exactly [`run_with`]'s.
+pub fn run_blocks(
+    scene: &Scene,
+    opts: &McOptions,
+    blocks: std::ops::Range<u64>,
+    keep: bool,
+    progress: &dyn Progress,
+) -> Result<(McResult, Vec<BlockTally>)> {
     if opts.walks == 0 {
         return Err(Error::input(
             "the number of Monte Carlo walks must be at least 1",
@@ -687,18 +759,27 @@ pub fn run_with(scene: &Scene, opts: &McOptions, progress: &dyn Progress) -> Res
         .num_threads(opts.threads.unwrap_or(0))
         .build()
         .map_err(|e| Error::failure(format!("cannot start the worker threads: {e}")))?;
-    pool.install(|| run_in_pool(scene, opts, progress, t0))
+    let total = block_count(opts.walks);
+    if blocks.start >= blocks.end || blocks.end > total {
+        return Err(Error::input(format!(
+            "--blocks {}..{}: a run of {} walks has blocks 0..{total} (of {BLOCK_WALKS} walks); give A..B with A < B <= {total}",
+            blocks.start, blocks.end, opts.walks
+        )));
+    }
+    pool.install(|| run_in_pool(scene, opts, blocks, keep, progress, t0))
 }
 
 fn run_in_pool(
     scene: &Scene,
     opts: &McOptions,
+    range: std::ops::Range<u64>,
+    keep: bool,
     progress: &dyn Progress,
     t0: Instant,
-) -> Result<McResult> {
+) -> Result<(McResult, Vec<BlockTally>)> {
     let ctx = Ctx::new(scene, opts)?;
     let nd = scene.detectors.len();
-    let blocks = opts.walks.div_ceil(BLOCK_WALKS);
+    let blocks = block_count(opts.walks);
     let walks_of = |b: u64| {
         if b + 1 == blocks {
             opts.walks - b * BLOCK_WALKS
@@ -712,14 +793,16 @@ fn run_in_pool(
     let window = (8 * threads).max(16);
     let mut total = Tally::new(nd);
     let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    let mut next = 0u64;
-    progress.begin("mc", opts.walks, "walks");
-    while next < blocks {
+    let mut kept = Vec::new();
+    let mut next = range.start;
+    let shard_walks: u64 = range.clone().map(walks_of).sum();
+    progress.begin("mc", shard_walks, "walks");
+    while next < range.end {
         check_cancelled(progress)?;
-        let size = if next == 0 {
-            threads.min(blocks)
+        let size = if next == range.start {
+            threads.min(range.end - next)
         } else {
-            window.min(blocks - next)
+            window.min(range.end - next)
         };
         let results: Vec<BlockTally> = (next..next + size)
             .into_par_iter()
@@ -729,19 +812,26 @@ fn run_in_pool(
                 r
             })
             .collect();
+        // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
             total.merge(&r.tally)?;
             collisions += r.collisions;
             local_estimates += r.local_estimates;
         }
+        if keep {
+            kept.extend(results);
+        }
         next += size;
     }
     progress.end();
-    Ok(McResult::from_tally(
-        total,
-        collisions,
-        local_estimates,
-        t0.elapsed().as_secs_f64(),
+    Ok((
+        McResult::from_tally(
+            total,
+            collisions,
+            local_estimates,
+            t0.elapsed().as_secs_f64(),
+        ),
+        kept,
     ))
 }
 
