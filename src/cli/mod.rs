@@ -1,8 +1,10 @@
 //! The command line's shared parts: scene arguments, default output folders, argument
 //! checks and the terminal progress bars. One file per command beside this one.
 
+pub mod bench_solvers;
 pub mod check;
 pub mod compare;
+pub mod export;
 pub mod mc;
 pub mod merge;
 pub mod mueller;
