@@ -242,8 +242,9 @@ fn run_long<T: Send>(
                     }
                     Err(mpsc::RecvTimeoutError::Timeout) => poll(false, &mut raised),
                     Err(mpsc::RecvTimeoutError::Disconnected) => {
-                        return Err(Box::new("the worker thread vanished")
-                            as Box<dyn std::any::Any + Send>)
+                        return Err(
+                            Box::new("the worker thread vanished") as Box<dyn std::any::Any + Send>
+                        )
                     }
                 }
             }
@@ -291,10 +292,7 @@ fn vec3_array<'py>(
 fn json_to_py(py: Python<'_>, bytes: &[u8]) -> PyResult<Py<PyAny>> {
     let text = std::str::from_utf8(bytes)
         .map_err(|e| FailureError::new_err(format!("summary is not UTF-8: {e}")))?;
-    Ok(py
-        .import("json")?
-        .call_method1("loads", (text,))?
-        .unbind())
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
 }
 
 fn to_json_py<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>> {
@@ -329,8 +327,7 @@ fn overrides_of(py: Python<'_>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<
     if set.extract::<String>().is_ok() {
         return Err(input(
             py,
-            "set= must be a dict {path: value} or a list of 'PATH=VALUE' strings, not a str"
-                .into(),
+            "set= must be a dict {path: value} or a list of 'PATH=VALUE' strings, not a str".into(),
         ));
     }
     set.extract::<Vec<String>>().map_err(|_| {
@@ -449,7 +446,9 @@ impl Scene {
             "surface",
             PyList::new(
                 py,
-                s.patches.iter().map(|p| s.surfaces[p.surface].name.as_str()),
+                s.patches
+                    .iter()
+                    .map(|p| s.surfaces[p.surface].name.as_str()),
             )?,
         )?;
         d.set_item(
@@ -694,14 +693,7 @@ impl Scene {
             &r,
         );
         let summary = to_json_py(py, &summary)?;
-        self.result(
-            py,
-            "mc",
-            &r.irradiance,
-            Some(&r.std_error),
-            None,
-            summary,
-        )
+        self.result(py, "mc", &r.irradiance, Some(&r.std_error), None, summary)
     }
 }
 
@@ -820,7 +812,10 @@ fn mueller_nk<'py>(
         return Err(input(py, format!("eta must have a real part > 0, got {n}")));
     }
     if !k.is_finite() {
-        return Err(input(py, format!("eta's imaginary part must be finite, got {k}")));
+        return Err(input(
+            py,
+            format!("eta's imaginary part must be finite, got {k}"),
+        ));
     }
     let k = k.abs();
     for &c in &cos {
