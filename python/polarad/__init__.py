@@ -16,6 +16,7 @@ Example::
 
 from __future__ import annotations
 
+import os
 from typing import Optional, Union
 
 import numpy as np
@@ -29,6 +30,7 @@ from ._polarad import (
     Result,
     Scene,
     SceneError,
+    compare_results,
     mueller_nk,
     sweep,
     toml_text,
@@ -40,6 +42,7 @@ __all__ = [
     "Result",
     "mueller",
     "sweep",
+    "compare",
     "toml_text",
     "version",
     "PolaradError",
@@ -71,3 +74,23 @@ def mueller(
     z = complex(eta)
     c = np.atleast_1d(np.asarray(cos, dtype=np.float64)).ravel()
     return mueller_nk(z.real, z.imag, c.tolist(), fresnel_fraction, lambert)
+
+
+def compare(reference, candidate, frame: str = "meridian", pos_tol: float = 1e-5) -> dict:
+    """The statistics of ``polarad compare`` as a dict.
+
+    ``reference`` and ``candidate`` are each a :class:`Result`, a result directory (its
+    detectors.csv) or a CSV ``x,y,z,I,Q,U,V[,I_se,...][,I_err,...][,nx,ny,nz]``; rows are
+    matched by position within ``pos_tol``; ``frame`` is the candidate's Stokes frame
+    ("meridian", "flip-u" or "flip-v"). Keys: ``components`` (per I, Q, U, V: n,
+    mean_abs_ref, mean_abs_cand, max_abs_z, max_at, max_at_row, rms_diff_pct,
+    within_2sigma, chi2, p_value, floored), ``max_abs_z``, ``mean_abs_i``,
+    ``sigma_floor``, ``matched``, ``unmatched_reference``, ``unmatched_candidate`` and,
+    per matched pair, ``reference_index``, ``candidate_index``, ``diff``, ``sigma``,
+    ``z`` ((m, 4) arrays).
+    """
+    if isinstance(reference, (str, bytes)) or hasattr(reference, "__fspath__"):
+        reference = os.fspath(reference)
+    if isinstance(candidate, (str, bytes)) or hasattr(candidate, "__fspath__"):
+        candidate = os.fspath(candidate)
+    return compare_results(reference, candidate, frame, pos_tol)

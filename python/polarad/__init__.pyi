@@ -185,6 +185,22 @@ def sweep(
     B (m, p, 4) or None, positions (n, 3), names, path.
     """
 
+def compare(
+    reference: Union[Result, StrPath],
+    candidate: Union[Result, StrPath],
+    frame: str = "meridian",
+    pos_tol: float = 1e-5,
+) -> Dict[str, Any]:
+    """The statistics of ``polarad compare`` as a dict (see the docstring)."""
+
+def compare_results(
+    reference: Union[Result, str],
+    candidate: Union[Result, str],
+    frame: str = "meridian",
+    pos_tol: float = 1e-5,
+) -> Dict[str, Any]:
+    """``compare`` without the path conversion."""
+
 def toml_text(d: Mapping[str, Any]) -> str:
     """The TOML text that Scene.from_dict(d) parses."""
 

@@ -307,3 +307,29 @@ def test_ctrl_c_stops_a_long_mc():
     assert p.returncode == 130, (out, err)
     assert "KeyboardInterrupt" in out
     assert elapsed < 10
+
+
+# ---------------------------------------------------------------------------------------
+# compare
+# ---------------------------------------------------------------------------------------
+
+
+def test_compare(tmp_path, scene, solved):
+    mc = scene.mc(walks=20_000, seed=7)
+    c = polarad.compare(solved, mc)
+    assert c["matched"] == len(scene) and set(c["components"]) == {"I", "Q", "U", "V"}
+    assert c["z"].shape == (len(scene), 4) and c["z"].dtype == np.float64
+    # The same statistics as the command line on the same two result directories.
+    out_d, out_m = tmp_path / "d", tmp_path / "m"
+    sets = sum((["--set", a] for a in COARSE_ARGS), [])
+    run_cli("solve", str(PAPER), *sets, "--out", str(out_d))
+    run_cli("mc", str(PAPER), *sets, "--walks", "20000", "--seed", "7", "--out", str(out_m))
+    f = polarad.compare(out_d, out_m)
+    for k in "IQUV":
+        for key in ("chi2", "max_abs_z", "rms_diff_pct", "p_value", "within_2sigma"):
+            assert f["components"][k][key] == c["components"][k][key], (k, key)
+    assert np.array_equal(f["z"], c["z"])
+    with pytest.raises(polarad.SceneError, match="frame"):
+        polarad.compare(solved, mc, frame="sideways")
+    with pytest.raises(polarad.PolaradError):
+        polarad.compare(tmp_path / "absent.csv", mc)
