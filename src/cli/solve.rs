@@ -3,12 +3,14 @@
 
 use super::{check_out_dir, check_tol, default_out, progress::TerminalProgress, SceneArgs};
 use clap::Args;
-use polarad::error::Result;
+use polarad::error::{Error, Result};
 use polarad::optics::Polarization;
+use polarad::radiosity::hierarchy::{self, HierOptions};
 use polarad::radiosity::{self, solvers::SolverKind};
 use polarad::report::output;
 use polarad::report::records::{
-    detector_set_stats, scene_fingerprint, to_json, SolveSummary, FORMAT_VERSION,
+    detector_set_stats, scene_fingerprint, to_json, HierarchicalRecord, SolveSummary,
+    FORMAT_VERSION,
 };
 use std::path::PathBuf;
 
@@ -20,8 +22,17 @@ pub struct SolveArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Linear solver: lu (dense LU), jacobi (Neumann series), gauss-seidel (block), bicgstab (Krylov).
-    #[arg(long, default_value = "gauss-seidel")]
-    pub solver: String,
+    /// Default: gauss-seidel for --method dense, jacobi for --method hierarchical.
+    #[arg(long)]
+    pub solver: Option<String>,
+    /// Discretization: dense (uniform patches, 4N × 4N matrix) or hierarchical
+    /// (quadtree elements and links refined to --eps; adds I_err..V_err columns).
+    #[arg(long, default_value = "dense")]
+    pub method: String,
+    /// Refinement tolerance of --method hierarchical: a link's estimated flux error may be
+    /// at most EPS × the emitted flux.
+    #[arg(long)]
+    pub eps: Option<f64>,
     /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
@@ -30,9 +41,56 @@ pub struct SolveArgs {
     pub scalar: bool,
 }
 
+/// The discretization `polarad solve` uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    Dense,
+    Hierarchical,
+}
+
+impl Method {
+    pub fn parse(s: &str) -> Result<Method> {
+        match s {
+            "dense" => Ok(Method::Dense),
+            "hierarchical" | "hr" => Ok(Method::Hierarchical),
+            _ => Err(Error::input(format!(
+                "unknown method '{s}'; choose one of: dense, hierarchical"
+            ))),
+        }
+    }
+}
+
 pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
-    let solver = SolverKind::parse(&a.solver)?;
+    let method = Method::parse(&a.method)?;
+    if let Some(eps) = a.eps {
+        if method != Method::Hierarchical {
+            return Err(Error::input("--eps applies only to --method hierarchical"));
+        }
+        if !(eps.is_finite() && eps > 0.0 && eps < 0.25) {
+            return Err(Error::input(format!(
+                "--eps must lie in (0, 0.25) (the error columns also solve at 4 × eps), got {eps}"
+            )));
+        }
+    }
+    let solver = match (&a.solver, method) {
+        (Some(s), _) => SolverKind::parse(s)?,
+        (None, Method::Dense) => SolverKind::GaussSeidel,
+        (None, Method::Hierarchical) => SolverKind::Jacobi,
+    };
+    if method == Method::Hierarchical && solver == SolverKind::Lu {
+        return Err(Error::input(
+            "solver lu needs a dense matrix; with --method hierarchical choose jacobi, bicgstab or gauss-seidel",
+        ));
+    }
     check_tol(a.tol)?;
+    if method == Method::Hierarchical {
+        return run_hierarchical(
+            a,
+            solver,
+            a.eps.unwrap_or(HierOptions::default().eps),
+            quiet,
+        );
+    }
     let scene = a.scene.load()?;
     let out = a
         .out
@@ -67,6 +125,8 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         matrix_bytes: sol.matrix_bytes,
         peak_memory_bytes: output::peak_memory_bytes(),
         detector_sets: detector_set_stats(&scene, &sol.detectors),
+        method: Some("dense".to_string()),
+        hierarchical: None,
     };
     output::write_atomic(
         &out.join("detectors.csv"),
@@ -87,6 +147,107 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         sol.assembly_seconds,
         sol.report.seconds,
         sol.gather_seconds
+    );
+    print!(
+        "{}",
+        output::detector_table(&scene, &sol.detectors, None, 24)
+    );
+    for (name, s) in &summary.detector_sets {
+        println!(
+            "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",
+            s.e_min, s.e_avg, s.e_max, s.uniformity
+        );
+    }
+    println!(
+        "wrote {}/{{detectors.csv, patches.csv, summary.json}}",
+        out.display()
+    );
+    Ok(())
+}
+
+/// `--method hierarchical`: solves at ε and 4ε (for the error columns), writes the same
+/// three files; patches.csv has one row per scene patch (the area-weighted mean of the
+/// leaves over it), detectors.csv gains I_err, Q_err, U_err, V_err = |E(ε) − E(4ε)|.
+fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) -> Result<()> {
+    let scene = a.scene.load()?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(&a.scene.scene, ""));
+    check_out_dir(&out)?;
+    let polarization = Polarization::from_scalar_flag(a.scalar);
+    let opts = radiosity::Options {
+        solver,
+        tol: a.tol,
+        polarization,
+        ..Default::default()
+    };
+    let h = HierOptions {
+        eps,
+        ..Default::default()
+    };
+    let t0 = std::time::Instant::now();
+    let (sol, err, coarse) =
+        hierarchy::solve_with_error(&scene, &opts, &h, &TerminalProgress::new(quiet))?;
+    let total_seconds = t0.elapsed().as_secs_f64();
+    let summary = SolveSummary {
+        format_version: FORMAT_VERSION,
+        scene_fingerprint: scene_fingerprint(&scene),
+        scene: scene.source.display().to_string(),
+        overrides: a.scene.set.clone(),
+        mode: polarization,
+        surfaces: scene.surfaces.len(),
+        patches: scene.patches.len(),
+        unknowns: 4 * sol.stats.leaves,
+        detectors: scene.detectors.len(),
+        solver: solver.name().to_string(),
+        tol: a.tol,
+        iterations: sol.report.iterations,
+        residual: sol.report.residual,
+        assembly_seconds: sol.stats.link_seconds,
+        solve_seconds: sol.stats.solve_seconds,
+        gather_seconds: sol.gather_seconds,
+        matrix_bytes: sol.stats.memory_bytes,
+        peak_memory_bytes: output::peak_memory_bytes(),
+        detector_sets: detector_set_stats(&scene, &sol.detectors),
+        method: Some("hierarchical".to_string()),
+        hierarchical: Some(HierarchicalRecord {
+            eps,
+            elements: sol.stats.elements,
+            leaves: sol.stats.leaves,
+            links: sol.stats.links,
+            full_links: sol.stats.full_links,
+            cycles: sol.stats.cycles,
+            memory_bytes: sol.stats.memory_bytes,
+            coarse_eps: 4.0 * eps,
+            coarse_links: coarse.stats.links,
+            total_seconds,
+        }),
+    };
+    output::write_atomic(
+        &out.join("detectors.csv"),
+        &output::detectors_csv_with_err(&scene, &sol.detectors, &err)?,
+    )?;
+    output::write_atomic(
+        &out.join("patches.csv"),
+        &output::patches_csv(&scene, &sol.patch_radiosity)?,
+    )?;
+    output::write_atomic(&out.join("summary.json"), &to_json(&summary)?)?;
+    println!(
+        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4), {} cycles, {:.1} MiB; solver {}: {} iterations, residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
+        sol.stats.elements,
+        sol.stats.leaves,
+        sol.stats.links,
+        sol.stats.full_links,
+        sol.stats.cycles,
+        sol.stats.memory_bytes as f64 / (1u64 << 20) as f64,
+        solver.name(),
+        sol.report.iterations,
+        sol.report.residual,
+        sol.stats.link_seconds,
+        sol.stats.solve_seconds,
+        sol.gather_seconds,
+        total_seconds
     );
     print!(
         "{}",

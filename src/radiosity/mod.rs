@@ -3,6 +3,7 @@
 
 pub mod assembly;
 pub mod dense;
+pub mod hierarchy;
 pub mod operator;
 pub mod solvers;
 
@@ -189,25 +190,12 @@ fn source_term_with(
     polarization: Polarization,
     acc: &Accuracy,
 ) -> Vec<f64> {
-    let geom = &scene.geometry;
-    let lum_clear: Vec<Vec<bool>> = scene
-        .luminaires
-        .iter()
-        .map(|l| {
-            (0..scene.parts.len())
-                .map(|b| geom.set_part_clear(&l.region, l.normal, &l.on_parts, b))
-                .collect()
-        })
-        .collect();
+    let lum_clear = luminaire_clear(scene);
     let per_patch: Vec<Stokes> = scene
         .patches
         .par_iter()
         .map(|p| {
             let mat = &materials[p.material];
-            let mut b = match polarization {
-                Polarization::Scalar => Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0),
-                Polarization::Polarized => mat.exitance,
-            };
             let on = [p.part];
             let recv = Receiver {
                 region: p.region,
@@ -216,22 +204,90 @@ fn source_term_with(
                 on: &on,
                 material: mat,
             };
-            for (li, l) in scene.luminaires.iter().enumerate() {
-                let src = Source::luminaire(l);
-                let k = region_from_source(
-                    &recv,
-                    polarization,
-                    &src,
-                    geom,
-                    !lum_clear[li][p.part],
-                    &acc.for_luminaires(),
-                );
-                b += k * l.exitance();
-            }
-            b
+            receiver_source(scene, &recv, p.part, polarization, acc, &lum_clear)
         })
         .collect();
     per_patch.iter().flat_map(|s| s.iter().copied()).collect()
+}
+
+/// For each luminaire and part: whether Θ = 1 between them.
+pub(crate) fn luminaire_clear(scene: &Scene) -> Vec<Vec<bool>> {
+    let geom = &scene.geometry;
+    scene
+        .luminaires
+        .iter()
+        .map(|l| {
+            (0..scene.parts.len())
+                .map(|b| geom.set_part_clear(&l.region, l.normal, &l.on_parts, b))
+                .collect()
+        })
+        .collect()
+}
+
+/// B_e + B_lum of one receiving region (a patch or an element) on part `part`.
+pub(crate) fn receiver_source(
+    scene: &Scene,
+    recv: &Receiver,
+    part: usize,
+    polarization: Polarization,
+    acc: &Accuracy,
+    lum_clear: &[Vec<bool>],
+) -> Stokes {
+    let mat = recv.material;
+    let mut b = match polarization {
+        Polarization::Scalar => Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0),
+        Polarization::Polarized => mat.exitance,
+    };
+    for (li, l) in scene.luminaires.iter().enumerate() {
+        let src = Source::luminaire(l);
+        let k = region_from_source(
+            recv,
+            polarization,
+            &src,
+            &scene.geometry,
+            !lum_clear[li][part],
+            &acc.for_luminaires(),
+        );
+        b += k * l.exitance();
+    }
+    b
+}
+
+/// The luminaires' direct term E_lum at a detector (eq. 23).
+pub(crate) fn detector_direct(
+    scene: &Scene,
+    d: &crate::scene::Detector,
+    polarization: Polarization,
+    acc: &Accuracy,
+) -> Stokes {
+    let geom = &scene.geometry;
+    let recv = SurfacePoint {
+        position: d.position,
+        normal: d.normal,
+        tangent: d.tangent,
+        on: &d.on_parts,
+    };
+    let mut e = Stokes::zeros();
+    for l in &scene.luminaires {
+        let src = Source::luminaire(l);
+        let check = !geom.sets_clear(
+            &point_region(d.position),
+            &d.on_parts,
+            &l.region,
+            &l.on_parts,
+        );
+        let g = point_from_source(
+            &recv,
+            Response::Detector,
+            polarization,
+            &src,
+            geom,
+            check,
+            &acc.for_luminaires(),
+        );
+        e += g * l.exitance();
+    }
+    e
 }
 
 /// E at every detector: E_lum(r_d) + Σ_j G_dj B_j.
@@ -265,26 +321,7 @@ fn gather_with(
             let clear: Vec<bool> = (0..scene.parts.len())
                 .map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b))
                 .collect();
-            let mut e = Stokes::zeros();
-            for l in &scene.luminaires {
-                let src = Source::luminaire(l);
-                let check = !geom.sets_clear(
-                    &point_region(d.position),
-                    &d.on_parts,
-                    &l.region,
-                    &l.on_parts,
-                );
-                let g = point_from_source(
-                    &recv,
-                    Response::Detector,
-                    polarization,
-                    &src,
-                    geom,
-                    check,
-                    &acc.for_luminaires(),
-                );
-                e += g * l.exitance();
-            }
+            let mut e = detector_direct(scene, d, polarization, acc);
             for (j, p) in scene.patches.iter().enumerate() {
                 let b = radiosity[j];
                 if b == Stokes::zeros() || d.on_parts.contains(&p.part) {

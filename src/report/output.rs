@@ -76,6 +76,26 @@ pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Resu
     csv_bytes(&header, rows)
 }
 
+/// detectors.csv of a hierarchical solve: the columns of [`detectors_csv`] and the error
+/// estimates I_err, Q_err, U_err, V_err.
+pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Result<Vec<u8>> {
+    let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
+    header.extend(["I_err", "Q_err", "U_err", "V_err"]);
+    let rows = scene.detectors.iter().enumerate().map(|(i, d)| {
+        let mut r = vec![
+            i.to_string(),
+            scene.detector_sets[d.set].name.clone(),
+            num(d.position.x),
+            num(d.position.y),
+            num(d.position.z),
+        ];
+        r.extend(e[i].iter().map(|x| num(*x)));
+        r.extend(err[i].iter().map(|x| num(*x)));
+        r
+    });
+    csv_bytes(&header, rows)
+}
+
 /// patches.csv: geometry and Stokes radiosity of every patch.
 pub fn patches_csv(scene: &Scene, b: &[Stokes]) -> Result<Vec<u8>> {
     let header = [

@@ -77,6 +77,33 @@ pub struct SolveSummary {
     pub matrix_bytes: u64,
     pub peak_memory_bytes: Option<u64>,
     pub detector_sets: BTreeMap<String, SetStats>,
+    /// "dense" or "hierarchical" (absent in summaries written before the method existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<String>,
+    /// The hierarchy's counts, for `--method hierarchical`. There `unknowns` is 4 × the
+    /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hierarchical: Option<HierarchicalRecord>,
+}
+
+/// What summary.json records of a hierarchical solve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HierarchicalRecord {
+    pub eps: f64,
+    pub elements: usize,
+    pub leaves: usize,
+    pub links: usize,
+    /// Links carrying a full 4×4 block (the others carry the intensity only).
+    pub full_links: usize,
+    /// Refine → solve cycles.
+    pub cycles: usize,
+    /// Bytes of the elements and links (the estimate of the memory check).
+    pub memory_bytes: u64,
+    /// The second, coarser solve behind the error columns.
+    pub coarse_eps: f64,
+    pub coarse_links: usize,
+    /// Both solves and gathers.
+    pub total_seconds: f64,
 }
 
 /// One detector's raw Monte Carlo sums.

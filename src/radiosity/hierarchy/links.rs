@@ -1,0 +1,329 @@
+//! Links between elements and the refinement oracle (Hanrahan–Salzman–Aupperle 1991).
+//!
+//! A link (recv ← src) carries the 4×4 block K of eq. 24 with elements in place of
+//! patches, integrated by [`region_from_source`] (the dense assembly's adaptive rule,
+//! visibility included): nothing here forms a kernel or a reflection matrix except
+//! through [`crate::transport`]. Where the receiver's material is depolarizing, or
+//! the transport is scalar, only the intensity entry K₀₀ is stored.
+//!
+//! **Oracle.** A candidate pair is linked when its estimated flux error
+//!
+//!   err = ρ_r(θ_c) · F_est · A_r · B_s.I · (1 + [0 < V < 1])
+//!
+//! is at most ε·Φ, Φ the scene's emitted flux; otherwise the larger element (by area) is
+//! split (the other if the larger cannot be) and its four children pairs are candidates.
+//! F_est = cos_r cos_s A_s / (π r² + A_s) at the centroids, the form factor of a facing
+//! disk of the source's area (bounded by 1, exact in the far field); it is the
+//! "B·F·A" oracle of HSA, i.e. RenderPark's |ρ ΔK B| with ΔK bounded by the kernel
+//! itself. V is the visibility fraction estimated by 4 × 4 rays between the elements
+//! (pairs of parts that provably see each other skip it: V = 1); a partially visible
+//! pair doubles its error estimate, so shadow edges are refined. A pair whose integrated
+//! block is zero (wholly hidden, or behind) is dropped.
+//!
+//! **Determinism.** Each pass evaluates the oracle on its candidates in parallel and
+//! collects in candidate order; splits are then applied serially in that order, and the
+//! blocks are computed in parallel and collected in order: the same links whatever the
+//! number of threads.
+
+use super::elements::Hierarchy;
+use crate::geom::bvh::Geometry;
+use crate::optics::material::Material;
+use crate::optics::stokes::{Mueller, Stokes};
+use crate::radiosity::assembly::{region_from_source, Accuracy, Receiver, Source};
+use crate::scene::Scene;
+use crate::transport::{kernel, Polarization, Response, SurfacePoint};
+use rayon::prelude::*;
+
+/// What a link transfers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Block {
+    /// K₀₀ only (depolarizing receiver, or scalar transport).
+    Intensity(f64),
+    /// The full 4×4 block.
+    Full(Mueller),
+}
+
+impl Block {
+    #[inline]
+    pub fn apply(&self, b: &Stokes) -> Stokes {
+        match self {
+            Block::Intensity(k) => Stokes::new(k * b[0], 0.0, 0.0, 0.0),
+            Block::Full(m) => m * b,
+        }
+    }
+}
+
+/// A link from element `src` into element `recv`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Link {
+    pub recv: usize,
+    pub src: usize,
+    pub block: Block,
+    /// Estimated visibility fraction (1 for pairs of parts that provably see each other).
+    pub visibility: f64,
+}
+
+/// The knobs of the refinement.
+#[derive(Clone, Copy, Debug)]
+pub struct Refinement {
+    /// ε: a link's estimated flux error may be at most ε × the emitted flux.
+    pub eps: f64,
+}
+
+/// The oracle's decision for a candidate pair.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Decision {
+    Link { visibility: f64 },
+    SplitRecv,
+    SplitSrc,
+}
+
+/// Everything the oracle and the block integrals read.
+pub struct Context<'a> {
+    pub scene: &'a Scene,
+    pub materials: &'a [Material],
+    pub polarization: Polarization,
+    pub accuracy: &'a Accuracy,
+    /// Material of each part.
+    pub part_material: Vec<usize>,
+}
+
+impl<'a> Context<'a> {
+    pub fn new(
+        scene: &'a Scene,
+        polarization: Polarization,
+        accuracy: &'a Accuracy,
+    ) -> Context<'a> {
+        let part_material = scene
+            .parts
+            .iter()
+            .map(|p| scene.surfaces[p.surface].material)
+            .collect();
+        Context {
+            scene,
+            materials: &scene.materials,
+            polarization,
+            accuracy,
+            part_material,
+        }
+    }
+
+    fn geometry(&self) -> &Geometry {
+        &self.scene.geometry
+    }
+
+    pub fn material_of(&self, h: &Hierarchy, e: usize) -> &Material {
+        &self.materials[self.part_material[h.elements[e].part]]
+    }
+}
+
+/// Whether two elements can exchange light at all: neither lies wholly behind the
+/// other's plane (the same quick rejection as [`region_from_source`]).
+pub fn facing(h: &Hierarchy, r: usize, s: usize) -> bool {
+    let (er, es) = (&h.elements[r], &h.elements[s]);
+    if er.part == es.part {
+        return false;
+    }
+    let scale = er.region.diameter().max(es.region.diameter());
+    let (_, hi) = es.region.plane_extent(er.region.anchor(), h.normal(r));
+    let (_, hi2) = er.region.plane_extent(es.region.anchor(), h.normal(s));
+    hi > 1e-12 * scale && hi2 > 1e-12 * scale
+}
+
+fn surface_point(h: &Hierarchy, e: usize, p: glam::DVec3) -> SurfacePoint<'static> {
+    SurfacePoint {
+        position: p,
+        normal: h.normal(e),
+        tangent: h.tangent(e),
+        on: &[],
+    }
+}
+
+/// Visibility fraction between two elements from 4 × 4 rays (every pair of the points
+/// at (s, t) ∈ {1/4, 3/4}² of each).
+fn visibility(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> f64 {
+    let (er, es) = (&h.elements[r], &h.elements[s]);
+    if ctx.geometry().parts_clear(er.part, es.part) {
+        return 1.0;
+    }
+    const Q: [(f64, f64); 4] = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)];
+    let (ron, son) = ([er.part], [es.part]);
+    let mut seen = 0usize;
+    for &(s1, t1) in &Q {
+        let p = er.region.point(s1, t1);
+        for &(s2, t2) in &Q {
+            if ctx
+                .geometry()
+                .visible(p, &ron, es.region.point(s2, t2), &son)
+            {
+                seen += 1;
+            }
+        }
+    }
+    seen as f64 / 16.0
+}
+
+/// The oracle (see the module documentation). `b_node` is the current radiosity
+/// estimate of every element.
+fn decide(
+    ctx: &Context,
+    h: &Hierarchy,
+    r: usize,
+    s: usize,
+    b_node: &[Stokes],
+    threshold: f64,
+) -> Decision {
+    let (er, es) = (&h.elements[r], &h.elements[s]);
+    let cr = er.region.centroid();
+    let cs = es.region.centroid();
+    let (pr, ps) = (surface_point(h, r, cr), surface_point(h, s, cs));
+    let d2 = (cr - cs).length_squared();
+    let (cos_prod, cos_i) = match kernel(&pr, &ps) {
+        Some((k, cos_i)) => (k * std::f64::consts::PI * d2, cos_i),
+        // Centroids behind each other but parts of the elements facing: be conservative.
+        None => (1.0, 1.0),
+    };
+    let f_est = (cos_prod * es.area / (std::f64::consts::PI * d2 + es.area)).min(1.0);
+    let rho = ctx
+        .material_of(h, r)
+        .reflectance_scalar(cos_i.clamp(0.0, 1.0));
+    let vis = visibility(ctx, h, r, s);
+    let partial = vis > 0.0 && vis < 1.0;
+    let err = rho * f_est * er.area * b_node[s][0].abs() * if partial { 2.0 } else { 1.0 };
+    let can_r = er.depth < h.max_depth;
+    let can_s = es.depth < h.max_depth;
+    if err <= threshold || (!can_r && !can_s) {
+        return Decision::Link { visibility: vis };
+    }
+    if can_r && (er.area >= es.area || !can_s) {
+        Decision::SplitRecv
+    } else {
+        Decision::SplitSrc
+    }
+}
+
+/// Refines the candidate pairs to links: repeated oracle passes (splitting elements
+/// as decided) until every candidate is linked; returns the linked pairs with their
+/// visibility, in a deterministic order.
+pub fn refine_pairs(
+    ctx: &Context,
+    h: &mut Hierarchy,
+    mut candidates: Vec<(usize, usize)>,
+    b_node: &mut Vec<Stokes>,
+    threshold: f64,
+) -> Vec<(usize, usize, f64)> {
+    let mut linked = Vec::new();
+    while !candidates.is_empty() {
+        let decisions: Vec<Decision> = {
+            let hh: &Hierarchy = h;
+            let bn: &[Stokes] = b_node;
+            candidates
+                .par_iter()
+                .map(|&(r, s)| decide(ctx, hh, r, s, bn, threshold))
+                .collect()
+        };
+        let mut next = Vec::new();
+        for (&(r, s), d) in candidates.iter().zip(decisions) {
+            match d {
+                Decision::Link { visibility } => linked.push((r, s, visibility)),
+                Decision::SplitRecv => {
+                    for c in split_with_estimate(h, b_node, r) {
+                        if facing(h, c, s) {
+                            next.push((c, s));
+                        }
+                    }
+                }
+                Decision::SplitSrc => {
+                    for c in split_with_estimate(h, b_node, s) {
+                        if facing(h, r, c) {
+                            next.push((r, c));
+                        }
+                    }
+                }
+            }
+        }
+        candidates = next;
+    }
+    linked
+}
+
+/// Splits `e` (if not yet split); new children start from their parent's radiosity
+/// estimate (push of the estimate, eq. 45).
+fn split_with_estimate(h: &mut Hierarchy, b_node: &mut Vec<Stokes>, e: usize) -> [usize; 4] {
+    let c = h.split(e);
+    while b_node.len() < h.len() {
+        let i = b_node.len();
+        let p = h.elements[i].parent.expect("new elements are children");
+        b_node.push(b_node[p]);
+    }
+    c
+}
+
+/// Whether the existing link still passes the oracle with the estimates `b_node`.
+pub fn needs_refinement(
+    ctx: &Context,
+    h: &Hierarchy,
+    l: &Link,
+    b_node: &[Stokes],
+    threshold: f64,
+) -> bool {
+    !matches!(
+        decide(ctx, h, l.recv, l.src, b_node, threshold),
+        Decision::Link { .. }
+    )
+}
+
+/// The block of each linked pair (in parallel, collected in order); zero blocks are
+/// dropped.
+pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -> Vec<Link> {
+    pairs
+        .par_iter()
+        .filter_map(|&(r, s, visibility)| {
+            let block = block(ctx, h, r, s);
+            let zero = match block {
+                Block::Intensity(k) => k == 0.0,
+                Block::Full(m) => m.iter().all(|x| *x == 0.0),
+            };
+            (!zero).then_some(Link {
+                recv: r,
+                src: s,
+                block,
+                visibility,
+            })
+        })
+        .collect()
+}
+
+/// K_rs of eq. 24 between two elements, by the dense assembly's integral.
+pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> Block {
+    let (er, es) = (&h.elements[r], &h.elements[s]);
+    let (ron, son) = ([er.part], [es.part]);
+    let material = ctx.material_of(h, r);
+    let recv = Receiver {
+        region: er.region,
+        normal: h.normal(r),
+        tangent: h.tangent(r),
+        on: &ron,
+        material,
+    };
+    let src = Source {
+        region: es.region,
+        normal: h.normal(s),
+        tangent: h.tangent(s),
+        on: &son,
+    };
+    let check = !ctx.geometry().parts_clear(er.part, es.part);
+    let k = region_from_source(
+        &recv,
+        ctx.polarization,
+        &src,
+        ctx.geometry(),
+        check,
+        ctx.accuracy,
+    );
+    if Response::Surface(material).intensity_only(ctx.polarization) {
+        Block::Intensity(k[(0, 0)])
+    } else {
+        Block::Full(k)
+    }
+}

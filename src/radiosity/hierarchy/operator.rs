@@ -1,0 +1,144 @@
+//! The hierarchy as an [`Operator`] over the leaf unknowns: A x = x − K_h x, where
+//! K_h x = push(gather(pull(x))): pull the leaves' radiosities up the trees (eq. 44),
+//! gather over the links into every element, push what each element gathered down to its
+//! leaves (eq. 45). The iterative solvers take it unchanged.
+
+use super::elements::Hierarchy;
+use super::links::Link;
+use crate::optics::stokes::Stokes;
+use crate::radiosity::operator::Operator;
+use nalgebra::{Matrix4, Vector4};
+use rayon::prelude::*;
+
+pub struct HierarchicalOperator {
+    pub hierarchy: Hierarchy,
+    /// Leaf k is element `leaves[k]`.
+    pub leaves: Vec<usize>,
+    /// Links sorted by receiver; the links into element e are
+    /// `links[offsets[e]..offsets[e + 1]]`.
+    pub links: Vec<Link>,
+    offsets: Vec<usize>,
+}
+
+impl HierarchicalOperator {
+    pub fn new(hierarchy: Hierarchy, mut links: Vec<Link>) -> HierarchicalOperator {
+        links.sort_by_key(|l| (l.recv, l.src));
+        let ne = hierarchy.len();
+        let mut offsets = vec![0usize; ne + 1];
+        for l in &links {
+            offsets[l.recv + 1] += 1;
+        }
+        for e in 0..ne {
+            offsets[e + 1] += offsets[e];
+        }
+        let leaves = hierarchy.leaves();
+        HierarchicalOperator {
+            hierarchy,
+            leaves,
+            links,
+            offsets,
+        }
+    }
+
+    pub fn links_into(&self, e: usize) -> &[Link] {
+        &self.links[self.offsets[e]..self.offsets[e + 1]]
+    }
+
+    /// The leaves' Stokes vectors of a flat unknown vector.
+    pub fn leaf_values(&self, x: &[f64]) -> Vec<Stokes> {
+        x.chunks_exact(4).map(Stokes::from_column_slice).collect()
+    }
+
+    /// K_h x per leaf: pull, gather, push.
+    pub fn transport(&self, x: &[f64]) -> Vec<Stokes> {
+        let b = self.hierarchy.pull(&self.leaves, &self.leaf_values(x));
+        let mut g: Vec<Stokes> = (0..self.hierarchy.len())
+            .into_par_iter()
+            .map(|e| {
+                let mut s = Stokes::zeros();
+                for l in self.links_into(e) {
+                    s += l.block.apply(&b[l.src]);
+                }
+                s
+            })
+            .collect();
+        self.hierarchy.push(&mut g);
+        self.leaves.iter().map(|&e| g[e]).collect()
+    }
+
+    /// The area-weighted mean of the leaves below `e`.
+    fn subtree_mean(&self, e: usize, x: &[f64], leaf_of: &dyn Fn(usize) -> usize) -> Stokes {
+        let h = &self.hierarchy;
+        match h.elements[e].children {
+            None => {
+                let k = leaf_of(e);
+                Stokes::from_column_slice(&x[4 * k..4 * k + 4])
+            }
+            Some(c) => {
+                let mut s = Stokes::zeros();
+                for ci in c {
+                    s += self.subtree_mean(ci, x, leaf_of)
+                        * (h.elements[ci].area / h.elements[e].area);
+                }
+                s
+            }
+        }
+    }
+
+    /// Bytes per link and per element, for the memory estimate.
+    pub fn bytes_for(links: usize, elements: usize) -> u64 {
+        (links * std::mem::size_of::<Link>()
+            + elements
+                * (std::mem::size_of::<super::elements::Element>()
+                    + 2 * std::mem::size_of::<Stokes>()
+                    + 2 * std::mem::size_of::<usize>())) as u64
+    }
+}
+
+impl Operator for HierarchicalOperator {
+    fn name(&self) -> &'static str {
+        "hierarchical"
+    }
+
+    fn nrows(&self) -> usize {
+        4 * self.leaves.len()
+    }
+
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let g = self.transport(x);
+        for (k, gk) in g.iter().enumerate() {
+            for c in 0..4 {
+                y[4 * k + c] = x[4 * k + c] - gk[c];
+            }
+        }
+    }
+
+    /// No element links to its own part: the diagonal blocks are the identity.
+    fn block_diagonal(&self) -> Vec<Matrix4<f64>> {
+        vec![Matrix4::identity(); self.leaves.len()]
+    }
+
+    /// Gathers over the links into leaf i and its ancestors, the sources' radiosities
+    /// pulled from `x` on the fly (correct, but far slower than one `apply` per sweep:
+    /// prefer jacobi or bicgstab with this operator).
+    fn block_row_times(&self, i: usize, x: &[f64]) -> Vector4<f64> {
+        let leaf_of = |e: usize| {
+            self.leaves
+                .binary_search(&e)
+                .expect("a leaf element is in the leaf list")
+        };
+        let mut g = Stokes::zeros();
+        let mut e = Some(self.leaves[i]);
+        while let Some(el) = e {
+            for l in self.links_into(el) {
+                g += l.block.apply(&self.subtree_mean(l.src, x, &leaf_of));
+            }
+            e = self.hierarchy.elements[el].parent;
+        }
+        Vector4::from_column_slice(&x[4 * i..4 * i + 4]) - g
+    }
+
+    fn memory_bytes(&self) -> u64 {
+        Self::bytes_for(self.links.len(), self.hierarchy.len())
+    }
+}

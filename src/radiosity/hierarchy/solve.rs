@@ -1,0 +1,388 @@
+//! The hierarchical solve: refine → solve → refine again with the solved radiosities,
+//! until no link needs refining (at most [`HierOptions::max_cycles`] cycles); then the
+//! detector gather from the leaves and the scene patches' radiosities.
+//!
+//! **Error columns.** [`solve_with_error`] solves twice, at ε and at 4ε, and reports
+//! |E(ε) − E(4ε)| per detector and Stokes component as the discretization error of
+//! E(ε): a first-order (linear in ε) error falls by 4 between the two, so the difference
+//! over-estimates it by 4/3; a faster convergence over-estimates it more.
+
+use super::elements::Hierarchy;
+use super::links::{self, Context, Link};
+use super::operator::HierarchicalOperator;
+use crate::error::{Error, Result};
+use crate::optics::stokes::Stokes;
+use crate::progress::{check_cancelled, Progress, Silent};
+use crate::radiosity::assembly::{point_from_source, Accuracy, Receiver, Source};
+use crate::radiosity::solvers::{self, SolveReport};
+use crate::radiosity::{detector_direct, luminaire_clear, memory_limit, receiver_source, Options};
+use crate::scene::Scene;
+use crate::transport::{Response, SurfacePoint};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// The knobs of the hierarchical method.
+#[derive(Clone, Copy, Debug)]
+pub struct HierOptions {
+    /// ε: the refinement tolerance, relative to the scene's emitted flux.
+    pub eps: f64,
+    /// Largest element depth (a part splits into at most 4^max_depth leaves).
+    pub max_depth: u32,
+    /// Largest number of refine → solve cycles.
+    pub max_cycles: usize,
+    /// The integration rules of the link blocks (cheaper than the dense assembly's: a
+    /// link's error is bounded by the oracle, not by the rule). The luminaire source
+    /// terms and the detector gather keep [`Options::accuracy`].
+    pub link_accuracy: Accuracy,
+}
+
+impl HierOptions {
+    /// The default link rules: source-side splitting to depth 6, receiver-side to depth 1
+    /// with order 4 there, shadow edges to depth 6.
+    pub fn default_link_accuracy() -> Accuracy {
+        Accuracy {
+            max_inner_depth: 6,
+            max_outer_depth: 1,
+            outer_leaf_order: 4,
+            max_shadow_depth: 6,
+            min_shadow_depth: 0,
+            ..Accuracy::default()
+        }
+    }
+}
+
+impl Default for HierOptions {
+    fn default() -> Self {
+        HierOptions {
+            eps: 1e-4,
+            max_depth: 7,
+            max_cycles: 4,
+            link_accuracy: HierOptions::default_link_accuracy(),
+        }
+    }
+}
+
+/// Counts and timings of a hierarchical solve.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct HierStats {
+    pub elements: usize,
+    pub leaves: usize,
+    pub links: usize,
+    /// Links carrying a full 4×4 block (the others carry the intensity only).
+    pub full_links: usize,
+    pub cycles: usize,
+    pub memory_bytes: u64,
+    pub link_seconds: f64,
+    pub solve_seconds: f64,
+    pub iterations: usize,
+}
+
+pub struct HierSolution {
+    pub operator: HierarchicalOperator,
+    /// Stokes radiosity of each leaf (`operator.leaves[k]`), in its part's exit frames.
+    pub leaf_radiosity: Vec<Stokes>,
+    /// Per scene patch: the area-weighted mean of the leaves over it.
+    pub patch_radiosity: Vec<Stokes>,
+    pub detectors: Vec<Stokes>,
+    pub report: SolveReport,
+    pub stats: HierStats,
+    pub gather_seconds: f64,
+}
+
+fn check_eps(eps: f64) -> Result<()> {
+    if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
+        return Err(Error::input(format!("--eps must lie in (0, 1), got {eps}")));
+    }
+    Ok(())
+}
+
+/// Refines, solves and gathers.
+pub fn solve(
+    scene: &Scene,
+    opts: &Options,
+    h: &HierOptions,
+    progress: &dyn Progress,
+) -> Result<HierSolution> {
+    check_eps(h.eps)?;
+    let ctx = Context::new(scene, opts.polarization, &h.link_accuracy);
+    let mut hier = Hierarchy::new(scene, h.max_depth);
+    let total_flux = scene.total_flux();
+    let threshold = h.eps * total_flux;
+    let lum_clear = luminaire_clear(scene);
+    let limit = memory_limit(opts);
+
+    // Source term per element (computed for leaves as they appear).
+    let mut source: Vec<Option<Stokes>> = Vec::new();
+    let fill_sources = |hier: &Hierarchy, source: &mut Vec<Option<Stokes>>, wanted: &[usize]| {
+        source.resize(hier.len(), None);
+        let missing: Vec<usize> = wanted
+            .iter()
+            .copied()
+            .filter(|&e| source[e].is_none())
+            .collect();
+        let values: Vec<Stokes> = missing
+            .par_iter()
+            .map(|&e| {
+                let el = &hier.elements[e];
+                let on = [el.part];
+                let recv = Receiver {
+                    region: el.region,
+                    normal: hier.normal(e),
+                    tangent: hier.tangent(e),
+                    on: &on,
+                    material: ctx.material_of(hier, e),
+                };
+                receiver_source(
+                    scene,
+                    &recv,
+                    el.part,
+                    opts.polarization,
+                    &opts.accuracy,
+                    &lum_clear,
+                )
+            })
+            .collect();
+        for (e, v) in missing.into_iter().zip(values) {
+            source[e] = Some(v);
+        }
+    };
+
+    // First estimate: each root's own source plus an ambient term Φ/A · ρ̄/(1 − ρ̄).
+    let roots = hier.roots.clone();
+    fill_sources(&hier, &mut source, &roots);
+    let area: f64 = hier.elements.iter().map(|e| e.area).sum();
+    let rho_bar = hier
+        .elements
+        .iter()
+        .enumerate()
+        .map(|(e, el)| ctx.material_of(&hier, e).reflectance_scalar(1.0) * el.area)
+        .sum::<f64>()
+        / area;
+    let ambient = total_flux / area * rho_bar / (1.0 - rho_bar).max(0.05);
+    let mut b_node: Vec<Stokes> = (0..hier.len())
+        .map(|e| {
+            let mut s = source[e].unwrap_or_else(Stokes::zeros);
+            s[0] += ambient;
+            s
+        })
+        .collect();
+
+    let mut candidates: Vec<(usize, usize)> = Vec::new();
+    for &r in &roots {
+        for &s in &roots {
+            if r != s && links::facing(&hier, r, s) {
+                candidates.push((r, s));
+            }
+        }
+    }
+    let mut all_links: Vec<Link> = Vec::new();
+    let mut stats = HierStats::default();
+    let mut last: Option<(HierarchicalOperator, SolveReport)> = None;
+    for cycle in 0..h.max_cycles {
+        let t0 = Instant::now();
+        if cycle > 0 {
+            let flags: Vec<bool> = all_links
+                .par_iter()
+                .map(|l| links::needs_refinement(&ctx, &hier, l, &b_node, threshold))
+                .collect();
+            let mut keep = Vec::with_capacity(all_links.len());
+            for (l, f) in all_links.drain(..).zip(flags) {
+                if f {
+                    candidates.push((l.recv, l.src));
+                } else {
+                    keep.push(l);
+                }
+            }
+            all_links = keep;
+            if candidates.is_empty() {
+                break;
+            }
+        }
+        progress.begin("links", 0, "cycles");
+        let pairs = links::refine_pairs(
+            &ctx,
+            &mut hier,
+            std::mem::take(&mut candidates),
+            &mut b_node,
+            threshold,
+        );
+        let need = HierarchicalOperator::bytes_for(all_links.len() + pairs.len(), hier.len());
+        if need > limit {
+            return Err(Error::Memory {
+                needed: need,
+                available: limit,
+                message: format!(
+                    "the hierarchy of {} elements and {} links needs {:.2} GiB, more than \
+                     the {:.2} GiB allowed; raise --eps",
+                    hier.len(),
+                    all_links.len() + pairs.len(),
+                    need as f64 / (1u64 << 30) as f64,
+                    limit as f64 / (1u64 << 30) as f64
+                ),
+            });
+        }
+        all_links.extend(links::make_links(&ctx, &hier, &pairs));
+        progress.end();
+        stats.link_seconds += t0.elapsed().as_secs_f64();
+        check_cancelled(progress)?;
+
+        // Solve on the current leaves.
+        let op = HierarchicalOperator::new(hier, std::mem::take(&mut all_links));
+        fill_sources(&op.hierarchy, &mut source, &op.leaves);
+        let b: Vec<f64> = op
+            .leaves
+            .iter()
+            .flat_map(|&e| {
+                source[e]
+                    .expect("filled")
+                    .iter()
+                    .copied()
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        progress.begin("solve", 0, "iterations");
+        let report = solvers::solve(&op, &b, opts.solver, opts.tol, progress)?;
+        progress.end();
+        stats.solve_seconds += report.seconds;
+        stats.iterations += report.iterations;
+        stats.cycles = cycle + 1;
+        let x = op.leaf_values(&report.x);
+        b_node = op.hierarchy.pull(&op.leaves, &x);
+        all_links = op.links.clone();
+        hier = op.hierarchy.clone();
+        last = Some((op, report));
+    }
+    let (op, report) = last.expect("at least one cycle");
+    let leaf_radiosity = op.leaf_values(&report.x);
+    stats.elements = op.hierarchy.len();
+    stats.leaves = op.leaves.len();
+    stats.links = op.links.len();
+    stats.full_links = op
+        .links
+        .iter()
+        .filter(|l| matches!(l.block, links::Block::Full(_)))
+        .count();
+    stats.memory_bytes = crate::radiosity::Operator::memory_bytes(&op);
+
+    let t1 = Instant::now();
+    progress.begin("gather", scene.detectors.len() as u64, "detectors");
+    let detectors = gather(scene, &op, &leaf_radiosity, opts, progress);
+    progress.end();
+    let gather_seconds = t1.elapsed().as_secs_f64();
+    let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
+    Ok(HierSolution {
+        operator: op,
+        leaf_radiosity,
+        patch_radiosity,
+        detectors,
+        report,
+        stats,
+        gather_seconds,
+    })
+}
+
+/// E at every detector: E_lum + Σ over leaves of G_d,leaf B_leaf (eq. 26 with the leaves
+/// as source regions).
+fn gather(
+    scene: &Scene,
+    op: &HierarchicalOperator,
+    b: &[Stokes],
+    opts: &Options,
+    progress: &dyn Progress,
+) -> Vec<Stokes> {
+    let geom = &scene.geometry;
+    let hier = &op.hierarchy;
+    scene
+        .detectors
+        .par_iter()
+        .map(|d| {
+            let recv = SurfacePoint {
+                position: d.position,
+                normal: d.normal,
+                tangent: d.tangent,
+                on: &d.on_parts,
+            };
+            let clear: Vec<bool> = (0..scene.parts.len())
+                .map(|p| geom.point_part_clear(d.position, d.normal, &d.on_parts, p))
+                .collect();
+            let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
+            for (k, &el) in op.leaves.iter().enumerate() {
+                let part = hier.elements[el].part;
+                if b[k] == Stokes::zeros() || d.on_parts.contains(&part) {
+                    continue;
+                }
+                let on = [part];
+                let src = Source {
+                    region: hier.elements[el].region,
+                    normal: hier.normal(el),
+                    tangent: hier.tangent(el),
+                    on: &on,
+                };
+                let g = point_from_source(
+                    &recv,
+                    Response::Detector,
+                    opts.polarization,
+                    &src,
+                    geom,
+                    !clear[part],
+                    &opts.accuracy,
+                );
+                e += g * b[k];
+            }
+            progress.advance(1);
+            e
+        })
+        .collect()
+}
+
+/// Per scene patch, the mean of the leaves over it, by 4 × 4 midpoint samples of the
+/// patch (each located in its part's tree): the area-weighted average of the leaves
+/// inside the patch, exact when leaves are no larger than the patch's sample cells.
+pub fn patch_means(scene: &Scene, op: &HierarchicalOperator, b: &[Stokes]) -> Vec<Stokes> {
+    let hier = &op.hierarchy;
+    scene
+        .patches
+        .par_iter()
+        .map(|p| {
+            let mut s = Stokes::zeros();
+            for i in 0..4 {
+                for j in 0..4 {
+                    let q = p
+                        .region
+                        .point((i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0);
+                    let e = hier.locate(p.part, q);
+                    let k = op.leaves.binary_search(&e).expect("located a leaf");
+                    s += b[k] / 16.0;
+                }
+            }
+            s
+        })
+        .collect()
+}
+
+/// [`solve`] at ε, and again at 4ε for the error columns: returns the solution at ε and
+/// |E(ε) − E(4ε)| per detector.
+pub fn solve_with_error(
+    scene: &Scene,
+    opts: &Options,
+    h: &HierOptions,
+    progress: &dyn Progress,
+) -> Result<(HierSolution, Vec<Stokes>, HierSolution)> {
+    let fine = solve(scene, opts, h, progress)?;
+    let coarse = solve(
+        scene,
+        opts,
+        &HierOptions {
+            eps: (4.0 * h.eps).min(0.5),
+            ..*h
+        },
+        &Silent,
+    )?;
+    let err = fine
+        .detectors
+        .iter()
+        .zip(&coarse.detectors)
+        .map(|(a, b)| (a - b).abs())
+        .collect();
+    Ok((fine, err, coarse))
+}
