@@ -8,16 +8,24 @@
 //!
 //! **Oracle.** A candidate pair is linked when its estimated flux error
 //!
-//!   err = ρ_r(θ_c) · F_est · A_r · B_s.I · (1 + [0 < V < 1])
+//!   err = ρ_r(θ_c) · A_r · (B_s.I · ((F_max − F_min) + [0 < V < 1] · F_mean)
+//!                           + F_mean · max_c |B_c.I − B_s.I|)
 //!
 //! is at most ε·Φ, Φ the scene's emitted flux; otherwise the larger element (by area) is
 //! split (the other if the larger cannot be) and its four children pairs are candidates.
-//! F_est = cos_r cos_s A_s / (π r² + A_s) at the centroids, the form factor of a facing
-//! disk of the source's area (bounded by 1, exact in the far field); it is the
-//! "B·F·A" oracle of HSA, i.e. RenderPark's |ρ ΔK B| with ΔK bounded by the kernel
-//! itself. V is the visibility fraction estimated by 4 × 4 rays between the elements
-//! (pairs of parts that provably see each other skip it: V = 1); a partially visible
-//! pair doubles its error estimate, so shadow edges are refined. A pair whose integrated
+//! F = cos_p cos_q A_s / (π d² + A_s) is the point-to-element form factor of a facing
+//! disk of the source's area (bounded by 1, exact in the far field), evaluated between 5
+//! points of each element (centroid and points near the corners); F_max − F_min is the
+//! kernel variation of RenderPark's |ρ ΔK B| oracle (HSA's plain B·F·A, tried first,
+//! over-refines far pairs and under-refines the corners: at equal leaf count it was
+//! 0.15% off the dense value at the floor centre of the paper room). V is the visibility
+//! fraction estimated by 4 × 4 rays between the elements (pairs of parts that provably
+//! see each other skip it: V = 1); a partially visible pair adds its whole transfer, so
+//! shadow edges are refined. Not estimated: the variation of the frame rotation R(φ)
+//! across the elements (it moves Q, U only). The last term is the variation of the
+//! source's radiosity over its children c (known once a solve has run; new children
+//! start from their parent's value): without it a coarse link hands the receiver the
+//! source's mean, and the floor centre of the paper room came out 0.35% low. A pair whose integrated
 //! block is zero (wholly hidden, or behind) is dropped.
 //!
 //! **Determinism.** Each pass evaluates the oracle on its candidates in parallel and
@@ -174,22 +182,51 @@ fn decide(
     threshold: f64,
 ) -> Decision {
     let (er, es) = (&h.elements[r], &h.elements[s]);
-    let cr = er.region.centroid();
-    let cs = es.region.centroid();
-    let (pr, ps) = (surface_point(h, r, cr), surface_point(h, s, cs));
-    let d2 = (cr - cs).length_squared();
-    let (cos_prod, cos_i) = match kernel(&pr, &ps) {
-        Some((k, cos_i)) => (k * std::f64::consts::PI * d2, cos_i),
-        // Centroids behind each other but parts of the elements facing: be conservative.
-        None => (1.0, 1.0),
-    };
-    let f_est = (cos_prod * es.area / (std::f64::consts::PI * d2 + es.area)).min(1.0);
+    // Point-to-element form factor estimates F(p → s) = cos_p cos_q A_s / (π d² + A_s)
+    // (a facing disk of the source's area) between 5 points of each element.
+    const P: [(f64, f64); 5] = [(0.5, 0.5), (0.1, 0.1), (0.9, 0.1), (0.1, 0.9), (0.9, 0.9)];
+    let (mut f_min, mut f_max, mut f_sum, mut cos_c) = (f64::INFINITY, 0.0f64, 0.0, 1.0);
+    for (i, &(s1, t1)) in P.iter().enumerate() {
+        let pr = surface_point(h, r, er.region.point(s1, t1));
+        for (j, &(s2, t2)) in P.iter().enumerate() {
+            let ps = surface_point(h, s, es.region.point(s2, t2));
+            let d2 = (pr.position - ps.position).length_squared();
+            let f = match kernel(&pr, &ps) {
+                Some((k, cos_i)) => {
+                    if i == 0 && j == 0 {
+                        cos_c = cos_i;
+                    }
+                    (k * std::f64::consts::PI * d2 * es.area
+                        / (std::f64::consts::PI * d2 + es.area))
+                        .min(1.0)
+                }
+                None => 0.0,
+            };
+            f_min = f_min.min(f);
+            f_max = f_max.max(f);
+            f_sum += f;
+        }
+    }
+    let f_mean = f_sum / 25.0;
     let rho = ctx
         .material_of(h, r)
-        .reflectance_scalar(cos_i.clamp(0.0, 1.0));
+        .reflectance_scalar(cos_c.clamp(0.0, 1.0));
     let vis = visibility(ctx, h, r, s);
     let partial = vis > 0.0 && vis < 1.0;
-    let err = rho * f_est * er.area * b_node[s][0].abs() * if partial { 2.0 } else { 1.0 };
+    let scale = rho * er.area * b_node[s][0].abs();
+    // Kernel variation (RenderPark's |ρ ΔK B|), plus the whole transfer where the
+    // visibility is partial.
+    // The variation of the source's radiosity over its children: a coarse link hands the
+    // receiver the source's mean only.
+    let db = match es.children {
+        Some(c) => c
+            .iter()
+            .map(|&ci| (b_node[ci][0] - b_node[s][0]).abs())
+            .fold(0.0, f64::max),
+        None => 0.0,
+    };
+    let err = scale * ((f_max - f_min) + if partial { f_mean } else { 0.0 })
+        + rho * er.area * f_mean * db;
     let can_r = er.depth < h.max_depth;
     let can_s = es.depth < h.max_depth;
     if err <= threshold || (!can_r && !can_s) {

@@ -3,14 +3,16 @@
 //! detector gather from the leaves and the scene patches' radiosities.
 //!
 //! **Error columns.** [`solve_with_error`] solves twice, at ε and at 4ε, and reports
-//! |E(ε) − E(4ε)| per detector and Stokes component as the discretization error of
-//! E(ε): a first-order (linear in ε) error falls by 4 between the two, so the difference
-//! over-estimates it by 4/3; a faster convergence over-estimates it more.
+//! [`ERR_FACTOR`] · |E(ε) − E(4ε)| per detector and Stokes component as the error of
+//! E(ε) against the solve with every link at the finest level (the same leaves, the
+//! dense system of the finest mesh). It does not include the finest mesh's own
+//! discretization error (bounded by `max_depth`).
 
 use super::elements::Hierarchy;
 use super::links::{self, Context, Link};
 use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
+use crate::geom::region::Region;
 use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress, Silent};
 use crate::radiosity::assembly::{point_from_source, Accuracy, Receiver, Source};
@@ -28,6 +30,10 @@ pub struct HierOptions {
     pub eps: f64,
     /// Largest element depth (a part splits into at most 4^max_depth leaves).
     pub max_depth: u32,
+    /// Depth to which every part is split before refinement (4^min_depth leaves per part
+    /// at least): the leaves are what the detectors gather from, and an oracle on the
+    /// links alone leaves them too coarse for the gather.
+    pub min_depth: u32,
     /// Largest number of refine → solve cycles.
     pub max_cycles: usize,
     /// The integration rules of the link blocks (cheaper than the dense assembly's: a
@@ -56,6 +62,7 @@ impl Default for HierOptions {
         HierOptions {
             eps: 1e-4,
             max_depth: 7,
+            min_depth: 3,
             max_cycles: 4,
             link_accuracy: HierOptions::default_link_accuracy(),
         }
@@ -106,12 +113,37 @@ pub fn solve(
     check_eps(h.eps)?;
     let ctx = Context::new(scene, opts.polarization, &h.link_accuracy);
     let mut hier = Hierarchy::new(scene, h.max_depth);
+    let mut e = 0;
+    while e < hier.len() {
+        if hier.elements[e].depth < h.min_depth.min(h.max_depth) {
+            hier.split(e);
+        }
+        e += 1;
+    }
     let total_flux = scene.total_flux();
     let threshold = h.eps * total_flux;
     let lum_clear = luminaire_clear(scene);
     let limit = memory_limit(opts);
 
     // Source term per element (computed for leaves as they appear).
+    let source_of = |region: Region, part: usize, e_for_frames: usize, hier: &Hierarchy| {
+        let on = [part];
+        let recv = Receiver {
+            region,
+            normal: hier.normal(e_for_frames),
+            tangent: hier.tangent(e_for_frames),
+            on: &on,
+            material: ctx.material_of(hier, e_for_frames),
+        };
+        receiver_source(
+            scene,
+            &recv,
+            part,
+            opts.polarization,
+            &opts.accuracy,
+            &lum_clear,
+        )
+    };
     let mut source: Vec<Option<Stokes>> = Vec::new();
     let fill_sources = |hier: &Hierarchy, source: &mut Vec<Option<Stokes>>, wanted: &[usize]| {
         source.resize(hier.len(), None);
@@ -124,22 +156,7 @@ pub fn solve(
             .par_iter()
             .map(|&e| {
                 let el = &hier.elements[e];
-                let on = [el.part];
-                let recv = Receiver {
-                    region: el.region,
-                    normal: hier.normal(e),
-                    tangent: hier.tangent(e),
-                    on: &on,
-                    material: ctx.material_of(hier, e),
-                };
-                receiver_source(
-                    scene,
-                    &recv,
-                    el.part,
-                    opts.polarization,
-                    &opts.accuracy,
-                    &lum_clear,
-                )
+                source_of(el.region, el.part, e, hier)
             })
             .collect();
         for (e, v) in missing.into_iter().zip(values) {
@@ -147,25 +164,70 @@ pub fn solve(
         }
     };
 
-    // First estimate: each root's own source plus an ambient term Φ/A · ρ̄/(1 − ρ̄).
+    // Luminaire refinement (the luminaire → element links of HSA): split an element while
+    // representing its source term by one value misplaces more than ε·Φ of flux,
+    // Σ_c A_c |B_c.I − B.I| > ε·Φ over its four children.
     let roots = hier.roots.clone();
-    fill_sources(&hier, &mut source, &roots);
-    let area: f64 = hier.elements.iter().map(|e| e.area).sum();
-    let rho_bar = hier
-        .elements
+    let start_leaves = hier.leaves();
+    fill_sources(&hier, &mut source, &start_leaves);
+    if !scene.luminaires.is_empty() {
+        let mut current = start_leaves.clone();
+        while !current.is_empty() {
+            let trial: Vec<Option<[Stokes; 4]>> = {
+                let hh = &hier;
+                current
+                    .par_iter()
+                    .map(|&e| {
+                        let el = &hh.elements[e];
+                        if el.depth >= hh.max_depth {
+                            return None;
+                        }
+                        let subs = el.region.split4();
+                        Some(subs.map(|r| source_of(r, el.part, e, hh)))
+                    })
+                    .collect()
+            };
+            let mut next = Vec::new();
+            for (&e, t) in current.iter().zip(trial) {
+                let Some(kids) = t else { continue };
+                let parent = source[e].expect("filled");
+                let subs = hier.elements[e].region.split4();
+                let misplaced: f64 = kids
+                    .iter()
+                    .zip(&subs)
+                    .map(|(b, r)| r.area() * (b[0] - parent[0]).abs())
+                    .sum();
+                if misplaced > threshold {
+                    let c = hier.split(e);
+                    source.resize(hier.len(), None);
+                    for (ci, b) in c.into_iter().zip(kids) {
+                        source[ci] = Some(b);
+                        next.push(ci);
+                    }
+                }
+            }
+            current = next;
+        }
+    }
+
+    // First estimate: each root's own source plus an ambient term Φ/A · ρ̄/(1 − ρ̄).
+    let area: f64 = roots.iter().map(|&e| hier.elements[e].area).sum();
+    let rho_bar = roots
         .iter()
-        .enumerate()
-        .map(|(e, el)| ctx.material_of(&hier, e).reflectance_scalar(1.0) * el.area)
+        .map(|&e| ctx.material_of(&hier, e).reflectance_scalar(1.0) * hier.elements[e].area)
         .sum::<f64>()
         / area;
     let ambient = total_flux / area * rho_bar / (1.0 - rho_bar).max(0.05);
-    let mut b_node: Vec<Stokes> = (0..hier.len())
-        .map(|e| {
-            let mut s = source[e].unwrap_or_else(Stokes::zeros);
+    let leaves0 = hier.leaves();
+    let leaf_est: Vec<Stokes> = leaves0
+        .iter()
+        .map(|&e| {
+            let mut s = source[e].expect("filled");
             s[0] += ambient;
             s
         })
         .collect();
+    let mut b_node = hier.pull(&leaves0, &leaf_est);
 
     let mut candidates: Vec<(usize, usize)> = Vec::new();
     for &r in &roots {
@@ -360,6 +422,12 @@ pub fn patch_means(scene: &Scene, op: &HierarchicalOperator, b: &[Stokes]) -> Ve
         .collect()
 }
 
+/// The factor of the error columns: err = ERR_FACTOR · |E(ε) − E(4ε)|. With an error
+/// falling as ε^p, E(ε) − E(4ε) = (4^p − 1)·e(ε); on the paper room p ≈ 0.4–0.5 was
+/// measured (e halves, or a bit less, per factor 4 in ε), so 4^p − 1 ≈ 0.7–1 and
+/// a factor 2 covers p ≥ 0.29.
+pub const ERR_FACTOR: f64 = 2.0;
+
 /// [`solve`] at ε, and again at 4ε for the error columns: returns the solution at ε and
 /// |E(ε) − E(4ε)| per detector.
 pub fn solve_with_error(
@@ -382,7 +450,7 @@ pub fn solve_with_error(
         .detectors
         .iter()
         .zip(&coarse.detectors)
-        .map(|(a, b)| (a - b).abs())
+        .map(|(a, b)| (a - b).abs() * ERR_FACTOR)
         .collect();
     Ok((fine, err, coarse))
 }
