@@ -195,7 +195,7 @@ fn uniform_hierarchy_is_the_dense_system() {
 /// depth 2), a = 0 and a = 0.6, in I, Q, U, V: within the error columns plus 2e-3·I.
 /// The 2e-3·I is not quadrature (the all-leaf hierarchy matches dense to 4e-8 at
 /// a = 0.6, see `uniform_hierarchy_is_the_dense_system`): it is the link-coarsening
-/// error the error columns miss at a = 0.6 (they cover only ~30% of the detectors
+/// error the error columns miss at a = 0.6 (they cover only ~50% of the detectors
 /// there, see `error_columns_cover_the_true_error_at_a06`); the largest deviation
 /// measured from the all-leaf solve at ε = 1e-4 was 1.1e-3·I here and 5.1e-3·I at
 /// depth 3.
@@ -231,8 +231,8 @@ fn error_columns_cover_the_true_error() {
 }
 
 /// KNOWN FAILURE, kept as a measurement: at a = 0.6 the columns cover the true error
-/// at only 124/411 detectors in I (the ε and 4ε solves refine nearly alike; the
-/// true/err ratio has median 1.15 and 90th percentile 4.9).
+/// at only 201/411 detectors in I and 253/411 in Q (the true/err ratio has median 1.0
+/// and 90th percentile 3.1; before the oracle weighed ρ(θi) it was 124/411).
 #[test]
 #[ignore]
 fn error_columns_cover_the_true_error_at_a06() {

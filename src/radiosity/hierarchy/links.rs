@@ -8,15 +8,16 @@
 //!
 //! **Oracle.** A candidate pair is linked when its estimated flux error
 //!
-//!   err = ρ_r(θ_c) · A_r · (B_s.I · ((F_max − F_min) + [0 < V < 1] · F_mean)
-//!                           + F_mean · max_c |B_c.I − B_s.I|)
+//!   err = A_r · (B_s.I · ((g_max − g_min) + [0 < V < 1] · g_mean)
+//!                + g_mean · max_c |B_c.I − B_s.I|),      g = ρ_r(θi) · F
 //!
 //! is at most ε·Φ, Φ the scene's emitted flux; otherwise the larger element (by area) is
 //! split (the other if the larger cannot be) and its four children pairs are candidates.
 //! F = cos_p cos_q A_s / (π d² + A_s) is the point-to-element form factor of a facing
 //! disk of the source's area (bounded by 1, exact in the far field), evaluated between 5
-//! points of each element (centroid and points near the corners); F_max − F_min is the
-//! kernel variation of RenderPark's |ρ ΔK B| oracle (HSA's plain B·F·A, tried first,
+//! points of each element (centroid and points near the corners), times the receiver's
+//! scalar reflectance at that pair's incidence angle; g_max − g_min is the kernel
+//! variation of RenderPark's |ρ ΔK B| oracle (HSA's plain B·F·A, tried first,
 //! over-refines far pairs and under-refines the corners: at equal leaf count it was
 //! 0.15% off the dense value at the floor centre of the paper room). V is the visibility
 //! fraction estimated by 4 × 4 rays between the elements (pairs of parts that provably
@@ -185,35 +186,33 @@ fn decide(
     // Point-to-element form factor estimates F(p → s) = cos_p cos_q A_s / (π d² + A_s)
     // (a facing disk of the source's area) between 5 points of each element.
     const P: [(f64, f64); 5] = [(0.5, 0.5), (0.1, 0.1), (0.9, 0.1), (0.1, 0.9), (0.9, 0.9)];
-    let (mut f_min, mut f_max, mut f_sum, mut cos_c) = (f64::INFINITY, 0.0f64, 0.0, 1.0);
-    for (i, &(s1, t1)) in P.iter().enumerate() {
+    // g = ρ(θi)·F per pair of points: the reflectance of a Fresnel receiver varies with
+    // the incidence angle as much as the kernel does.
+    let material = ctx.material_of(h, r);
+    let (mut g_min, mut g_max, mut g_sum) = (f64::INFINITY, 0.0f64, 0.0);
+    for &(s1, t1) in &P {
         let pr = surface_point(h, r, er.region.point(s1, t1));
-        for (j, &(s2, t2)) in P.iter().enumerate() {
+        for &(s2, t2) in &P {
             let ps = surface_point(h, s, es.region.point(s2, t2));
             let d2 = (pr.position - ps.position).length_squared();
-            let f = match kernel(&pr, &ps) {
+            let g = match kernel(&pr, &ps) {
                 Some((k, cos_i)) => {
-                    if i == 0 && j == 0 {
-                        cos_c = cos_i;
-                    }
-                    (k * std::f64::consts::PI * d2 * es.area
+                    let f = (k * std::f64::consts::PI * d2 * es.area
                         / (std::f64::consts::PI * d2 + es.area))
-                        .min(1.0)
+                        .min(1.0);
+                    material.reflectance_scalar(cos_i.clamp(0.0, 1.0)) * f
                 }
                 None => 0.0,
             };
-            f_min = f_min.min(f);
-            f_max = f_max.max(f);
-            f_sum += f;
+            g_min = g_min.min(g);
+            g_max = g_max.max(g);
+            g_sum += g;
         }
     }
-    let f_mean = f_sum / 25.0;
-    let rho = ctx
-        .material_of(h, r)
-        .reflectance_scalar(cos_c.clamp(0.0, 1.0));
+    let g_mean = g_sum / 25.0;
     let vis = visibility(ctx, h, r, s);
     let partial = vis > 0.0 && vis < 1.0;
-    let scale = rho * er.area * b_node[s][0].abs();
+    let scale = er.area * b_node[s][0].abs();
     // Kernel variation (RenderPark's |ρ ΔK B|), plus the whole transfer where the
     // visibility is partial.
     // The variation of the source's radiosity over its children: a coarse link hands the
@@ -225,8 +224,8 @@ fn decide(
             .fold(0.0, f64::max),
         None => 0.0,
     };
-    let err = scale * ((f_max - f_min) + if partial { f_mean } else { 0.0 })
-        + rho * er.area * f_mean * db;
+    let err =
+        scale * ((g_max - g_min) + if partial { g_mean } else { 0.0 }) + er.area * g_mean * db;
     let can_r = er.depth < h.max_depth;
     let can_s = es.depth < h.max_depth;
     if err <= threshold || (!can_r && !can_s) {
