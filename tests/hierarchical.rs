@@ -279,3 +279,57 @@ fn coverage(a: &str) {
     }
 }
 const EPS_COVER: f64 = 1e-4;
+
+/// `polarad solve --method hierarchical` writes the three files: detectors.csv with the
+/// error columns, patches.csv with the dense columns (one row per scene patch), and
+/// summary.json with the method and the hierarchy's counts; bad values are refused.
+#[test]
+fn cli_writes_the_three_files_and_refuses_bad_values() {
+    let exe = env!("CARGO_BIN_EXE_polarad");
+    let out = std::env::temp_dir().join(format!("polarad-hier-cli-{}", std::process::id()));
+    let o = std::process::Command::new(exe)
+        .args([
+            "solve",
+            "scenes/paper_room.toml",
+            "--method",
+            "hierarchical",
+        ])
+        .args(["--eps", "4e-4", "--set", "mesh.divisions=4", "-q", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let det = std::fs::read_to_string(out.join("detectors.csv")).unwrap();
+    assert!(det
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with("I,Q,U,V,I_err,Q_err,U_err,V_err"));
+    let patches = std::fs::read_to_string(out.join("patches.csv")).unwrap();
+    assert_eq!(patches.lines().count(), 1 + 96);
+    assert!(patches.starts_with("patch,surface,part,"));
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("\"method\": \"hierarchical\""));
+    assert!(summary.contains("\"links\""));
+    for bad in [
+        vec!["--method", "sparse"],
+        vec!["--method", "hierarchical", "--eps", "0"],
+        vec!["--method", "hierarchical", "--eps", "nan"],
+        vec!["--eps", "1e-3"],
+        vec!["--method", "hierarchical", "--solver", "lu"],
+    ] {
+        let o = std::process::Command::new(exe)
+            .args(["solve", "scenes/paper_room.toml", "-q", "--out"])
+            .arg(&out)
+            .args(&bad)
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{bad:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
