@@ -145,7 +145,7 @@ fn hierarchical_export_is_not_available_yet() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not available yet"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not implemented"));
     assert!(!out.exists());
 }
 

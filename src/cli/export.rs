@@ -23,7 +23,8 @@ pub struct ExportArgs {
     /// Polarization-blind transport: only ρ11 (the Q, U, V rows become identity rows).
     #[arg(long)]
     pub scalar: bool,
-    /// How A is built: dense (hierarchical is not available yet).
+    /// How A is built: dense. (`solve --method hierarchical` exists; exporting its
+    /// leaf-level operator is not implemented.)
     #[arg(long, default_value = "dense")]
     pub method: String,
     /// The solver that computes x.mtx.
@@ -48,13 +49,13 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
         "dense" => {}
         "hierarchical" => {
             return Err(Error::input(
-                "--method hierarchical: not available yet (the hierarchical operator is in \
-                 progress); use --method dense",
+                "--method hierarchical: exporting the hierarchical operator is not implemented \
+                 (solve with it through `polarad solve --method hierarchical`); use --method dense",
             ))
         }
         m => {
             return Err(Error::input(format!(
-                "--method {m}: choose dense (hierarchical: not available yet)"
+                "--method {m}: choose dense (exporting hierarchical is not implemented)"
             )))
         }
     }
