@@ -6,7 +6,8 @@
 #   bash python/ci.sh            # from the repository root (or anywhere)
 #
 # Environment: PYTHON (default python3), CARGO_TARGET_DIR for the binding (default
-# python/target), PYTEST_ARGS (extra pytest arguments).
+# the root target/, which shares the library and its dependencies with the cargo tests),
+# PYTEST_ARGS (extra pytest arguments).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -28,7 +29,7 @@ echo "== maturin build --release"
 t1=$(date +%s)
 wheels="$here/target/wheels"
 rm -f "$wheels"/polarad-*.whl
-CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}" \
+CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}" \
     "$venv/bin/maturin" build --release --locked -m "$here/Cargo.toml" -i "$venv/bin/python" -o "$wheels"
 "$venv/bin/python" -m pip install --quiet --force-reinstall --no-deps "$wheels"/polarad-*.whl
 t2=$(date +%s)
