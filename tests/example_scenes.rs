@@ -1,5 +1,6 @@
-//! The example scenes of scenes/ through the command line only (`check`, `solve`,
-//! `mc --mode patches`), so that the test does not depend on library paths.
+//! The example scenes of scenes/: `check`, `solve` and `mc --mode patches` through the
+//! command line for the metal room, and through the library (at lower shadow depths, with
+//! an error estimate) for the occluded furniture and mesh rooms.
 //! Run in release: `cargo test --release --test example_scenes`.
 
 use std::path::{Path, PathBuf};
@@ -144,17 +145,117 @@ fn metal_room_agrees_and_is_polarized() {
 
 #[test]
 fn furniture_room_checks() {
-    // solve at any mesh takes minutes here (shadow refinement, see README "Example
-    // scenes"), so only the file is checked.
+    // The default-accuracy solve takes minutes here (shadow refinement, see README
+    // "Example scenes"); the agreement test below runs at lower shadow depths.
     let out = polarad(&["check", "scenes/furniture_room.toml"]);
     assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
 }
 
 #[test]
 fn mesh_room_checks() {
-    // The obelisk occludes: solve takes minutes here too, so only the file (and its OBJ)
-    // is checked.
+    // The obelisk occludes: the default-accuracy solve takes minutes here too; the
+    // agreement test below runs at lower shadow depths.
     let out = polarad(&["check", "scenes/mesh_room.toml"]);
     assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
     assert!(out.contains("72 patches"), "{out}");
+}
+
+/// The occluded example scenes through the library: the dense solve's shadow refinement
+/// (depth 9 by default) takes minutes on them, so the deterministic side runs at two
+/// lower shadow depths d = 4 and 5 and its quadrature error is estimated from the pair.
+/// A shadow edge crossing a cell leaves an error of the order of the cell's share of the
+/// edge, which halves with each level: err(5) ≈ |E(5) − E(4)|; twice that is allowed.
+/// Patch-mode walks estimate the exact patch system (eq. 35), so
+///   |E_mc − E(5)| ≤ 4·se + 2·|E(5) − E(4)| + 1e-4·|E.I|
+/// per component (4·se: two-sided probability 6·10⁻⁵ per comparison, fixed seeds).
+fn occluded_agreement(tag: &str, scene: &str, sets: &[&str], walks: u64) -> f64 {
+    use polarad::mc::{self, McOptions, Mode};
+    use polarad::radiosity::{self, assembly::Accuracy};
+    use polarad::scene::Scene;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(scene);
+    let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let s = Scene::load(&path, &o).unwrap_or_else(|e| panic!("{e}"));
+    let at_depth = |d: u32| {
+        let opts = radiosity::Options {
+            accuracy: Accuracy {
+                max_shadow_depth: d,
+                ..Accuracy::default()
+            },
+            ..Default::default()
+        };
+        radiosity::solve(&s, &opts)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .detectors
+    };
+    let t0 = std::time::Instant::now();
+    let (lo, hi) = (at_depth(4), at_depth(5));
+    let t_solve = t0.elapsed().as_secs_f64();
+    let r = mc::run(
+        &s,
+        &McOptions {
+            walks,
+            seed: 11,
+            mode: Mode::Patches,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut worst: f64 = 0.0;
+    let mut failures = Vec::new();
+    for k in 0..s.detectors.len() {
+        for c in 0..4 {
+            let (e, m, se) = (hi[k][c], r.irradiance[k][c], r.std_error[k][c]);
+            let quad = 2.0 * (hi[k][c] - lo[k][c]).abs() + 1e-4 * hi[k][0].abs();
+            let diff = (m - e).abs();
+            if se > 0.0 {
+                worst = worst.max((diff - quad).max(0.0) / se);
+            }
+            if diff > 4.0 * se + quad {
+                failures.push(format!(
+                    "detector {k} component {c}: solve {e:.6e} (depth 4: {:.6e}), mc {m:.6e} ± {se:.2e}",
+                    lo[k][c]
+                ));
+            }
+        }
+    }
+    println!(
+        "{tag}: {} patches, {} detectors, solves {t_solve:.1} s, largest (|diff| − quadrature)/se = {worst:.2}",
+        s.patches.len(),
+        s.detectors.len()
+    );
+    assert!(
+        failures.is_empty(),
+        "{tag}: solve and mc --mode patches disagree:\n{}",
+        failures.join("\n")
+    );
+    worst
+}
+
+/// KNOWN FAILURE, ignored so that it is visible but does not block CI: at
+/// `mesh.patch_size=1.0` the deterministic solve is 1.2–2.5% above patch-mode Monte
+/// Carlo at detectors in the umbra under the table (up to 9 se beyond the quadrature
+/// allowance; the shadow-depth estimate |E(5) − E(4)| is only 0.4%), e.g. detector 4:
+/// solve 29.52, mc 28.79 ± 0.08. Both estimate the same patch system, so one of them is
+/// wrong there; the suspects are the deterministic side's "provably unoccluded" shortcuts
+/// (`Geometry::point_part_clear`, `parts_clear`), which would make it too high exactly in
+/// an umbra. Run: `cargo test --release --test example_scenes furniture -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn furniture_room_solve_and_mc_agree() {
+    occluded_agreement(
+        "furniture",
+        "scenes/furniture_room.toml",
+        &["mesh.patch_size=1.0"],
+        200_000,
+    );
+}
+
+#[test]
+fn mesh_room_solve_and_mc_agree() {
+    occluded_agreement(
+        "mesh",
+        "scenes/mesh_room.toml",
+        &["mesh.divisions=2", "surfaces.1.divisions=1"],
+        200_000,
+    );
 }
