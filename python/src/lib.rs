@@ -371,7 +371,8 @@ fn check_method(py: Python<'_>, method: &str) -> PyResult<()> {
         "dense" => Ok(()),
         "hierarchical" => Err(input(
             py,
-            "method 'hierarchical' is not available in this build of polarad; use method='dense'"
+            "method='hierarchical' is not supported by the Python binding yet (the command \
+             line has it: `polarad solve SCENE --method hierarchical`); use method='dense'"
                 .into(),
         )),
         other => Err(input(py, format!("method must be 'dense', got '{other}'"))),
