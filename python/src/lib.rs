@@ -652,6 +652,8 @@ impl Scene {
             matrix_bytes: sol.matrix_bytes,
             peak_memory_bytes: output::peak_memory_bytes(),
             detector_sets: detector_set_stats(scene, &sol.detectors),
+            method: Some("dense".to_string()),
+            hierarchical: None,
         };
         let summary = to_json_py(py, &summary)?;
         self.result(
