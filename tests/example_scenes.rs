@@ -236,9 +236,12 @@ fn occluded_agreement(tag: &str, scene: &str, sets: &[&str], walks: u64) -> f64 
 /// Carlo at detectors in the umbra under the table (up to 9 se beyond the quadrature
 /// allowance; the shadow-depth estimate |E(5) − E(4)| is only 0.4%), e.g. detector 4:
 /// solve 29.52, mc 28.79 ± 0.08. Both estimate the same patch system, so one of them is
-/// wrong there; the suspects are the deterministic side's "provably unoccluded" shortcuts
-/// (`Geometry::point_part_clear`, `parts_clear`), which would make it too high exactly in
-/// an umbra. Run: `cargo test --release --test example_scenes furniture -- --ignored --nocapture`.
+/// wrong there. Not the "provably unoccluded" shortcuts: with them disabled
+/// (`parts_clear`, `set_part_clear`, `sets_clear` returning false) the solve moves by
+/// 1e-5 relative and the walks are bit-identical. The remaining suspect: floor patches
+/// partly covered by the boxes standing on them (the box bottom coincides with the floor,
+/// back to back), where the quadrature's visibility segments and the walks' rays may
+/// treat the touching face differently. Run: `cargo test --release --test example_scenes furniture -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn furniture_room_solve_and_mc_agree() {
