@@ -175,6 +175,8 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, ""));
     check_out_dir(&out)?;
+    // The files are written as a set: whole, swapped in at the end, under a lock.
+    let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = radiosity::Options {
         solver,
@@ -224,15 +226,16 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
             total_seconds,
         }),
     };
-    output::write_atomic(
-        &out.join("detectors.csv"),
+    set.write(
+        "detectors.csv",
         &output::detectors_csv_with_err(&scene, &sol.detectors, &err)?,
     )?;
-    output::write_atomic(
-        &out.join("patches.csv"),
+    set.write(
+        "patches.csv",
         &output::patches_csv(&scene, &sol.patch_radiosity)?,
     )?;
-    output::write_atomic(&out.join("summary.json"), &to_json(&summary)?)?;
+    set.write("summary.json", &to_json(&summary)?)?;
+    set.commit()?;
     println!(
         "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4), {} cycles, {:.1} MiB; solver {}: {} iterations, residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
         sol.stats.elements,
