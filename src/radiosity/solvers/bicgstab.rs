@@ -7,7 +7,7 @@
 //! on uninitialized scratch memory: see `examples/faer_bicgstab_repro.rs` and README.md.)
 
 use super::precond::{self, BlockJacobi};
-use super::{checked_residual, dot, norm, rhs_norm, Monitor, Solved, Solver};
+use super::{SolverOptions, checked_residual, dot, norm, rhs_norm, Monitor, Solved, Solver};
 use crate::error::{Error, Result};
 use crate::progress::Progress;
 use crate::radiosity::operator::Operator;
@@ -33,6 +33,7 @@ impl Solver for Bicgstab {
         op: &dyn Operator,
         b: &[f64],
         tol: f64,
+        _opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved> {
         bicgstab(op, b, None, Monitor::new(self.name(), tol, progress))

@@ -23,6 +23,7 @@ impl Solver for BicgstabBj {
         op: &dyn Operator,
         b: &[f64],
         tol: f64,
+        _opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved> {
         let m = BlockJacobi::new(op);

@@ -9,7 +9,7 @@
 //!   [`Operator::block_row_times`], and one [`Operator::apply`] per sweep for the
 //!   residual. A hierarchical operator gathers (A x)_i over the links into patch i.
 
-use super::{checked_residual, norm, residual, rhs_norm, Monitor, Solved, Solver};
+use super::{SolverOptions, checked_residual, norm, residual, rhs_norm, Monitor, Solved, Solver};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::radiosity::operator::Operator;
@@ -36,6 +36,7 @@ impl Solver for GaussSeidel {
         op: &dyn Operator,
         b: &[f64],
         tol: f64,
+        _opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved> {
         relaxed_sweeps(op, b, 1.0, Monitor::new(self.name(), tol, progress))

@@ -1,7 +1,7 @@
 //! Jacobi: x ← x + (b − A x), i.e. B ← b + K B, the bounce-by-bounce Neumann series
 //! of eq. 25. Needs only [`Operator::apply`].
 
-use super::{norm, residual, rhs_norm, Monitor, Solved, Solver};
+use super::{SolverOptions, norm, residual, rhs_norm, Monitor, Solved, Solver};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::radiosity::operator::Operator;
@@ -23,6 +23,7 @@ impl Solver for Jacobi {
         op: &dyn Operator,
         b: &[f64],
         tol: f64,
+        _opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved> {
         let mut mon = Monitor::new(self.name(), tol, progress);

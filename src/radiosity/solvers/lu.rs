@@ -1,6 +1,6 @@
 //! Dense LU with partial pivoting (faer), on operators that store their matrix.
 
-use super::{names, Solved, Solver};
+use super::{SolverOptions, names, Solved, Solver};
 use crate::error::{Error, Result};
 use crate::progress::Progress;
 use crate::radiosity::operator::Operator;
@@ -34,6 +34,7 @@ impl Solver for Lu {
         op: &dyn Operator,
         b: &[f64],
         _tol: f64,
+        _opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved> {
         let a = op.as_dense().ok_or_else(|| {

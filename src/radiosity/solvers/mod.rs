@@ -118,7 +118,8 @@ pub trait Solver: Sync {
         1
     }
 
-    /// Solves A x = b to relative residual `tol`, reporting each iteration's relative
+    /// Solves A x = b to relative residual `tol` with the tunable parameters of `opts`
+    /// (solvers without parameters ignore them), reporting each iteration's relative
     /// residual to `progress` (`status`, then `advance(1)`) and returning
     /// [`Error::Cancelled`] when `progress.cancelled()`.
     fn solve(
@@ -126,21 +127,9 @@ pub trait Solver: Sync {
         op: &dyn Operator,
         b: &[f64],
         tol: f64,
+        opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved>;
-
-    /// [`solve`](Solver::solve) with the tunable parameters of `opts`; the default
-    /// ignores them (solvers without parameters).
-    fn solve_with(
-        &self,
-        op: &dyn Operator,
-        b: &[f64],
-        tol: f64,
-        _opts: &SolverOptions,
-        progress: &dyn Progress,
-    ) -> Result<Solved> {
-        self.solve(op, b, tol, progress)
-    }
 
     /// Work vectors of n = [`Operator::nrows`] f64 the solver allocates (the answer and
     /// residual included; 4×4 block inverses count as 4 vectors), for the memory estimate
@@ -279,7 +268,7 @@ pub fn solve_with_options(
         iterations,
         mut history,
         mut history_seconds,
-    } = solver.solve_with(op, b, tol, opts, progress)?;
+    } = solver.solve(op, b, tol, opts, progress)?;
     let residual = relative_residual(op, b, &x);
     solver.accept(residual, tol, iterations)?;
     let seconds = t0.elapsed().as_secs_f64();

@@ -24,16 +24,6 @@ impl Solver for Sor {
         op: &dyn Operator,
         b: &[f64],
         tol: f64,
-        progress: &dyn Progress,
-    ) -> Result<Solved> {
-        self.solve_with(op, b, tol, &SolverOptions::default(), progress)
-    }
-
-    fn solve_with(
-        &self,
-        op: &dyn Operator,
-        b: &[f64],
-        tol: f64,
         opts: &SolverOptions,
         progress: &dyn Progress,
     ) -> Result<Solved> {
