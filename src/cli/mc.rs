@@ -130,6 +130,13 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         a.blocks.is_some(),
         &TerminalProgress::new(quiet),
     )?;
+    if r.walks < 2 {
+        // Its standard errors would be infinite, and no infinity is written.
+        return Err(Error::input(format!(
+            "--walks {}: this run has {} walk, and standard errors need at least 2; nothing is written",
+            a.walks, r.walks
+        )));
+    }
     let mut summary = McSummary::new(
         &scene,
         &a.scene.set,

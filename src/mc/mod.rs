@@ -848,6 +848,14 @@ fn run_in_pool(
         next += size;
     }
     progress.end();
+    // No NaN or infinity may reach a result: the sums, their squares (the standard
+    // errors) and so the means.
+    scene.check_finite(&total.sum, "detector", "the Monte Carlo tally")?;
+    scene.check_finite(
+        &total.sum_sq,
+        "detector",
+        "the Monte Carlo tally of squares",
+    )?;
     Ok((
         McResult::from_tally(
             total,

@@ -49,6 +49,13 @@ pub fn rotation_between(x1: DVec3, x2: DVec3, d: DVec3) -> Rotator {
 /// without square roots: with s1 ∝ n1 × d and s2 ∝ n2 × d,
 /// c ∝ s1·s2 = (n1·n2)|d|² − (n1·d)(n2·d) and s ∝ (s1 × s2)·d̂ = −|d| (n1 × d)·n2, and
 /// the common positive factor cancels in cos 2φ = (c² − s²)/(c² + s²), sin 2φ = 2cs/(c² + s²).
+///
+/// c and s are formed from the two cross products, c = (n1 × d)·(n2 × d) and
+/// s = ((n1 × d) × (n2 × d))·d / |d| (the same values as eq. 8 by Lagrange's identity),
+/// not from the dot-product form of eq. 8: near a pole (d almost along parallel normals)
+/// (n1·n2)|d|² and (n1·d)(n2·d) agree to every digit, their difference rounds to 0 and
+/// c = s = 0 gave cos 2φ = 0/0 = NaN (issue 11, finding 9). The cross products keep their
+/// relative accuracy however small they are.
 #[inline]
 pub fn meridian_rotation(n1: DVec3, t1: DVec3, n2: DVec3, t2: DVec3, d: DVec3) -> Rotator {
     let dd = d.length_squared();
@@ -68,14 +75,23 @@ pub fn meridian_rotation_with(
 ) -> Rotator {
     let lim = DEGENERATE_CROSS * DEGENERATE_CROSS * dd;
     let c1 = n1.cross(d);
-    if c1.length_squared() < lim || n2.cross(d).length_squared() < lim {
+    let c2 = n2.cross(d);
+    let fallback = || {
         // A direction along a normal: the tangent fallback.
         let dir = d / len;
-        return rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir);
+        rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir)
+    };
+    if c1.length_squared() < lim || c2.length_squared() < lim {
+        return fallback();
     }
-    let c = n1.dot(n2) * dd - n1.dot(d) * n2.dot(d);
-    let s = -len * c1.dot(n2);
+    // c ∝ s1·s2 and s ∝ (s1 × s2)·d̂, both from the cross products (eq. 8 without its
+    // cancellation); c² + s² = |c1|²|c2|² > 0 here.
+    let c = c1.dot(c2);
+    let s = c1.cross(c2).dot(d) / len;
     let n = c * c + s * s;
+    if !(n > 0.0 && n.is_finite()) {
+        return fallback();
+    }
     Rotator {
         cos2: (c * c - s * s) / n,
         sin2: 2.0 * c * s / n,
@@ -133,6 +149,32 @@ mod tests {
                 (got.cos2 - want.cos2).abs() < 1e-9 && (got.sin2 - want.sin2).abs() < 1e-9,
                 "{got:?} vs {want:?}"
             );
+        }
+    }
+
+    /// Issue 11, finding 9: a direction 1e-8 off parallel normals (a detector on the axis
+    /// of a tiny disk) gave c = s = 0 in the dot-product form of eq. 8, hence NaN.
+    #[test]
+    fn near_pole_rotation_is_finite_and_matches_the_frames() {
+        let (n1, n2) = (-DVec3::Z, DVec3::Z);
+        let (t1, t2) = (any_perpendicular(n1), any_perpendicular(n2));
+        for off in [3e-9, 1e-8, 7e-8, 1e-6, 1e-3] {
+            for dir in [
+                DVec3::new(off, 0.0, -1.0),
+                DVec3::new(0.6 * off, -0.8 * off, -1.0),
+            ] {
+                let got = meridian_rotation(n1, t1, n2, t2, dir);
+                let u = dir.normalize();
+                let want = rotation_between(meridian_s(n1, u, t1), meridian_s(n2, u, t2), u);
+                assert!(
+                    got.cos2.is_finite() && got.sin2.is_finite(),
+                    "{off}: {got:?}"
+                );
+                assert!(
+                    (got.cos2 - want.cos2).abs() < 1e-9 && (got.sin2 - want.sin2).abs() < 1e-9,
+                    "{off}: {got:?} vs {want:?}"
+                );
+            }
         }
     }
 

@@ -549,6 +549,8 @@ pub fn solve_system_with(
         progress,
     );
     progress.end();
+    scene.check_finite(&radiosity, "patch", "the solved radiosity")?;
+    scene.check_finite(&detectors, "detector", "the solved irradiance")?;
     Ok(Solution {
         radiosity,
         detectors,

@@ -53,8 +53,13 @@ pub fn num(x: f64) -> String {
 pub const DETECTOR_COLUMNS: [&str; 9] = ["detector", "name", "x", "y", "z", "I", "Q", "U", "V"];
 
 /// detectors.csv: one row per detector point, in file order; with standard errors when
-/// `se` is given (columns I_se, Q_se, U_se, V_se).
+/// `se` is given (columns I_se, Q_se, U_se, V_se). An error (exit 1) instead of a file
+/// holding NaN or infinity.
 pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Result<Vec<u8>> {
+    scene.check_finite(e, "detector", "detectors.csv: the irradiance")?;
+    if let Some(se) = se {
+        scene.check_finite(se, "detector", "detectors.csv: the standard error")?;
+    }
     let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
     if se.is_some() {
         header.extend(["I_se", "Q_se", "U_se", "V_se"]);
@@ -79,6 +84,8 @@ pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Resu
 /// detectors.csv of a hierarchical solve: the columns of [`detectors_csv`] and the error
 /// estimates I_err, Q_err, U_err, V_err.
 pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Result<Vec<u8>> {
+    scene.check_finite(e, "detector", "detectors.csv: the irradiance")?;
+    scene.check_finite(err, "detector", "detectors.csv: the error estimate")?;
     let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
     header.extend(["I_err", "Q_err", "U_err", "V_err"]);
     let rows = scene.detectors.iter().enumerate().map(|(i, d)| {
@@ -96,8 +103,10 @@ pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Re
     csv_bytes(&header, rows)
 }
 
-/// patches.csv: geometry and Stokes radiosity of every patch.
+/// patches.csv: geometry and Stokes radiosity of every patch (an error, exit 1, instead
+/// of a file holding NaN or infinity).
 pub fn patches_csv(scene: &Scene, b: &[Stokes]) -> Result<Vec<u8>> {
+    scene.check_finite(b, "patch", "patches.csv: the radiosity")?;
     let header = [
         "patch", "surface", "part", "cx", "cy", "cz", "nx", "ny", "nz", "area", "B_I", "B_Q",
         "B_U", "B_V", "dop",

@@ -194,6 +194,42 @@ impl Scene {
         )))
     }
 
+    /// Refuses results that hold a NaN or an infinity: `values` has one Stokes vector per
+    /// detector (`per = "detector"`) or per patch (`per = "patch"`), `what` says what they
+    /// are ("the solve's irradiance"). The error (exit code 1) names the first bad value:
+    /// its component, the detector or patch, and where it is. No output file may hold
+    /// such a number (issue 11, finding 9).
+    pub fn check_finite(&self, values: &[Stokes], per: &str, what: &str) -> Result<()> {
+        const NAMES: [&str; 4] = ["I", "Q", "U", "V"];
+        for (i, v) in values.iter().enumerate() {
+            let Some(c) = (0..4).find(|&c| !v[c].is_finite()) else {
+                continue;
+            };
+            let place = match per {
+                "detector" if i < self.detectors.len() => {
+                    let d = &self.detectors[i];
+                    format!(
+                        "detector {i} (set '{}', at {})",
+                        self.detector_sets[d.set].name, d.position
+                    )
+                }
+                "patch" if i < self.patches.len() => {
+                    let p = &self.patches[i];
+                    format!(
+                        "patch {i} (part '{}', centroid {})",
+                        self.parts[p.part].name, p.centroid
+                    )
+                }
+                _ => format!("{per} {i}"),
+            };
+            return Err(Error::failure(format!(
+                "{what} is not finite ({} = {}) at {place}: the result cannot be computed, and                  no NaN or infinity is written; please report the scene",
+                NAMES[c], v[c]
+            )));
+        }
+        Ok(())
+    }
+
     pub fn total_area(&self) -> f64 {
         self.patches.iter().map(|p| p.area).sum()
     }

@@ -332,6 +332,8 @@ pub fn solve(
     progress.end();
     let gather_seconds = t1.elapsed().as_secs_f64();
     let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
+    scene.check_finite(&patch_radiosity, "patch", "the solved radiosity")?;
+    scene.check_finite(&detectors, "detector", "the solved irradiance")?;
     Ok(HierSolution {
         operator: op,
         leaf_radiosity,

@@ -1,0 +1,242 @@
+//! Issue 11, the numerical findings: NaN from a frame at the pole (finding 9), detectors
+//! very near a luminaire (finding 10) and the refinement budget of the assembly (finding
+//! 7). Each test failed before its fix. Run: `cargo test --release --test hostile_numerics`.
+
+use polarad::error::Error;
+use polarad::mc::{self, Estimator, McOptions, Mode};
+use polarad::optics::stokes::Stokes;
+use polarad::radiosity;
+use polarad::scene::Scene;
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A floor (0..1)² at z = 0 of lambert 0.5, a disk lamp of `radius` at height `z` above
+/// (0.5, 0.5) facing down with flux 1 and Stokes state `stokes`, and floor detectors at
+/// `points` (x, y). Nothing is above the floor, so what the floor reflects escapes and a
+/// detector on the floor (which never sees its own part) receives the direct term only.
+fn lamp_scene(radius: f64, z: f64, stokes: [f64; 4], points: &[(f64, f64)]) -> String {
+    let pts: Vec<String> = points
+        .iter()
+        .map(|(x, y)| format!("[{x:?}, {y:?}, 0.0]"))
+        .collect();
+    format!(
+        r#"[materials.wall]
+lambert = 0.5
+
+[[surfaces]]
+name = "floor"
+type = "quad"
+origin = [0.0, 0.0, 0.0]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 1.0, 0.0]
+material = "wall"
+divisions = 2
+
+[[luminaires]]
+name = "lamp"
+type = "disk"
+center = [0.5, 0.5, {z:?}]
+normal = [0.0, 0.0, -1.0]
+radius = {radius:?}
+flux = 1.0
+stokes = [{}, {}, {}, {}]
+
+[[detectors]]
+name = "floor"
+type = "points"
+points = [{}]
+normal = [0.0, 0.0, 1.0]
+"#,
+        stokes[0],
+        stokes[1],
+        stokes[2],
+        stokes[3],
+        pts.join(", ")
+    )
+}
+
+fn load(text: &str) -> Scene {
+    Scene::from_str(text, Path::new("virtual/lamp.toml"), &[]).expect("test scene")
+}
+
+/// Irradiance on a floor point at horizontal distance `a` from the axis of a Lambertian
+/// disk of radius `r` and flux 1 at height `z` facing it (docs/model.md eq. 47).
+fn disk_irradiance(r: f64, z: f64, a: f64) -> f64 {
+    let exitance = 1.0 / (PI * r * r);
+    let (a2, z2, r2) = (a * a, z * z, r * r);
+    let x = a2 + z2 - r2;
+    let y = ((a2 + z2 + r2).powi(2) - 4.0 * a2 * r2).sqrt();
+    // ½(1 − x/y); for x > 0 as 2r²z²/(y(y + x)) (y² − x² = 4r²z²), without the
+    // cancellation of 1 − x/y when the disk is small or far.
+    let f = if x > 0.0 {
+        2.0 * r2 * z2 / (y * (y + x))
+    } else {
+        0.5 * (1.0 - x / y)
+    };
+    exitance * f
+}
+
+fn solve(scene: &Scene) -> Vec<Stokes> {
+    radiosity::solve(scene, &radiosity::Options::default())
+        .expect("solve")
+        .detectors
+}
+
+fn run_mc(scene: &Scene, walks: u64, mode: Mode, estimator: Estimator) -> mc::McResult {
+    let opts = McOptions {
+        walks,
+        seed: 7,
+        mode,
+        estimator,
+        ..Default::default()
+    };
+    mc::run(scene, &opts).expect("mc")
+}
+
+fn polarad(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_polarad"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("polarad-numerics-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+// ---------------------------------------------------------------------------------------
+// Finding 9: Q and U were NaN on the axis of a tiny disk.
+// ---------------------------------------------------------------------------------------
+
+/// A detector on the axis of a disk lamp of radius 1e-6 at height 1: the Gauss points
+/// lie 1e-8..1e-6 off the axis, where (N'·N)|d|² and (N'·d)(N·d) of eq. 8 agree to every
+/// digit, so c = σ = 0 and R(φ) = 0/0: Q = U = NaN in solve and mc, and summary.json
+/// held null. Now: the unpolarized lamp gives Q = U = V = 0 exactly (R(φ) acts on
+/// (1, 0, 0, 0) only through finite cos 2φ, sin 2φ), and a polarized lamp gives
+/// E = E.I·s_e, because the exit frame at the lamp and the incidence frame at a detector
+/// of opposite normal differ by φ = π for every direction, and R(π) = I (eq. 9).
+#[test]
+fn a_detector_on_the_axis_of_a_tiny_disk_gives_finite_stokes() {
+    let (r, z) = (1e-6, 1.0);
+    let points = [(0.5, 0.5), (0.5 + 3e-7, 0.5), (0.3, 0.5)];
+    let axis = disk_irradiance(r, z, 0.0);
+    for stokes in [[1.0, 0.0, 0.0, 0.0], [1.0, 0.6, -0.3, 0.2]] {
+        let scene = load(&lamp_scene(r, z, stokes, &points));
+        let det = solve(&scene);
+        let mcr = run_mc(&scene, 5000, Mode::Continuous, Estimator::Forward);
+        for (name, e) in [("solve", &det), ("mc", &mcr.irradiance)] {
+            for (i, v) in e.iter().enumerate() {
+                assert!(v.iter().all(|x| x.is_finite()), "{name} {i}: {v:?}");
+                // E = E.I·s_e: R(π) = I up to rounding of cos 2φ, sin 2φ (1e-12).
+                for c in 1..4 {
+                    assert!(
+                        (v[c] - v[0] * stokes[c]).abs() <= 1e-12 * v[0],
+                        "{name} detector {i} component {c}: {v:?}, state {stokes:?}"
+                    );
+                }
+            }
+            // The direct term of a disk 1e6 times smaller than its distance: the Gauss
+            // rule's error ~ (size/distance)^4 is far below 1e-9 (solve); every mc
+            // sample has the same k to 1e-12 (se ~ 1e-11·E).
+            assert!(
+                (e[0][0] - axis).abs() <= 1e-9 * axis,
+                "{name}: {} vs {axis}",
+                e[0][0]
+            );
+        }
+    }
+    // The command line: exit 0, no NaN, no infinity, no null tallies.
+    let dir = scratch("axis");
+    let file = dir.join("axis.toml");
+    std::fs::write(&file, lamp_scene(r, z, [1.0, 0.0, 0.0, 0.0], &points)).unwrap();
+    for cmd in ["solve", "mc"] {
+        let out = dir.join(cmd);
+        let mut args = vec![
+            cmd,
+            file.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if cmd == "mc" {
+            args.extend(["--walks", "2000"]);
+        }
+        let o = polarad(&args);
+        assert!(
+            o.status.success(),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        for f in ["detectors.csv", "summary.json"] {
+            let text = std::fs::read_to_string(out.join(f)).unwrap().to_lowercase();
+            for bad in ["nan", "inf", "null"] {
+                assert!(!text.contains(bad), "{cmd} {f} holds {bad}:\n{text}");
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The guard behind the fix: a result holding a NaN or an infinity is an error (exit 1)
+/// naming the value and the detector, never a file; one walk (infinite standard errors)
+/// is refused with exit 2.
+#[test]
+fn non_finite_results_are_refused_not_written() {
+    let scene = load(&lamp_scene(
+        0.05,
+        1.0,
+        [1.0, 0.0, 0.0, 0.0],
+        &[(0.5, 0.5), (0.2, 0.7)],
+    ));
+    let mut e = vec![Stokes::new(1.0, 0.0, 0.0, 0.0); 2];
+    e[1][2] = f64::NAN;
+    let err = polarad::report::output::detectors_csv(&scene, &e, None).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        matches!(err, Error::Failure(_)) && err.exit_code() == 1,
+        "{err:?}"
+    );
+    assert!(
+        msg.contains("U = NaN") && msg.contains("detector 1 (set 'floor'"),
+        "{msg}"
+    );
+    let se = vec![Stokes::repeat(f64::INFINITY); 2];
+    let msg = polarad::report::output::detectors_csv(&scene, &e[..1].repeat(2), Some(&se))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("standard error") && msg.contains("I = inf"),
+        "{msg}"
+    );
+    let b = vec![Stokes::repeat(f64::NEG_INFINITY); scene.patches.len()];
+    let msg = polarad::report::output::patches_csv(&scene, &b)
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("patch 0 (part 'floor'"), "{msg}");
+
+    let dir = scratch("one-walk");
+    let file = dir.join("s.toml");
+    std::fs::write(
+        &file,
+        lamp_scene(0.05, 1.0, [1.0, 0.0, 0.0, 0.0], &[(0.5, 0.5)]),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = polarad(&[
+        "mc",
+        file.to_str().unwrap(),
+        "--walks",
+        "1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("at least 2"));
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
