@@ -240,3 +240,84 @@ fn non_finite_results_are_refused_not_written() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+// ---------------------------------------------------------------------------------------
+// Finding 10: detectors very near a luminaire.
+// ---------------------------------------------------------------------------------------
+
+/// Horizontal offsets from the lamp's axis: on it, inside the disk's shadow, under the
+/// rim (half the exitance as z → 0, the hardest case), and just outside.
+const OFFSETS: [f64; 4] = [0.0, 0.03, 0.05, 0.08];
+
+/// A lamp of radius 0.05 and flux 1 at height z above floor detectors: before the fix the
+/// solve read 145.9 at z = 1e-4 and 0.24 at z = 1e-6 on the axis (exact 127.32), because
+/// the source-side cells stopped at D·2^-10 ≫ z, and the disk's centre cells doubled in
+/// number at every level. The solve now refines a detector's integral to depth
+/// 10 + ⌈log2(D/8z)⌉ with aspect-bounded cells (`assembly::detector_depth`,
+/// `Region::split_adaptive`).
+///
+/// Tolerance: relative 1e-4 of the on-axis value Φ/A. The adaptive rules keep the error
+/// near 1e-6 per piece and README's point-to-disk oracles are within 2e-5; here the
+/// largest error measured is 9e-6 (on the axis at z = 1e-3), so 1e-4 is 10 times the
+/// measured error and far below the errors of the finding (15% and 100%).
+#[test]
+fn near_field_detectors_match_the_closed_form_in_solve() {
+    let r = 0.05;
+    let scale = 1.0 / (PI * r * r);
+    let points: Vec<(f64, f64)> = OFFSETS.iter().map(|a| (0.5 + a, 0.5)).collect();
+    for z in [1e-3, 1e-4, 1e-6] {
+        let scene = load(&lamp_scene(r, z, [1.0, 0.0, 0.0, 0.0], &points));
+        let det = solve(&scene);
+        for (i, a) in OFFSETS.iter().enumerate() {
+            let want = disk_irradiance(r, z, *a);
+            let got = det[i][0];
+            println!(
+                "solve z = {z:e}, a = {a}: {got:.9} vs {want:.9} ({:.1e})",
+                (got - want) / scale
+            );
+            assert!(
+                (got - want).abs() <= 1e-4 * scale,
+                "z = {z}, a = {a}: solve {got}, closed form {want}"
+            );
+        }
+    }
+}
+
+/// The same detectors in Monte Carlo, for every estimator: before the fix the forward
+/// estimate at z = 1e-6 read 0.17 ± 0.002 (exact 127.32): the start points' local
+/// estimates Φ·k have a second moment ~ 1/z², and almost every walk scores ~0. Near
+/// pairs are now estimated by a cosine ray from the detector (eq. 46), bounded by Φ/A.
+///
+/// Tolerance: 4·se (the statistical allowance of eq. 43) plus 5·(Φ/A)/N: where nearly
+/// every ray meets the lamp (miss probability q ≪ 1/N) the sample spread can be 0 while
+/// the mean is (Φ/A)(1 − q) off by q·Φ/A; no miss in N rays has probability
+/// (1 − q)^N < e⁻⁵ once q > 5/N, so the floor holds with probability > 0.99.
+#[test]
+fn near_field_detectors_match_the_closed_form_in_mc() {
+    let r = 0.05;
+    let scale = 1.0 / (PI * r * r);
+    let points: Vec<(f64, f64)> = OFFSETS.iter().map(|a| (0.5 + a, 0.5)).collect();
+    let walks = 20_000;
+    for z in [1e-3, 1e-4, 1e-6] {
+        let scene = load(&lamp_scene(r, z, [1.0, 0.0, 0.0, 0.0], &points));
+        for (mode, est) in [
+            (Mode::Continuous, Estimator::Forward),
+            (Mode::Patches, Estimator::Forward),
+            (Mode::Continuous, Estimator::Adjoint),
+            (Mode::Continuous, Estimator::Combined),
+        ] {
+            let res = run_mc(&scene, walks, mode, est);
+            for (i, a) in OFFSETS.iter().enumerate() {
+                let want = disk_irradiance(r, z, *a);
+                let (got, se) = (res.irradiance[i][0], res.std_error[i][0]);
+                let tol = 4.0 * se + 5.0 * scale / walks as f64;
+                assert!(
+                    (got - want).abs() <= tol,
+                    "z = {z}, a = {a}, {mode:?} {est:?}: mc {got} ± {se}, closed form {want}"
+                );
+                // Unpolarized lamp: no polarization appears.
+                assert!(res.irradiance[i].iter().skip(1).all(|x| *x == 0.0));
+            }
+        }
+    }
+}

@@ -217,6 +217,99 @@ impl Region {
         }
     }
 
+    /// Splits into four regions for adaptive quadrature, keeping the pieces' aspect ratio
+    /// bounded: a parallelogram whose one edge is at least [`ELONGATED`] times the other
+    /// is cut into four strips across its long edge, a sector whose arc (at its mean radius) or
+    /// radial extent is at least [`ELONGATED`] times the other is cut into four pieces
+    /// along it (four radial pieces of equal width, which shrink the pieces holding the
+    /// centre geometrically), and everything else (triangles, and sectors wider than a
+    /// right angle) is split as [`Region::split4`]. The pieces need not have equal areas.
+    ///
+    /// [`Region::split4`] keeps the shape: a 0.5 × 500 patch (a wall of a 1 × 1 × 1000
+    /// room) stays 1000:1 at every depth, so a cell near a point is split 2^depth times
+    /// across its width for nothing, and the pie slices at a disk's centre double in
+    /// number at every level (issue 11, findings 7 and 10).
+    pub fn split_adaptive(&self) -> [Region; 4] {
+        let k = ELONGATED;
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => {
+                let (l1, l2) = (e1.length(), e2.length());
+                let strips = |long: DVec3, short: DVec3| {
+                    let q = long * 0.25;
+                    [0.0, 1.0, 2.0, 3.0].map(|i| Region::Parallelogram {
+                        origin: origin + q * i,
+                        e1: q,
+                        e2: short,
+                    })
+                };
+                if l1 >= k * l2 {
+                    strips(e1, e2)
+                } else if l2 >= k * l1 {
+                    // Keep e1 × e2 (the normal): strips along e2 as (e1, e2/4).
+                    let q = e2 * 0.25;
+                    [0.0, 1.0, 2.0, 3.0].map(|i| Region::Parallelogram {
+                        origin: origin + q * i,
+                        e1,
+                        e2: q,
+                    })
+                } else {
+                    self.split4()
+                }
+            }
+            // A sliver cannot be tiled by few well-shaped triangles (longest-edge
+            // bisection keeps the angles: halving the base and then the height gives
+            // the same aspect), so triangles keep the midpoint subdivision.
+            Region::Triangle { .. } => self.split4(),
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                let dr = r1 - r0;
+                let arc = 0.5 * (r0 + r1) * (th1 - th0);
+                let mk = |a: f64, b: f64, c: f64, d: f64| Region::Sector {
+                    center,
+                    u,
+                    v,
+                    r0: a,
+                    r1: b,
+                    th0: c,
+                    th1: d,
+                };
+                if self.too_wide() {
+                    // Wider than a right angle: halved first, as the Gauss rules do.
+                    self.split4()
+                } else if arc >= k * dr {
+                    let q = 0.25 * (th1 - th0);
+                    [0.0, 1.0, 2.0, 3.0].map(|i| {
+                        mk(
+                            r0,
+                            r1,
+                            th0 + q * i,
+                            if i == 3.0 { th1 } else { th0 + q * (i + 1.0) },
+                        )
+                    })
+                } else if dr >= k * arc {
+                    let q = 0.25 * dr;
+                    [0.0, 1.0, 2.0, 3.0].map(|i| {
+                        mk(
+                            r0 + q * i,
+                            if i == 3.0 { r1 } else { r0 + q * (i + 1.0) },
+                            th0,
+                            th1,
+                        )
+                    })
+                } else {
+                    self.split4()
+                }
+            }
+        }
+    }
+
     /// Cuts into n1 × n2 pieces of equal area (for triangles n1 is used: n1² pieces;
     /// for sectors n1 rings × n2 sectors).
     pub fn grid(&self, n1: usize, n2: usize) -> Vec<Region> {
@@ -537,6 +630,10 @@ impl Region {
     }
 }
 
+/// The aspect ratio (long edge / short edge, or arc / radial extent of a sector) at and
+/// above which [`Region::split_adaptive`] cuts a region along its long side only.
+pub const ELONGATED: f64 = 3.0;
+
 /// Coordinates (s, t) of an in-plane vector q = s·e1 + t·e2.
 fn plane_coords(q: DVec3, e1: DVec3, e2: DVec3) -> (f64, f64) {
     let (a, b, c) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
@@ -564,6 +661,54 @@ pub fn disk(center: DVec3, normal: DVec3, radius: f64, tangent: DVec3) -> Region
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// split_adaptive covers the region (areas add up, normals kept) and bounds the
+    /// aspect ratio of its pieces: a 1000:1 strip and a thin pie slice at a disk's centre
+    /// come down to diameter²/area < 9·ELONGATED² in a few levels (split4 keeps them).
+    #[test]
+    fn adaptive_split_covers_and_bounds_the_aspect() {
+        let aspect = |r: &Region| r.diameter() * r.diameter() / r.area();
+        let regions = [
+            Region::Parallelogram {
+                origin: DVec3::ZERO,
+                e1: DVec3::new(0.0, 0.0, 500.0),
+                e2: DVec3::new(0.5, 0.0, 0.0),
+            },
+            Region::Sector {
+                center: DVec3::ZERO,
+                u: DVec3::X,
+                v: DVec3::Y,
+                r0: 0.0,
+                r1: 0.05,
+                th0: 0.0,
+                th1: PI / 16.0,
+            },
+        ];
+        for r in regions {
+            let mut level = vec![r];
+            for depth in 0..8 {
+                let mut next = Vec::new();
+                for c in &level {
+                    let kids = c.split_adaptive();
+                    let a: f64 = kids.iter().map(|k| k.area()).sum();
+                    assert!((a - c.area()).abs() <= 1e-12 * c.area(), "{c:?}");
+                    for k in &kids {
+                        assert!((k.normal() - c.normal()).length() < 1e-12);
+                    }
+                    next.extend(kids);
+                }
+                level = next;
+                if depth >= 5 {
+                    // The piece at the first corner (or the centre) is no longer a sliver.
+                    let worst = level.iter().map(aspect).fold(0.0, f64::max);
+                    assert!(
+                        worst < 9.0 * ELONGATED * ELONGATED,
+                        "{r:?}: aspect² {worst}"
+                    );
+                }
+            }
+        }
+    }
 
     fn shapes() -> Vec<Region> {
         vec![

@@ -182,6 +182,9 @@ impl Ctx<'_> {
 
         // n = 0: the luminaires' direct term E_lum(r_d) (eq. 23), R k (Φ/A) s_e A.
         for (j, lum) in setup.lums.iter().enumerate() {
+            if self.is_near(lum.index, d) {
+                continue; // estimated from the detector's side (eq. 46)
+            }
             let src = self.luminaire_point(lum.index, rng);
             let position = src.position;
             if near_only && det.position.distance_squared(position) >= self.near2 {

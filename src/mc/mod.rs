@@ -46,7 +46,8 @@ use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress, Silent};
 use crate::scene::Scene;
 use crate::transport::{
-    detector_response, link, reflection_block, Direction, Polarization, SurfacePoint,
+    detector_block, detector_response, link, reflection_block, Direction, Polarization,
+    SurfacePoint,
 };
 use glam::DVec3;
 use rand::Rng;
@@ -62,6 +63,15 @@ pub const SEEN_TABLE_MAX_PAIRS: usize = 1 << 23;
 /// estimate (with reflectance ρ a walk survives n collisions with probability ~ρⁿ:
 /// 10⁶ collisions at ρ = 0.9999 has probability e⁻¹⁰⁰).
 pub const MAX_COLLISIONS: u64 = 1_000_000;
+
+/// A detector nearer to a luminaire than this many times the luminaire's diameter (from
+/// its centroid) has that luminaire's direct term estimated from the detector's side,
+/// by one cosine-distributed ray per walk (docs/model.md eq. 46), instead of by the
+/// walks' start points: the local estimate Φ·k(r_d, r_0) of a start point r_0 has a
+/// second moment ~ 1/h² at a distance h (a detector 1e-6 below a lamp of radius 0.05
+/// read 0.17 ± 0.002 instead of 127.3: issue 11, finding 10), while the ray's estimate is
+/// bounded by the luminaire's exitance Φ/A.
+pub const NEAR_FIELD: f64 = 1.5;
 
 /// Walks per reproducibility block (each block has its own random stream).
 pub const BLOCK_WALKS: u64 = 4096;
@@ -306,6 +316,22 @@ struct Ctx<'a> {
     near2: f64,
     /// What the adjoint walks need (None for the forward estimator).
     adjoint: Option<adjoint::Setup>,
+    /// The (detector, luminaire) pairs nearer than [`NEAR_FIELD`]: their direct term is
+    /// estimated by [`Ctx::near_direct`], once per walk, and nowhere else.
+    near_pairs: Vec<NearPair>,
+    /// For each luminaire, the detectors of its near pairs, ascending.
+    near_of_lum: Vec<Vec<u32>>,
+}
+
+/// A detector near a luminaire (see [`NEAR_FIELD`]).
+#[derive(Clone, Copy, Debug)]
+struct NearPair {
+    detector: u32,
+    luminaire: u32,
+    /// Θ = 1 known for every point of the luminaire.
+    clear: bool,
+    /// (Φ/A)·s_e, the luminaire's Stokes exitance (unpolarized in scalar transport).
+    exitance: Stokes,
 }
 
 impl<'a> Ctx<'a> {
@@ -421,7 +447,37 @@ impl<'a> Ctx<'a> {
                 scene.source.display()
             )));
         }
+        let eps = 1e-9 * scene_scale(scene);
+        let mut near_pairs = Vec::new();
+        let mut near_of_lum = vec![Vec::new(); scene.luminaires.len()];
+        for (li, l) in scene.luminaires.iter().enumerate() {
+            if l.flux <= 0.0 {
+                continue;
+            }
+            let (c, reach) = (l.region.centroid(), NEAR_FIELD * l.region.diameter());
+            let anchor = l.region.anchor();
+            for (d, det) in scene.detectors.iter().enumerate() {
+                if (det.position - c).length() < reach
+                    && (det.position - anchor).dot(l.normal) > 0.0
+                {
+                    let state = if opts.polarization.is_scalar() {
+                        unpolarized
+                    } else {
+                        l.stokes / l.stokes[0]
+                    };
+                    near_pairs.push(NearPair {
+                        detector: d as u32,
+                        luminaire: li as u32,
+                        clear: luminaire_point_clear(scene, li, d, eps),
+                        exitance: state * (l.flux / l.area),
+                    });
+                    near_of_lum[li].push(d as u32);
+                }
+            }
+        }
         let mut ctx = Ctx {
+            near_pairs,
+            near_of_lum,
             scene,
             geom,
             polarization: opts.polarization,
@@ -548,7 +604,16 @@ impl<'a> Ctx<'a> {
             &self.seen[..]
         };
         let src = &node.point;
+        // A luminaire's start point scores nothing at the detectors near it: their
+        // direct term is `near_direct`'s.
+        let near: &[u32] = match node.key.checked_sub(self.scene.parts.len()) {
+            Some(l) => &self.near_of_lum[l],
+            None => &[],
+        };
         for &(d, clear) in seen {
+            if !near.is_empty() && near.binary_search(&d).is_ok() {
+                continue;
+            }
             let det = &self.detectors[d as usize];
             if self.near2 > 0.0 && det.position.distance_squared(src.position) < self.near2 {
                 continue; // the adjoint walks' share (combined estimator)
@@ -654,6 +719,46 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// Whether detector `d` is near luminaire `l` (its direct term is `near_direct`'s).
+    pub(crate) fn is_near(&self, l: usize, d: usize) -> bool {
+        self.near_of_lum[l].binary_search(&(d as u32)).is_ok()
+    }
+
+    /// The direct term of a near (detector, luminaire) pair by one cosine-distributed
+    /// ray from the detector (eq. 46): R(φ(r_d, r_l))·(Φ/A)·s_e when the ray meets the
+    /// luminaire's front at r_l and Θ(r_d, r_l) = 1, else 0. Since k dA = cos θ_d dω / π,
+    /// this is unbiased for E_lum of eq. 23, and bounded by Φ/A.
+    fn near_direct(&self, p: &NearPair, rng: &mut Pcg64, out: &mut Stokes) {
+        let det = &self.detectors[p.detector as usize];
+        let l = &self.scene.luminaires[p.luminaire as usize];
+        let dir = cosine_direction(det.normal, det.tangent, rng);
+        if dir.dot(l.normal) >= 0.0 {
+            return; // towards the luminaire's back, or along its plane
+        }
+        let Some(t) = l.region.intersect(det.position, dir) else {
+            return;
+        };
+        if !(t > 0.0) {
+            return;
+        }
+        let src = SurfacePoint {
+            position: det.position + dir * t,
+            normal: l.normal,
+            tangent: l.tangent,
+            on: &l.on_parts,
+        };
+        if !p.clear
+            && !self
+                .geom
+                .visible(det.position, det.on, src.position, src.on)
+        {
+            return;
+        }
+        if let Some(lk) = link(det, &src) {
+            *out += detector_block(self.polarization, Direction::Forward, &lk) * p.exitance;
+        }
+    }
+
     /// One forward walk, its local estimates added into `acc` (one entry per detector).
     /// Returns (nodes, local estimates).
     fn walk(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64) {
@@ -717,6 +822,11 @@ impl<'a> Ctx<'a> {
                 // A capped path of one detector has more vertices than the cap.
                 capped |= vertices > MAX_COLLISIONS;
             }
+            // The near detectors' direct terms, whatever the estimator (eq. 46).
+            for p in &self.near_pairs {
+                self.near_direct(p, &mut rng, &mut acc[p.detector as usize]);
+            }
+            estimates += self.near_pairs.len() as u64;
             for ((a, s), s2) in acc
                 .iter_mut()
                 .zip(tally.sum.iter_mut())

@@ -120,9 +120,45 @@ fn gap(p: DVec3, c: DVec3, d: f64) -> f64 {
     (p - c).length() - 0.5 * d
 }
 
+/// Largest number of levels a detector's integral may split beyond
+/// [`Accuracy::max_inner_depth`] when the detector is near the source's plane
+/// ([`detector_depth`]): 2^-50 ≈ 1e-15, the relative resolution of f64 positions.
+pub const MAX_NEAR_FIELD_LEVELS: u32 = 50;
+
+/// The depth to which the source-side integral of a detector at `recv` may split: the
+/// default [`Accuracy::max_inner_depth`], plus ⌈log2(D / 8h)⌉ levels when the detector
+/// lies at a distance h < D/8 from the plane of a source of diameter D (at most
+/// [`MAX_NEAR_FIELD_LEVELS`] more).
+///
+/// Near a planar source the kernel at a detector is a peak of width h about the
+/// detector's foot (k = h²/(π(ρ² + h²)²) under a parallel source). The distance/size rule
+/// refines the cells there until they are about h across, and the frame-pole rule splits
+/// the cells holding a pole to the largest depth: with a fixed depth, cells of D·2^-10
+/// stop both before the peak is resolved once h ≪ D·2^-10 (a detector 1e-6 below a lamp
+/// of radius 0.05 read 0.24 instead of 127.3: issue 11, finding 10). With the extra levels
+/// the smallest cells are at most h/128, so the integral is resolved as it is at h ~ D
+/// (the problem is self-similar in h). Patch receivers keep the fixed depth: their points
+/// are the outer rule's Gauss points, never that close to another plane.
+pub fn detector_depth(recv: &SurfacePoint, src: &Source, acc: &Accuracy) -> u32 {
+    let h = src.region.plane_distance(recv.position).abs();
+    let d = src.region.diameter();
+    let extra = if h < d / 8.0 {
+        // h may be 0 (a detector in the source's plane, where k = 0): capped.
+        (d / (8.0 * h))
+            .log2()
+            .ceil()
+            .min(MAX_NEAR_FIELD_LEVELS as f64)
+    } else {
+        0.0
+    };
+    acc.max_inner_depth + extra as u32
+}
+
 /// ∫_{source} block(recv ← r') dA' over the source region, adaptively.
 ///
-/// `check_visibility` false means Θ is known to be 1 for this pair of parts.
+/// `check_visibility` false means Θ is known to be 1 for this pair of parts. A detector
+/// (`Response::Detector`) near the source's plane is refined deeper
+/// ([`detector_depth`]).
 #[allow(clippy::too_many_arguments)]
 pub fn point_from_source(
     recv: &SurfacePoint,
@@ -134,6 +170,10 @@ pub fn point_from_source(
     acc: &Accuracy,
 ) -> Mueller {
     let mut sum = Mueller::zeros();
+    let max_depth = match response {
+        Response::Detector => detector_depth(recv, src, acc),
+        Response::Surface(_) => acc.max_inner_depth,
+    };
     inner(
         recv,
         response,
@@ -143,6 +183,7 @@ pub fn point_from_source(
         geometry,
         check_visibility,
         acc,
+        max_depth,
         0,
         &mut sum,
     );
@@ -159,6 +200,7 @@ fn inner(
     geometry: &Geometry,
     check_visibility: bool,
     acc: &Accuracy,
+    max_depth: u32,
     depth: u32,
     sum: &mut Mueller,
 ) {
@@ -169,14 +211,14 @@ fn inner(
     // basis then reproduces separate solves to rounding).
     let ratio = if region.too_wide()
         || (check_visibility && depth < acc.min_shadow_depth)
-        || (depth < acc.max_inner_depth && holds_frame_pole(recv, src, region, c, d))
+        || (depth < max_depth && holds_frame_pole(recv, src, region, c, d))
     {
         0.0
     } else {
         gap(recv.position, c, d) / d
     };
     let split = |sum: &mut Mueller| {
-        for sub in region.split4() {
+        for sub in region.split_adaptive() {
             inner(
                 recv,
                 response,
@@ -186,6 +228,7 @@ fn inner(
                 geometry,
                 check_visibility,
                 acc,
+                max_depth,
                 depth + 1,
                 sum,
             );
@@ -193,7 +236,7 @@ fn inner(
     };
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
-        None if depth >= acc.max_inner_depth => 6,
+        None if depth >= max_depth => 6,
         None => return split(sum),
     };
     if check_visibility && depth < acc.max_shadow_depth {
@@ -348,7 +391,7 @@ fn outer(
         Some(n) => n,
         None if depth >= acc.max_outer_depth => acc.outer_leaf_order,
         None => {
-            for sub in region.split4() {
+            for sub in region.split_adaptive() {
                 outer(
                     recv,
                     &sub,
