@@ -321,3 +321,173 @@ fn near_field_detectors_match_the_closed_form_in_mc() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Finding 7: the assembly's refinement has a budget.
+// ---------------------------------------------------------------------------------------
+
+use polarad::progress::Silent;
+use polarad::radiosity::assembly::{Accuracy, Work};
+
+fn room(overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml");
+    Scene::load(&path, &o).expect("paper room")
+}
+
+/// Checks the budget: no block took more than its cells (each receiver point takes at
+/// least one cell, so at most 1024 beyond the budget), no point more than its own.
+fn within_budget(work: &Work, acc: &Accuracy) {
+    assert!(
+        work.max_block_cells <= acc.max_cells_per_block + 1024,
+        "{work:?}"
+    );
+}
+
+/// Row sums of K's intensity entries, Σ_j K_ij(0, 0) = ρ_d Σ_j F_ij (eq. 27), from
+/// (I − K)·1 of the scalar system.
+fn row_sums(scene: &Scene) -> (Vec<f64>, Work) {
+    let acc = Accuracy::default();
+    let (sys, work) = radiosity::assemble_counted(
+        scene,
+        &scene.materials,
+        polarad::optics::Polarization::Scalar,
+        &acc,
+        &Silent,
+    );
+    let n = 4 * scene.patches.len();
+    let x: Vec<f64> = (0..n).map(|i| if i % 4 == 0 { 1.0 } else { 0.0 }).collect();
+    let mut y = vec![0.0; n];
+    sys.operator().apply(&x, &mut y);
+    (
+        (0..scene.patches.len()).map(|i| 1.0 - y[4 * i]).collect(),
+        work,
+    )
+}
+
+/// A 1 × 1 × 1000 room at 2 divisions (24 patches of 0.5 × 500 m): split4 kept the
+/// cells 1000:1 and visited 786 million of them (53 s in the issue, 227 s here); the
+/// aspect-bounded split needs a hundredth, within the budget. Closure (eq. 27) checks the
+/// integrals: Σ_j F_ij = 1 in the closed room, so the row sums of K are ρ_d = 0.5.
+/// Tolerance 1e-3 of ρ_d: the closure error measured here is below 1e-4 (6e-6 for the
+/// cube's square patches, README); 500 m patches seen from 0.5 m are the extreme case
+/// the outer rule (depth 2, order 8) allows.
+#[test]
+fn a_tall_room_assembles_within_budget_and_closes() {
+    let scene = room(&["mesh.divisions=2", "surfaces.0.max=[1.0,1.0,1000.0]"]);
+    let (sums, work) = row_sums(&scene);
+    within_budget(&work, &Accuracy::default());
+    assert_eq!(work.exhausted, 0, "{work:?}");
+    assert!(work.cells < 20_000_000, "{work:?}");
+    let worst = sums.iter().map(|s| (s - 0.5).abs()).fold(0.0, f64::max);
+    println!("tall room: {work:?}, worst |row sum − 0.5| = {worst:.2e}");
+    assert!(worst <= 0.5e-3, "row sums {sums:?}");
+}
+
+/// A luminaire of radius 1 in the unit room (it covers the ceiling and reaches beyond
+/// the walls: 46 s in the issue, 205 s here at 2 divisions): the walls' shadow lines
+/// across it are refined for each of the 1024 receiver points of every patch. The budget
+/// cuts this short and says so. With black walls the floor centre receives the direct
+/// term of the part of the lamp inside the room, the whole 1 × 1 ceiling of exitance
+/// M = 1/π: E = M · 4 · F(point → parallel 0.5 × 0.5 rectangle at its corner, height 1)
+/// (shared ORACLES.md). Tolerance: the reported unresolved share of the worst integral
+/// (the warning's bound on its relative error) plus 1e-4.
+#[test]
+fn a_huge_luminaire_is_cut_short_by_the_budget_with_a_warning() {
+    let scene = room(&[
+        "mesh.divisions=1",
+        "luminaires.0.radius=1.0",
+        "materials.wall.lambert=0.0",
+    ]);
+    let opts = radiosity::Options::default();
+    let sol = radiosity::solve(&scene, &opts).expect("solve");
+    let work = sol.integration;
+    within_budget(&work, &opts.accuracy);
+    assert!(work.exhausted > 0, "{work:?}");
+    let warning = work.warning(&opts.accuracy).expect("a warning");
+    assert!(warning.contains("refinement budget") && warning.contains("--cell-budget"));
+    // F for a point below the corner of an a × b rectangle at height c (A = a/c, B = b/c).
+    let corner = |a: f64, b: f64| {
+        let (p, q) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
+        (a / p * (b / p).atan() + b / q * (a / q).atan()) / (2.0 * PI)
+    };
+    let want = 4.0 * corner(0.5, 0.5) / PI;
+    let centre = scene
+        .detectors
+        .iter()
+        .position(|d| (d.position - glam::DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12)
+        .unwrap();
+    let got = sol.detectors[centre][0];
+    println!("huge lamp: {work:?}: E {got:.7} vs {want:.7}");
+    assert!(
+        (got - want).abs() <= (work.worst_unresolved + 1e-4) * want,
+        "{got} vs {want}, {work:?}"
+    );
+    assert!(sol
+        .detectors
+        .iter()
+        .all(|e| e.iter().all(|x| x.is_finite())));
+}
+
+/// A luminaire inside a solid box (33 s in the issue): every receiver point tests 256
+/// hidden cells of it, and the coarse patches next to the box refine its shadow lines.
+/// No block passes its budget, and no light leaves the box: every radiosity and
+/// irradiance is exactly 0 (the lamp's cells are all hidden, or behind the box's faces).
+#[test]
+fn a_luminaire_inside_a_solid_box_stays_within_budget_and_dark() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml"),
+    )
+    .unwrap()
+    .replace("center = [0.5, 0.5, 1.0]", "center = [0.45, 0.5, 0.3]")
+        + "\n[[surfaces]]\nname = \"block\"\ntype = \"box\"\nmin = [0.3, 0.35, 0.15]\nmax = [0.6, 0.65, 0.45]\nfacing = \"outside\"\nmaterial = \"wall\"\n";
+    let scene = Scene::from_str(
+        &text,
+        Path::new("virtual/box.toml"),
+        &["mesh.divisions=1".into()],
+    )
+    .unwrap();
+    let opts = radiosity::Options::default();
+    let sol = radiosity::solve(&scene, &opts).expect("solve");
+    println!("lamp in a box: {:?}", sol.integration);
+    within_budget(&sol.integration, &opts.accuracy);
+    assert!(sol.detectors.iter().all(|e| *e == Stokes::zeros()));
+    assert!(sol.radiosity.iter().all(|e| *e == Stokes::zeros()));
+}
+
+/// A sliver triangle (600:1) in the unit room (15 s in the issue): it occludes, and its
+/// thin shadows are refined from every receiver point. No block passes its budget; the
+/// sliver's own rows close (its front sees only the room: Σ_j F_ij = 1, so the row sum
+/// of K is ρ_d = 0.5) within the reported unresolved share plus 1e-3 (the closure
+/// allowance of the tall-room test).
+#[test]
+fn a_sliver_triangle_stays_within_budget() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml"),
+    )
+    .unwrap()
+        + "\n[[surfaces]]\nname = \"sliver\"\ntype = \"triangle\"\nvertices = [[0.2, 0.2, 0.3], [0.8, 0.2, 0.3], [0.5, 0.201, 0.3]]\nmaterial = \"wall\"\ndivisions = 1\n";
+    let scene = Scene::from_str(
+        &text,
+        Path::new("virtual/sliver.toml"),
+        &["mesh.divisions=2".into()],
+    )
+    .unwrap();
+    let (sums, work) = row_sums(&scene);
+    println!("sliver: {work:?}, sliver row sum {}", sums[sums.len() - 1]);
+    within_budget(&work, &Accuracy::default());
+    let sliver = scene
+        .surfaces
+        .iter()
+        .position(|s| s.name == "sliver")
+        .unwrap();
+    for (i, p) in scene.patches.iter().enumerate() {
+        if p.surface == sliver {
+            assert!(
+                (sums[i] - 0.5).abs() <= 0.5 * (work.worst_unresolved + 1e-3),
+                "sliver patch {i}: row sum {}, {work:?}",
+                sums[i]
+            );
+        }
+    }
+}

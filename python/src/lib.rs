@@ -654,6 +654,10 @@ impl Scene {
             detector_sets: detector_set_stats(scene, &sol.detectors),
             method: Some("dense".to_string()),
             hierarchical: None,
+            integration: Some(polarad::report::records::IntegrationRecord::new(
+                &sol.integration,
+                &opts.accuracy,
+            )),
         };
         let summary = to_json_py(py, &summary)?;
         self.result(

@@ -9,8 +9,8 @@ use polarad::radiosity::hierarchy::{self, HierOptions};
 use polarad::radiosity::{self, solvers::SolverKind};
 use polarad::report::output;
 use polarad::report::records::{
-    detector_set_stats, scene_fingerprint, to_json, HierarchicalRecord, SolveSummary,
-    FORMAT_VERSION,
+    detector_set_stats, scene_fingerprint, to_json, HierarchicalRecord, IntegrationRecord,
+    SolveSummary, FORMAT_VERSION,
 };
 use std::path::PathBuf;
 
@@ -39,6 +39,11 @@ pub struct SolveArgs {
     /// Polarization-blind transport: only ρ11 (Q = U = V = 0).
     #[arg(long)]
     pub scalar: bool,
+    /// Refinement budget of the dense method's integrals: source-side cells per block
+    /// (default 131072; a point's integral takes at most 16384, or an eighth of a larger
+    /// budget). When it runs out the result is still computed, with a warning.
+    #[arg(long, value_name = "CELLS")]
+    pub cell_budget: Option<u64>,
 }
 
 /// The discretization `polarad solve` uses.
@@ -83,6 +88,16 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         ));
     }
     check_tol(a.tol)?;
+    if let Some(b) = a.cell_budget {
+        if method != Method::Dense {
+            return Err(Error::input("--cell-budget applies only to --method dense"));
+        }
+        if !(1024..=1u64 << 40).contains(&b) {
+            return Err(Error::input(format!(
+                "--cell-budget must lie in 1024..=2^40 cells per block, got {b}"
+            )));
+        }
+    }
     if method == Method::Hierarchical {
         return run_hierarchical(
             a,
@@ -100,12 +115,16 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     // Taken before any work: a second run into the same --out fails at once.
     let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
-    let opts = radiosity::Options {
+    let mut opts = radiosity::Options {
         solver,
         tol: a.tol,
         polarization,
         ..Default::default()
     };
+    if let Some(b) = a.cell_budget {
+        opts.accuracy.max_cells_per_block = b;
+        opts.accuracy.max_cells_per_point = opts.accuracy.max_cells_per_point.max(b / 8);
+    }
     let sol = radiosity::solve_with(&scene, &opts, &TerminalProgress::new(quiet))?;
     let summary = SolveSummary {
         format_version: FORMAT_VERSION,
@@ -129,6 +148,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         detector_sets: detector_set_stats(&scene, &sol.detectors),
         method: Some("dense".to_string()),
         hierarchical: None,
+        integration: Some(IntegrationRecord::new(&sol.integration, &opts.accuracy)),
     };
     set.write(
         "detectors.csv",
@@ -162,6 +182,9 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         "wrote {}/{{detectors.csv, patches.csv, summary.json}}",
         out.display()
     );
+    if let Some(w) = sol.integration.warning(&opts.accuracy) {
+        eprintln!("{w}");
+    }
     Ok(())
 }
 
@@ -225,6 +248,7 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
             coarse_links: coarse.stats.links,
             total_seconds,
         }),
+        integration: None,
     };
     set.write(
         "detectors.csv",

@@ -71,6 +71,75 @@ pub struct Accuracy {
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
     /// last one a region is split.
     pub thresholds: [f64; 4],
+    /// The refinement budget of one point's source-side integral: at most this many
+    /// cells are visited (a cell that would be split once it is spent is integrated
+    /// whole, at order 6, and counted in [`Work`]).
+    pub max_cells_per_point: u64,
+    /// The refinement budget of one block (K_ij, or B_lum,i of one luminaire): the cells
+    /// of all its receiver points together, shared out evenly among the points still to
+    /// come (each at most [`Accuracy::max_cells_per_point`]).
+    pub max_cells_per_block: u64,
+}
+
+/// What the adaptive integrals did, and what their refinement budget cut short. Sums of
+/// counts and a maximum, so the same whatever the number of threads.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Work {
+    /// Source-side cells visited.
+    pub cells: u64,
+    /// The most cells one block (or one detector term) took.
+    pub max_block_cells: u64,
+    /// Integrals (blocks K_ij, B_lum,i, detector terms G_dj and E_lum) whose budget ran
+    /// out before the rules were satisfied.
+    pub exhausted: u64,
+    /// The largest share of one such integral's intensity (its (0, 0) entry) that came
+    /// from cells integrated whole for want of budget: a rough bound on its relative
+    /// error (0 when no budget ran out).
+    pub worst_unresolved: f64,
+}
+
+impl Work {
+    /// Both together.
+    pub fn merged(mut self, other: Work) -> Work {
+        self.cells += other.cells;
+        self.max_block_cells = self.max_block_cells.max(other.max_block_cells);
+        self.exhausted += other.exhausted;
+        self.worst_unresolved = self.worst_unresolved.max(other.worst_unresolved);
+        self
+    }
+
+    /// The warning to print when some budget ran out (None otherwise).
+    pub fn warning(&self, acc: &Accuracy) -> Option<String> {
+        (self.exhausted > 0).then(|| {
+            format!(
+                "warning: the refinement budget ({} cells per point, {} per block) ran out in \
+                 {} integrals; up to {:.2}% of one of them was integrated without the \
+                 splitting its rules ask for, so the result may be less accurate than they \
+                 aim for (~1e-5). Patches much larger than their distance to others (a coarse \
+                 mesh next to an occluder, a very large luminaire, slivers) cause this: cut \
+                 the surfaces finer (divisions, patch_size) or raise the budget \
+                 (--cell-budget); summary.json \"integration\" has the counts",
+                acc.max_cells_per_point,
+                acc.max_cells_per_block,
+                self.exhausted,
+                100.0 * self.worst_unresolved
+            )
+        })
+    }
+
+    /// Records one integral of intensity `total` ((0, 0) entry) of which `unresolved`
+    /// came from cells the budget left unsplit.
+    fn record(&mut self, exhausted: bool, unresolved: f64, total: f64) {
+        if exhausted {
+            self.exhausted += 1;
+            let share = if total.abs() > 0.0 {
+                (unresolved / total.abs()).min(1.0)
+            } else {
+                0.0
+            };
+            self.worst_unresolved = self.worst_unresolved.max(share);
+        }
+    }
 }
 
 impl Accuracy {
@@ -93,6 +162,12 @@ impl Default for Accuracy {
             max_shadow_depth: 9,
             min_shadow_depth: 0,
             thresholds: [3.0, 1.5, 0.75, 0.4],
+            // Measured (cells per point, per block): the paper room 537 / 66960 (the
+            // touching pairs: 1024 receiver points), a floating box at 8 divisions
+            // 5465 / 66960, a sliver triangle 7577 / 66960; 2 divisions, with their
+            // 0.5 m patches next to the box, reach 182525 per block (and warn).
+            max_cells_per_point: 1 << 14,
+            max_cells_per_block: 1 << 17,
         }
     }
 }
@@ -169,11 +244,75 @@ pub fn point_from_source(
     check_visibility: bool,
     acc: &Accuracy,
 ) -> Mueller {
+    let mut work = Work::default();
+    point_from_source_counted(
+        recv,
+        response,
+        polarization,
+        src,
+        geometry,
+        check_visibility,
+        acc,
+        &mut work,
+    )
+}
+
+/// [`point_from_source`] within the budget [`Accuracy::max_cells_per_point`], its cells
+/// and any exhausted budget added to `work`.
+#[allow(clippy::too_many_arguments)]
+pub fn point_from_source_counted(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    work: &mut Work,
+) -> Mueller {
+    let (m, cut) = point_within(
+        recv,
+        response,
+        polarization,
+        src,
+        geometry,
+        check_visibility,
+        acc,
+        acc.max_cells_per_point,
+        work,
+    );
+    work.record(cut.exhausted, cut.unresolved, m[(0, 0)]);
+    m
+}
+
+/// What a budget cut short in one point's integral.
+#[derive(Clone, Copy, Debug, Default)]
+struct Cut {
+    exhausted: bool,
+    /// The (0, 0) contribution of the cells integrated whole for want of budget.
+    unresolved: f64,
+}
+
+/// The integral over the source with at most `allowance` cells (cells added to `work`).
+#[allow(clippy::too_many_arguments)]
+fn point_within(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    allowance: u64,
+    work: &mut Work,
+) -> (Mueller, Cut) {
     let mut sum = Mueller::zeros();
     let max_depth = match response {
         Response::Detector => detector_depth(recv, src, acc),
         Response::Surface(_) => acc.max_inner_depth,
     };
+    let mut budget = allowance.max(1);
+    let mut cut = Cut::default();
     inner(
         recv,
         response,
@@ -185,9 +324,14 @@ pub fn point_from_source(
         acc,
         max_depth,
         0,
+        &mut budget,
+        &mut cut,
         &mut sum,
     );
-    sum
+    let used = allowance.max(1) - budget;
+    work.cells += used;
+    work.max_block_cells = work.max_block_cells.max(used);
+    (sum, cut)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -202,8 +346,13 @@ fn inner(
     acc: &Accuracy,
     max_depth: u32,
     depth: u32,
+    budget: &mut u64,
+    cut: &mut Cut,
     sum: &mut Mueller,
 ) {
+    *budget = budget.saturating_sub(1);
+    // Four more cells must fit in the budget for this one to be split.
+    let can_split = *budget >= 4;
     let c = region.centroid();
     let d = region.diameter();
     // The cells split near frame poles do not depend on the material or the mode, so that
@@ -217,7 +366,7 @@ fn inner(
     } else {
         gap(recv.position, c, d) / d
     };
-    let split = |sum: &mut Mueller| {
+    let split = |budget: &mut u64, cut: &mut Cut, sum: &mut Mueller| {
         for sub in region.split_adaptive() {
             inner(
                 recv,
@@ -230,15 +379,25 @@ fn inner(
                 acc,
                 max_depth,
                 depth + 1,
+                budget,
+                cut,
                 sum,
             );
         }
     };
+    // Whether the rules asked for a split that the budget refused.
+    let mut forced = false;
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
         None if depth >= max_depth => 6,
-        None => return split(sum),
+        None if can_split => return split(budget, cut, sum),
+        None => {
+            forced = true;
+            6
+        }
     };
+    // Every Gauss point known to see the source (no ray needed again).
+    let mut all_seen = false;
     if check_visibility && depth < acc.max_shadow_depth {
         // A shadow edge crossing the cell: refine where the visibility changes, since a
         // Gauss rule cannot integrate a discontinuity.
@@ -260,9 +419,16 @@ fn inner(
             return;
         }
         if hidden {
-            return split(sum);
+            if can_split {
+                return split(budget, cut, sum);
+            }
+            forced = true;
+        } else {
+            all_seen = true;
         }
     }
+    let check_points = check_visibility && !all_seen;
+    let before = sum[(0, 0)];
     let source_point = |p: DVec3| SurfacePoint {
         position: p,
         normal: src.normal,
@@ -276,23 +442,27 @@ fn inner(
             let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
                 return;
             };
-            if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
+            if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
                 return;
             }
             acc00 += intensity_transfer(response, cos_i, k) * w;
         });
         sum[(0, 0)] += acc00;
-        return;
+    } else {
+        region.for_each_gauss(order, |p, w| {
+            let Some(l) = link(recv, &source_point(p)) else {
+                return;
+            };
+            if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
+                return;
+            }
+            *sum += transfer(response, polarization, Direction::Forward, &l) * w;
+        });
     }
-    region.for_each_gauss(order, |p, w| {
-        let Some(l) = link(recv, &source_point(p)) else {
-            return;
-        };
-        if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
-            return;
-        }
-        *sum += transfer(response, polarization, Direction::Forward, &l) * w;
-    });
+    if forced {
+        cut.exhausted = true;
+        cut.unresolved += (sum[(0, 0)] - before).abs();
+    }
 }
 
 /// Whether the cell holds (or nearly holds) a pole of the meridian frames: the point where
@@ -340,6 +510,32 @@ pub fn region_from_source(
     check_visibility: bool,
     acc: &Accuracy,
 ) -> Mueller {
+    let mut work = Work::default();
+    region_from_source_counted(
+        recv,
+        polarization,
+        src,
+        geometry,
+        check_visibility,
+        acc,
+        &mut work,
+    )
+}
+
+/// [`region_from_source`] within the budget [`Accuracy::max_cells_per_block`]: the
+/// receiver's Gauss points are found first, and each point's source-side integral gets
+/// an even share of what the points before it left (at most
+/// [`Accuracy::max_cells_per_point`], at least one cell). Cells and any exhausted budget
+/// are added to `work`.
+pub fn region_from_source_counted(
+    recv: &Receiver,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    work: &mut Work,
+) -> Mueller {
     // Quick rejection: the source wholly behind the receiver's plane or vice versa.
     let (_, hi) = src.region.plane_extent(recv.region.anchor(), recv.normal);
     let (_, hi2) = recv.region.plane_extent(src.region.anchor(), src.normal);
@@ -347,38 +543,54 @@ pub fn region_from_source(
     if hi <= 1e-12 * scale || hi2 <= 1e-12 * scale {
         return Mueller::zeros();
     }
-    let mut sum = Mueller::zeros();
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
-    outer(
-        recv,
-        &recv.region,
-        polarization,
-        src,
-        src_c,
-        src_d,
-        geometry,
-        check_visibility,
-        acc,
-        0,
-        &mut sum,
-    );
+    let mut points = Vec::new();
+    outer(&recv.region, src_c, src_d, acc, 0, &mut points);
+    let mut sum = Mueller::zeros();
+    let mut left = acc.max_cells_per_block;
+    let (mut exhausted, mut unresolved) = (false, 0.0);
+    let n = points.len() as u64;
+    let start = work.cells;
+    for (i, (p, w)) in points.into_iter().enumerate() {
+        let allowance = (left / (n - i as u64)).clamp(1, acc.max_cells_per_point);
+        let rp = SurfacePoint {
+            position: p,
+            normal: recv.normal,
+            tangent: recv.tangent,
+            on: recv.on,
+        };
+        let before = work.cells;
+        let (block, cut) = point_within(
+            &rp,
+            Response::Surface(recv.material),
+            polarization,
+            src,
+            geometry,
+            check_visibility,
+            acc,
+            allowance,
+            work,
+        );
+        left = left.saturating_sub(work.cells - before);
+        exhausted |= cut.exhausted;
+        unresolved += cut.unresolved * w;
+        sum += block * w;
+    }
+    work.record(exhausted, unresolved, sum[(0, 0)]);
+    work.max_block_cells = work.max_block_cells.max(work.cells - start);
     sum / recv.region.area()
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The receiver-side rule: the Gauss points (and weights) of the receiving region, split
+/// near the source.
 fn outer(
-    recv: &Receiver,
     region: &Region,
-    polarization: Polarization,
-    src: &Source,
     src_c: DVec3,
     src_d: f64,
-    geometry: &Geometry,
-    check_visibility: bool,
     acc: &Accuracy,
     depth: u32,
-    sum: &mut Mueller,
+    points: &mut Vec<(DVec3, f64)>,
 ) {
     let c = region.centroid();
     let d = region.diameter();
@@ -392,39 +604,10 @@ fn outer(
         None if depth >= acc.max_outer_depth => acc.outer_leaf_order,
         None => {
             for sub in region.split_adaptive() {
-                outer(
-                    recv,
-                    &sub,
-                    polarization,
-                    src,
-                    src_c,
-                    src_d,
-                    geometry,
-                    check_visibility,
-                    acc,
-                    depth + 1,
-                    sum,
-                );
+                outer(&sub, src_c, src_d, acc, depth + 1, points);
             }
             return;
         }
     };
-    region.for_each_gauss(order, |p, w| {
-        let rp = SurfacePoint {
-            position: p,
-            normal: recv.normal,
-            tangent: recv.tangent,
-            on: recv.on,
-        };
-        let block = point_from_source(
-            &rp,
-            Response::Surface(recv.material),
-            polarization,
-            src,
-            geometry,
-            check_visibility,
-            acc,
-        );
-        *sum += block * w;
-    });
+    region.for_each_gauss(order, |p, w| points.push((p, w)));
 }

@@ -19,7 +19,7 @@ use crate::optics::material::Material;
 use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress, Silent};
 use crate::radiosity::assembly::{
-    point_from_source, region_from_source, Accuracy, Receiver, Source,
+    point_from_source_counted, region_from_source_counted, Accuracy, Receiver, Source, Work,
 };
 use crate::radiosity::solvers::{SolveReport, SolverKind, SolverOptions};
 use crate::scene::Scene;
@@ -65,6 +65,10 @@ pub struct Solution {
     pub gather_seconds: f64,
     /// Bytes of the dense matrices the solve held at once.
     pub matrix_bytes: u64,
+    /// What the adaptive integrals of the assembly and the gather did, and how often
+    /// their refinement budget ran out ([`Work::exhausted`] > 0: the result may be less
+    /// accurate than the rules aim for; the command line warns).
+    pub integration: Work,
 }
 
 /// MemAvailable from /proc/meminfo, in bytes.
@@ -133,8 +137,19 @@ pub fn assemble_with(
     acc: &Accuracy,
     progress: &dyn Progress,
 ) -> System {
-    let (a, b) = assemble_dense(scene, materials, polarization, acc, progress);
-    System::new(Box::new(a), b)
+    assemble_counted(scene, materials, polarization, acc, progress).0
+}
+
+/// [`assemble_with`] and the work of its integrals.
+pub fn assemble_counted(
+    scene: &Scene,
+    materials: &[Material],
+    polarization: Polarization,
+    acc: &Accuracy,
+    progress: &dyn Progress,
+) -> (System, Work) {
+    let (a, b, work) = assemble_dense(scene, materials, polarization, acc, progress);
+    (System::new(Box::new(a), b), work)
 }
 
 /// A = I − K (column-major) and b of [`assemble_with`].
@@ -144,7 +159,7 @@ fn assemble_dense(
     polarization: Polarization,
     acc: &Accuracy,
     progress: &dyn Progress,
-) -> (DenseOperator, Vec<f64>) {
+) -> (DenseOperator, Vec<f64>, Work) {
     let np = scene.patches.len();
     progress.begin("assembly", np as u64, "patches");
     let n = 4 * np;
@@ -152,41 +167,59 @@ fn assemble_dense(
     let parts_on: Vec<[usize; 1]> = scene.patches.iter().map(|p| [p.part]).collect();
     let mut a = vec![0.0; n * n];
     // Column block j holds K_ij for every receiver i: the light leaving patch j.
-    a.par_chunks_mut(4 * n).enumerate().for_each(|(j, cols)| {
-        let pj = &scene.patches[j];
-        let src = Source::patch(pj, &parts_on[j]);
-        for (i, pi) in scene.patches.iter().enumerate() {
-            if pi.part == pj.part {
-                continue; // coplanar: k = 0
-            }
-            let recv = Receiver {
-                region: pi.region,
-                normal: pi.normal,
-                tangent: pi.tangent,
-                on: &parts_on[i],
-                material: &materials[pi.material],
-            };
-            let check = !geom.parts_clear(pi.part, pj.part);
-            let k = region_from_source(&recv, polarization, &src, geom, check, acc);
-            for c in 0..4 {
-                for r in 0..4 {
-                    cols[c * n + 4 * i + r] = -k[(r, c)];
+    let work = a
+        .par_chunks_mut(4 * n)
+        .enumerate()
+        .map(|(j, cols)| {
+            let mut work = Work::default();
+            let pj = &scene.patches[j];
+            let src = Source::patch(pj, &parts_on[j]);
+            for (i, pi) in scene.patches.iter().enumerate() {
+                if pi.part == pj.part {
+                    continue; // coplanar: k = 0
+                }
+                let recv = Receiver {
+                    region: pi.region,
+                    normal: pi.normal,
+                    tangent: pi.tangent,
+                    on: &parts_on[i],
+                    material: &materials[pi.material],
+                };
+                let check = !geom.parts_clear(pi.part, pj.part);
+                let k = region_from_source_counted(
+                    &recv,
+                    polarization,
+                    &src,
+                    geom,
+                    check,
+                    acc,
+                    &mut work,
+                );
+                for c in 0..4 {
+                    for r in 0..4 {
+                        cols[c * n + 4 * i + r] = -k[(r, c)];
+                    }
                 }
             }
-        }
-        for c in 0..4 {
-            cols[c * n + 4 * j + c] += 1.0;
-        }
-        progress.advance(1);
-    });
+            for c in 0..4 {
+                cols[c * n + 4 * j + c] += 1.0;
+            }
+            progress.advance(1);
+            work
+        })
+        .reduce(Work::default, Work::merged);
     progress.end();
-    let b = source_term_with(scene, materials, polarization, acc);
-    (DenseOperator::from_column_major(n, a), b)
+    let (b, source_work) = source_term_with(scene, materials, polarization, acc);
+    (
+        DenseOperator::from_column_major(n, a),
+        b,
+        work.merged(source_work),
+    )
 }
 
 /// B_e + B_lum per patch, flattened.
 pub fn source_term(scene: &Scene, polarization: Polarization, acc: &Accuracy) -> Vec<f64> {
-    source_term_with(scene, &scene.materials, polarization, acc)
+    source_term_with(scene, &scene.materials, polarization, acc).0
 }
 
 fn source_term_with(
@@ -194,9 +227,9 @@ fn source_term_with(
     materials: &[Material],
     polarization: Polarization,
     acc: &Accuracy,
-) -> Vec<f64> {
+) -> (Vec<f64>, Work) {
     let lum_clear = luminaire_clear(scene);
-    let per_patch: Vec<Stokes> = scene
+    let per_patch: Vec<(Stokes, Work)> = scene
         .patches
         .par_iter()
         .map(|p| {
@@ -209,10 +242,29 @@ fn source_term_with(
                 on: &on,
                 material: mat,
             };
-            receiver_source(scene, &recv, p.part, polarization, acc, &lum_clear)
+            let mut work = Work::default();
+            let b = receiver_source_counted(
+                scene,
+                &recv,
+                p.part,
+                polarization,
+                acc,
+                &lum_clear,
+                &mut work,
+            );
+            (b, work)
         })
         .collect();
-    per_patch.iter().flat_map(|s| s.iter().copied()).collect()
+    let work = per_patch
+        .iter()
+        .fold(Work::default(), |w, (_, x)| w.merged(*x));
+    (
+        per_patch
+            .iter()
+            .flat_map(|(s, _)| s.iter().copied())
+            .collect(),
+        work,
+    )
 }
 
 /// For each luminaire and part: whether Θ = 1 between them.
@@ -238,6 +290,20 @@ pub(crate) fn receiver_source(
     acc: &Accuracy,
     lum_clear: &[Vec<bool>],
 ) -> Stokes {
+    let mut work = Work::default();
+    receiver_source_counted(scene, recv, part, polarization, acc, lum_clear, &mut work)
+}
+
+/// [`receiver_source`], its integrals' work added to `work`.
+pub(crate) fn receiver_source_counted(
+    scene: &Scene,
+    recv: &Receiver,
+    part: usize,
+    polarization: Polarization,
+    acc: &Accuracy,
+    lum_clear: &[Vec<bool>],
+    work: &mut Work,
+) -> Stokes {
     let mat = recv.material;
     let mut b = match polarization {
         Polarization::Scalar => Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0),
@@ -245,13 +311,14 @@ pub(crate) fn receiver_source(
     };
     for (li, l) in scene.luminaires.iter().enumerate() {
         let src = Source::luminaire(l);
-        let k = region_from_source(
+        let k = region_from_source_counted(
             recv,
             polarization,
             &src,
             &scene.geometry,
             !lum_clear[li][part],
             &acc.for_luminaires(),
+            work,
         );
         b += k * l.exitance();
     }
@@ -264,6 +331,17 @@ pub(crate) fn detector_direct(
     d: &crate::scene::Detector,
     polarization: Polarization,
     acc: &Accuracy,
+) -> Stokes {
+    detector_direct_counted(scene, d, polarization, acc, &mut Work::default())
+}
+
+/// [`detector_direct`], its integrals' work added to `work`.
+pub(crate) fn detector_direct_counted(
+    scene: &Scene,
+    d: &crate::scene::Detector,
+    polarization: Polarization,
+    acc: &Accuracy,
+    work: &mut Work,
 ) -> Stokes {
     let geom = &scene.geometry;
     let recv = SurfacePoint {
@@ -281,7 +359,7 @@ pub(crate) fn detector_direct(
             &l.region,
             &l.on_parts,
         );
-        let g = point_from_source(
+        let g = point_from_source_counted(
             &recv,
             Response::Detector,
             polarization,
@@ -289,6 +367,7 @@ pub(crate) fn detector_direct(
             geom,
             check,
             &acc.for_luminaires(),
+            work,
         );
         e += g * l.exitance();
     }
@@ -302,7 +381,7 @@ pub fn gather(
     polarization: Polarization,
     acc: &Accuracy,
 ) -> Vec<Stokes> {
-    gather_with(scene, radiosity, polarization, acc, &Silent)
+    gather_with(scene, radiosity, polarization, acc, &Silent).0
 }
 
 fn gather_with(
@@ -311,12 +390,13 @@ fn gather_with(
     polarization: Polarization,
     acc: &Accuracy,
     progress: &dyn Progress,
-) -> Vec<Stokes> {
+) -> (Vec<Stokes>, Work) {
     let geom = &scene.geometry;
-    scene
+    let per: Vec<(Stokes, Work)> = scene
         .detectors
         .par_iter()
         .map(|d| {
+            let mut work = Work::default();
             let recv = SurfacePoint {
                 position: d.position,
                 normal: d.normal,
@@ -326,7 +406,7 @@ fn gather_with(
             let clear: Vec<bool> = (0..scene.parts.len())
                 .map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b))
                 .collect();
-            let mut e = detector_direct(scene, d, polarization, acc);
+            let mut e = detector_direct_counted(scene, d, polarization, acc, &mut work);
             for (j, p) in scene.patches.iter().enumerate() {
                 let b = radiosity[j];
                 if b == Stokes::zeros() || d.on_parts.contains(&p.part) {
@@ -334,7 +414,7 @@ fn gather_with(
                 }
                 let on = [p.part];
                 let src = Source::patch(p, &on);
-                let g = point_from_source(
+                let g = point_from_source_counted(
                     &recv,
                     Response::Detector,
                     polarization,
@@ -342,13 +422,16 @@ fn gather_with(
                     geom,
                     !clear[p.part],
                     acc,
+                    &mut work,
                 );
                 e += g * b;
             }
             progress.advance(1);
-            e
+            (e, work)
         })
-        .collect()
+        .collect();
+    let work = per.iter().fold(Work::default(), |w, (_, x)| w.merged(*x));
+    (per.into_iter().map(|(e, _)| e).collect(), work)
 }
 
 /// Assemble, solve and gather.
@@ -360,7 +443,7 @@ pub fn solve(scene: &Scene, opts: &Options) -> Result<Solution> {
 pub fn solve_with(scene: &Scene, opts: &Options, progress: &dyn Progress) -> Result<Solution> {
     check_memory(scene, opts)?;
     let t0 = Instant::now();
-    let system = assemble_with(
+    let (system, work) = assemble_counted(
         scene,
         &scene.materials,
         opts.polarization,
@@ -372,6 +455,7 @@ pub fn solve_with(scene: &Scene, opts: &Options, progress: &dyn Progress) -> Res
     let sol = solve_system_with(scene, &system, opts, progress)?;
     Ok(Solution {
         assembly_seconds,
+        integration: sol.integration.merged(work),
         ..sol
     })
 }
@@ -394,6 +478,8 @@ pub struct Basis {
     /// The same in polarization-blind transport (differs for polarized sources).
     b_f_scalar: Vec<f64>,
     b_l_scalar: Vec<f64>,
+    /// The work of the basis' integrals (both systems).
+    pub work: Work,
 }
 
 impl Basis {
@@ -423,16 +509,19 @@ impl Basis {
                 ..m.clone()
             })
             .collect();
-        let (a_f, b_f) = assemble_dense(scene, &fresnel, Polarization::Polarized, acc, &Silent);
-        let (a_l, b_l) = assemble_dense(scene, &lambert, Polarization::Polarized, acc, &Silent);
+        let (a_f, b_f, w_f) =
+            assemble_dense(scene, &fresnel, Polarization::Polarized, acc, &Silent);
+        let (a_l, b_l, w_l) =
+            assemble_dense(scene, &lambert, Polarization::Polarized, acc, &Silent);
         Basis {
+            work: w_f.merged(w_l),
             n: a_f.nrows(),
             a_f: a_f.into_column_major(),
             a_l: a_l.into_column_major(),
             b_f,
             b_l,
-            b_f_scalar: source_term_with(scene, &fresnel, Polarization::Scalar, acc),
-            b_l_scalar: source_term_with(scene, &lambert, Polarization::Scalar, acc),
+            b_f_scalar: source_term_with(scene, &fresnel, Polarization::Scalar, acc).0,
+            b_l_scalar: source_term_with(scene, &lambert, Polarization::Scalar, acc).0,
         }
     }
 
@@ -541,7 +630,7 @@ pub fn solve_system_with(
         .collect();
     let t1 = Instant::now();
     progress.begin("gather", scene.detectors.len() as u64, "detectors");
-    let detectors = gather_with(
+    let (detectors, integration) = gather_with(
         scene,
         &radiosity,
         opts.polarization,
@@ -558,5 +647,6 @@ pub fn solve_system_with(
         assembly_seconds: 0.0,
         gather_seconds: t1.elapsed().as_secs_f64(),
         matrix_bytes,
+        integration,
     })
 }

@@ -84,6 +84,40 @@ pub struct SolveSummary {
     /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hierarchical: Option<HierarchicalRecord>,
+    /// The adaptive integrals' work and refinement budget (absent in summaries written
+    /// before the budget existed, and for `--method hierarchical`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integration: Option<IntegrationRecord>,
+}
+
+/// What summary.json records of the adaptive integrals of a dense solve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IntegrationRecord {
+    /// Source-side cells visited (assembly and gather).
+    pub cells: u64,
+    /// Integrals whose refinement budget ran out (0 in a normal scene).
+    pub budget_exhausted: u64,
+    /// The largest share of one such integral that was integrated without the splitting
+    /// its rules asked for (a rough bound on its relative error).
+    pub worst_unresolved_share: f64,
+    /// The budgets: cells per point integral and per block.
+    pub max_cells_per_point: u64,
+    pub max_cells_per_block: u64,
+}
+
+impl IntegrationRecord {
+    pub fn new(
+        work: &crate::radiosity::assembly::Work,
+        acc: &crate::radiosity::assembly::Accuracy,
+    ) -> Self {
+        IntegrationRecord {
+            cells: work.cells,
+            budget_exhausted: work.exhausted,
+            worst_unresolved_share: work.worst_unresolved,
+            max_cells_per_point: acc.max_cells_per_point,
+            max_cells_per_block: acc.max_cells_per_block,
+        }
+    }
 }
 
 /// What summary.json records of a hierarchical solve.
