@@ -1,6 +1,6 @@
 //! `polarad export` and `polarad bench-solvers`: the exported MatrixMarket system reads
 //! back and is solved by the exported x, x matches `polarad solve`'s patches.csv, the
-//! hierarchical method is refused, and the benchmark's files parse with a row per solver.
+//! hierarchical export (leaf-level A and its factors) reads back too, and the benchmark's files parse with a row per solver.
 
 use polarad::radiosity::export::{coo_to_vector, load_mtx, SystemInfo};
 use polarad::radiosity::solvers::SolverKind;
@@ -133,20 +133,195 @@ fn the_exported_system_reads_back_and_matches_polarad_solve() {
     let _ = std::fs::remove_dir_all(&sol);
 }
 
+/// y = A v from a coordinate matrix.
+fn mul(a: &nalgebra_sparse::CooMatrix<f64>, v: &[f64]) -> Vec<f64> {
+    let mut y = vec![0.0; a.nrows()];
+    for (r, c, x) in a.triplet_iter() {
+        y[r] += x * v[c];
+    }
+    y
+}
+
+/// `export --method hierarchical`: A.mtx is the leaf-level equivalent of the hierarchy
+/// and solves with the exported x (‖A x − b‖/‖b‖ ≤ 1e-10: x is solved to 1e-12, and A
+/// differs from the operator the solver saw only in the order of its sums, ~1e-16 per
+/// term); A = I − P·L·R from the three factor files (the two sides differ only by
+/// rounding: 1e-12 of ‖A v‖ allows 1e4 ulps); x, averaged over each scene patch as `solve
+/// --method hierarchical` does, is its patches.csv (the same deterministic solve, so to
+/// rounding: 1e-9).
 #[test]
-fn hierarchical_export_is_not_available_yet() {
+fn the_hierarchical_export_reads_back_and_factors() {
+    const EPS: &str = "4e-4";
     let out = tmp("hier");
-    let o = polarad(&[
-        "export",
-        SCENE,
-        "--method",
-        "hierarchical",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not implemented"));
-    assert!(!out.exists());
+    let o = out.to_str().unwrap();
+    let text = ok(
+        &polarad(&[
+            "export",
+            SCENE,
+            "--method",
+            "hierarchical",
+            "--eps",
+            EPS,
+            "--set",
+            FRESNEL,
+            "--out",
+            o,
+            "-q",
+        ]),
+        "export --method hierarchical",
+    );
+    assert!(text.contains("the unknowns are the leaves"), "{text}");
+    let a = load_mtx(&out.join("A.mtx")).unwrap();
+    let b = coo_to_vector(&load_mtx(&out.join("b.mtx")).unwrap());
+    let x = coo_to_vector(&load_mtx(&out.join("x.mtx")).unwrap());
+    let info: SystemInfo = polarad::report::records::from_json(&out.join("system.json")).unwrap();
+    let h = info
+        .hierarchical
+        .as_ref()
+        .expect("system.json has the hierarchy");
+    let n = info.n;
+    assert_eq!(info.method, "hierarchical");
+    assert_eq!(
+        (n, info.patches, h.leaves),
+        (4 * h.leaves, h.leaves, h.leaves)
+    );
+    assert_eq!((a.nrows(), a.ncols(), b.len(), x.len()), (n, n, n, n));
+    assert_eq!(info.nnz + info.dropped_zeros, n * n);
+    assert_eq!(info.patch_areas.len(), h.leaves);
+    assert_eq!(h.leaf_elements.len(), h.leaves);
+    let res = norm(
+        &mul(&a, &x)
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| p - q)
+            .collect::<Vec<_>>(),
+    ) / norm(&b);
+    println!(
+        "hierarchical: n = {n}, nnz = {}, residual {res:.2e}",
+        info.nnz
+    );
+    assert!(res <= 1e-10, "{res}");
+
+    // A = I − P L R, checked on x and on a pseudo-random vector.
+    let p = load_mtx(&out.join("push.mtx")).unwrap();
+    let l = load_mtx(&out.join("links.mtx")).unwrap();
+    let r = load_mtx(&out.join("pull.mtx")).unwrap();
+    let ne = 4 * h.elements;
+    assert_eq!((p.nrows(), p.ncols()), (n, ne));
+    assert_eq!((l.nrows(), l.ncols()), (ne, ne));
+    assert_eq!((r.nrows(), r.ncols()), (ne, n));
+    let v: Vec<f64> = (0..n)
+        .map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.3)
+        .collect();
+    for w in [&x, &v] {
+        let av = mul(&a, w);
+        let kw = mul(&p, &mul(&l, &mul(&r, w)));
+        let diff: Vec<f64> = av
+            .iter()
+            .zip(w.iter().zip(&kw))
+            .map(|(y, (wi, k))| y - (wi - k))
+            .collect();
+        let d = norm(&diff) / norm(&av);
+        println!("‖A v − (v − P L R v)‖/‖A v‖ = {d:.2e}");
+        assert!(d <= 1e-12, "{d}");
+    }
+
+    // x against patches.csv of `solve --method hierarchical` with the same options.
+    let sol = tmp("hier-solve");
+    ok(
+        &polarad(&[
+            "solve",
+            SCENE,
+            "--method",
+            "hierarchical",
+            "--eps",
+            EPS,
+            "--set",
+            FRESNEL,
+            "--solver",
+            "jacobi",
+            "--tol",
+            "1e-12",
+            "--out",
+            sol.to_str().unwrap(),
+            "-q",
+        ]),
+        "solve --method hierarchical",
+    );
+    let scene = polarad::scene::Scene::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join(SCENE),
+        &[FRESNEL.to_string()],
+    )
+    .unwrap();
+    let hs = polarad::radiosity::hierarchy::solve(
+        &scene,
+        &polarad::radiosity::Options {
+            solver: SolverKind::Jacobi,
+            tol: 1e-12,
+            ..Default::default()
+        },
+        &polarad::radiosity::hierarchy::HierOptions {
+            eps: EPS.parse().unwrap(),
+            ..Default::default()
+        },
+        &polarad::progress::Silent,
+    )
+    .unwrap();
+    assert_eq!(hs.operator.leaves, h.leaf_elements);
+    let leaf: Vec<_> = x
+        .chunks_exact(4)
+        .map(polarad::optics::stokes::Stokes::from_column_slice)
+        .collect();
+    let means = polarad::radiosity::hierarchy::solve::patch_means(&scene, &hs.operator, &leaf);
+    let from_x: Vec<f64> = means
+        .iter()
+        .flat_map(|s| s.iter().copied().collect::<Vec<_>>())
+        .collect();
+    let (hdr, rows) = read_csv(&sol.join("patches.csv"));
+    let cols: Vec<usize> = ["B_I", "B_Q", "B_U", "B_V"]
+        .iter()
+        .map(|c| hdr.iter().position(|x| x == c).unwrap())
+        .collect();
+    let from_csv: Vec<f64> = rows
+        .iter()
+        .flat_map(|row| {
+            cols.iter()
+                .map(|&c| row[c].parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let d = polarad::radiosity::bench::max_rel_diff(&from_x, &from_csv);
+    println!("patch means of x vs patches.csv: {d:.2e}");
+    assert!(d <= 1e-9, "{d}");
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&sol);
+}
+
+/// Bad combinations are refused before any work.
+#[test]
+fn export_refuses_bad_options() {
+    for (args, needle) in [
+        (
+            vec!["--method", "hierarchical", "--solver", "lu"],
+            "lu needs a dense matrix",
+        ),
+        (
+            vec!["--method", "dense", "--eps", "1e-3"],
+            "--eps applies only",
+        ),
+        (vec!["--method", "sparse"], "unknown method"),
+    ] {
+        let out = tmp("refuse");
+        let mut full = vec!["export", SCENE, "--out", out.to_str().unwrap()];
+        full.extend(args);
+        let o = polarad(&full);
+        assert_eq!(o.status.code(), Some(2), "{full:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{full:?}"
+        );
+        assert!(!out.exists());
+    }
 }
 
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {

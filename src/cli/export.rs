@@ -1,12 +1,16 @@
 //! `polarad export`: writes the assembled system for other solvers: A.mtx, b.mtx, x.mtx
-//! (MatrixMarket) and system.json. The library part is `polarad::radiosity::export`.
+//! (MatrixMarket) and system.json; with `--method hierarchical` also the factors
+//! push.mtx, links.mtx, pull.mtx of K_h = P · L · R (docs/model.md eq. 46), A.mtx being
+//! the leaf-level equivalent. The library part is `polarad::radiosity::export`.
 
+use super::solve::Method;
 use super::{check_out_dir, check_tol, default_out, progress::TerminalProgress, SceneArgs};
 use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::optics::Polarization;
-use polarad::radiosity::export::{self, SystemInfo};
-use polarad::radiosity::solvers::{self, SolverKind, SolverOptions};
+use polarad::radiosity::export::{self, Exported, HierarchicalExport, SystemInfo};
+use polarad::radiosity::hierarchy::{self, HierOptions};
+use polarad::radiosity::solvers::{self, SolveReport, SolverKind, SolverOptions};
 use polarad::radiosity::{self, assembly::Accuracy};
 use polarad::report::output;
 use polarad::report::records::{scene_fingerprint, to_json, FORMAT_VERSION};
@@ -23,19 +27,36 @@ pub struct ExportArgs {
     /// Polarization-blind transport: only ρ11 (the Q, U, V rows become identity rows).
     #[arg(long)]
     pub scalar: bool,
-    /// How A is built: dense. (`solve --method hierarchical` exists; exporting its
-    /// leaf-level operator is not implemented.)
+    /// How A is built: dense (the uniform patches' 4N × 4N matrix) or hierarchical (the
+    /// leaf-level equivalent I − P·L·R of the hierarchy `solve --method hierarchical`
+    /// builds, plus its factors push.mtx, links.mtx, pull.mtx).
     #[arg(long, default_value = "dense")]
     pub method: String,
-    /// The solver that computes x.mtx.
-    #[arg(long, default_value = "lu")]
-    pub solver: String,
+    /// Refinement tolerance of --method hierarchical (as `solve --eps`).
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// The solver that computes x.mtx. Default: lu for --method dense, jacobi for
+    /// --method hierarchical (which has no dense matrix to factor).
+    #[arg(long)]
+    pub solver: Option<String>,
     /// Relative residual for an iterative --solver.
     #[arg(long, default_value_t = 1e-12)]
     pub tol: f64,
     /// Output directory (default: results/<scene file stem>-export).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// What either method hands to the writer.
+struct Built {
+    a: Exported,
+    b: Vec<f64>,
+    report: SolveReport,
+    rho: export::SpectralRadius,
+    areas: Vec<f64>,
+    parts: Vec<usize>,
+    unknown_order: &'static str,
+    hierarchical: Option<(HierarchicalExport, export::HierarchicalFactors)>,
 }
 
 pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
@@ -45,21 +66,20 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
             a.format
         )));
     }
-    match a.method.as_str() {
-        "dense" => {}
-        "hierarchical" => {
-            return Err(Error::input(
-                "--method hierarchical: exporting the hierarchical operator is not implemented \
-                 (solve with it through `polarad solve --method hierarchical`); use --method dense",
-            ))
-        }
-        m => {
-            return Err(Error::input(format!(
-                "--method {m}: choose dense (exporting hierarchical is not implemented)"
-            )))
-        }
+    let method = Method::parse(&a.method)?;
+    if a.eps.is_some() && method != Method::Hierarchical {
+        return Err(Error::input("--eps applies only to --method hierarchical"));
     }
-    let solver = SolverKind::parse(&a.solver)?;
+    let solver = match (&a.solver, method) {
+        (Some(s), _) => SolverKind::parse(s)?,
+        (None, Method::Dense) => SolverKind::Lu,
+        (None, Method::Hierarchical) => SolverKind::Jacobi,
+    };
+    if method == Method::Hierarchical && solver == SolverKind::Lu {
+        return Err(Error::input(
+            "solver lu needs a dense matrix; with --method hierarchical choose jacobi, bicgstab or gmres",
+        ));
+    }
     check_tol(a.tol)?;
     let scene = a.scene.load()?;
     let out = a
@@ -67,6 +87,7 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, "-export"));
     check_out_dir(&out)?;
+    let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = radiosity::Options {
         solver,
@@ -74,97 +95,200 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
         polarization,
         ..Default::default()
     };
-    radiosity::check_memory(&scene, &opts)?;
     let progress = TerminalProgress::new(quiet);
-    let system = radiosity::assemble_with(
-        &scene,
-        &scene.materials,
-        polarization,
-        &Accuracy::default(),
-        &progress,
-    );
-    let op = system.operator();
-    let report = solvers::solve_with_options(
-        op,
-        system.rhs(),
-        solver,
-        a.tol,
-        &SolverOptions::default(),
-        &progress,
+    let built = match method {
+        Method::Dense => {
+            radiosity::check_memory(&scene, &opts)?;
+            let system = radiosity::assemble_with(
+                &scene,
+                &scene.materials,
+                polarization,
+                &Accuracy::default(),
+                &progress,
+            );
+            let op = system.operator();
+            let report = solvers::solve_with_options(
+                op,
+                system.rhs(),
+                solver,
+                a.tol,
+                &SolverOptions::default(),
+                &progress,
+            )?;
+            Built {
+                a: export::dense_to_coo(op)?,
+                b: system.rhs().to_vec(),
+                report,
+                rho: export::spectral_radius(op, 2000),
+                areas: scene.patches.iter().map(|p| p.area).collect(),
+                parts: scene.patches.iter().map(|p| p.part).collect(),
+                unknown_order: export::UNKNOWN_ORDER,
+                hierarchical: None,
+            }
+        }
+        Method::Hierarchical => {
+            let h = HierOptions {
+                eps: a.eps.unwrap_or(HierOptions::default().eps),
+                ..Default::default()
+            };
+            let sol = hierarchy::solve(&scene, &opts, &h, &progress)?;
+            let op = &sol.operator;
+            let need = export::leaf_matrix_bytes(op);
+            let limit = radiosity::memory_limit(&opts);
+            if need > limit {
+                return Err(Error::Memory {
+                    needed: need,
+                    available: limit,
+                    message: format!(
+                        "the leaf-level matrix of {} leaves needs {:.2} GiB, more than the {:.2} GiB allowed; raise --eps",
+                        op.leaves.len(),
+                        need as f64 / (1u64 << 30) as f64,
+                        limit as f64 / (1u64 << 30) as f64
+                    ),
+                });
+            }
+            let hier = &op.hierarchy;
+            let info = HierarchicalExport {
+                eps: h.eps,
+                elements: hier.len(),
+                leaves: op.leaves.len(),
+                links: op.links.len(),
+                leaf_elements: op.leaves.clone(),
+                element_parents: hier.elements.iter().map(|e| e.parent).collect(),
+                element_areas: hier.elements.iter().map(|e| e.area).collect(),
+                factors: export::FACTORS.to_string(),
+            };
+            Built {
+                a: export::hierarchical_leaf_matrix(op),
+                b: sol.rhs.clone(),
+                rho: export::spectral_radius(op, 2000),
+                areas: op.leaves.iter().map(|&e| hier.elements[e].area).collect(),
+                parts: op.leaves.iter().map(|&e| hier.elements[e].part).collect(),
+                unknown_order: export::LEAF_UNKNOWN_ORDER,
+                hierarchical: Some((info, export::hierarchical_factors(op))),
+                report: sol.report,
+            }
+        }
+    };
+    let n = built.b.len();
+    let patches = n / 4;
+    set.write("A.mtx", export::mtx_string(&built.a.a).as_bytes())?;
+    set.write(
+        "b.mtx",
+        export::mtx_string(&export::vector_to_coo(&built.b)).as_bytes(),
     )?;
-    let exported = export::dense_to_coo(op)?;
-    let rho = export::spectral_radius(op, 2000);
-    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
-    export::save_mtx(&exported.a, &out.join("A.mtx"))?;
-    export::save_mtx(&export::vector_to_coo(system.rhs()), &out.join("b.mtx"))?;
-    export::save_mtx(&export::vector_to_coo(&report.x), &out.join("x.mtx"))?;
-    let n = system.unknowns();
-    let files = BTreeMap::from([
+    set.write(
+        "x.mtx",
+        export::mtx_string(&export::vector_to_coo(&built.report.x)).as_bytes(),
+    )?;
+    let (unit, units) = if built.hierarchical.is_some() {
+        ("leaf", "leaves")
+    } else {
+        ("patch", "patches")
+    };
+    let mut files = BTreeMap::from([
         (
             "A.mtx".to_string(),
-            "A = I - K, MatrixMarket coordinate real general, 1-based, exact zeros dropped"
-                .to_string(),
+            format!(
+                "A = I - K{}, MatrixMarket coordinate real general, 1-based, exact zeros dropped",
+                if built.hierarchical.is_some() {
+                    "_h at the leaves (I - P L R, eq. 46)"
+                } else {
+                    ""
+                }
+            ),
         ),
         (
             "b.mtx".to_string(),
-            "right-hand side B_e + B_lum, n x 1 MatrixMarket coordinate, every entry written"
-                .to_string(),
+            format!("right-hand side B_e + B_lum per {unit}, n x 1 MatrixMarket coordinate, every entry written"),
         ),
         (
             "x.mtx".to_string(),
-            "solution B (Stokes radiosity), n x 1 MatrixMarket coordinate, every entry written"
-                .to_string(),
+            format!("solution B (Stokes radiosity) per {unit}, n x 1 MatrixMarket coordinate, every entry written"),
         ),
     ]);
+    if let Some((_, f)) = &built.hierarchical {
+        for (name, m, what) in [
+            ("push.mtx", &f.push, "P, 4*leaves x 4*elements (eq. 45)"),
+            (
+                "links.mtx",
+                &f.links,
+                "L, 4*elements x 4*elements (eq. 24 per link)",
+            ),
+            ("pull.mtx", &f.pull, "R, 4*elements x 4*leaves (eq. 44)"),
+        ] {
+            set.write(name, export::mtx_string(m).as_bytes())?;
+            files.insert(
+                name.to_string(),
+                format!("{what}, MatrixMarket coordinate real general, 1-based"),
+            );
+        }
+    }
     let info = SystemInfo {
         format_version: FORMAT_VERSION,
         scene: scene.source.display().to_string(),
         overrides: a.scene.set.clone(),
         scene_fingerprint: scene_fingerprint(&scene),
         mode: if a.scalar { "scalar" } else { "polarized" }.to_string(),
-        method: "dense".to_string(),
+        method: a.method.clone(),
         n,
-        patches: system.patches(),
-        nnz: exported.a.nnz(),
-        dropped_zeros: exported.dropped_zeros,
-        unknown_order: export::UNKNOWN_ORDER.to_string(),
+        patches,
+        nnz: built.a.a.nnz(),
+        dropped_zeros: built.a.dropped_zeros,
+        unknown_order: built.unknown_order.to_string(),
         components: ["I", "Q", "U", "V"].map(String::from),
-        block_structure: export::block_structure(system.patches()),
-        patch_areas: scene.patches.iter().map(|p| p.area).collect(),
-        patch_parts: scene.patches.iter().map(|p| p.part).collect(),
-        neumann_bound: 1.0 / (1.0 - rho.estimate),
-        spectral_radius_k: rho.clone(),
+        block_structure: export::block_structure(patches),
+        patch_areas: built.areas,
+        patch_parts: built.parts,
+        neumann_bound: 1.0 / (1.0 - built.rho.estimate),
+        spectral_radius_k: built.rho.clone(),
         solver: solver.name().to_string(),
         solver_tol: a.tol,
-        solver_iterations: report.iterations,
-        solver_residual: report.residual,
+        solver_iterations: built.report.iterations,
+        solver_residual: built.report.residual,
         files,
+        hierarchical: built.hierarchical.as_ref().map(|(h, _)| h.clone()),
     };
-    output::write_atomic(&out.join("system.json"), &to_json(&info)?)?;
+    set.write("system.json", &to_json(&info)?)?;
+    set.commit()?;
+    if let Some((h, _)) = &built.hierarchical {
+        println!(
+            "hierarchical eps {:e}: {} elements, {} leaves, {} links; the unknowns are the leaves",
+            h.eps, h.elements, h.leaves, h.links
+        );
+    }
     println!(
-        "{} patches, n = {n} unknowns (4 per patch: I, Q, U, V), A = I - K: {} non-zeros written, {} exact zeros dropped ({:.1}% of {})",
-        system.patches(),
-        exported.a.nnz(),
-        exported.dropped_zeros,
-        100.0 * exported.dropped_zeros as f64 / (n * n) as f64,
+        "{patches} {units}, n = {n} unknowns (4 per {unit}: I, Q, U, V), A = I - K: {} non-zeros written, {} exact zeros dropped ({:.1}% of {})",
+        built.a.a.nnz(),
+        built.a.dropped_zeros,
+        100.0 * built.a.dropped_zeros as f64 / (n * n) as f64,
         n * n
     );
     println!(
         "spectral radius of K ≈ {:.6} (power iteration, {} steps{}), 1/(1 - ρ) = {:.2}",
-        rho.estimate,
-        rho.iterations,
-        if rho.converged { "" } else { ", not converged" },
+        built.rho.estimate,
+        built.rho.iterations,
+        if built.rho.converged {
+            ""
+        } else {
+            ", not converged"
+        },
         info.neumann_bound
     );
     println!(
         "x by {}: {} iterations, relative residual {:.2e}",
         solver.name(),
-        report.iterations,
-        report.residual
+        built.report.iterations,
+        built.report.residual
     );
     println!(
-        "wrote {}/{{A.mtx, b.mtx, x.mtx, system.json}}",
-        out.display()
+        "wrote {}/{{A.mtx, b.mtx, x.mtx, {}system.json}}",
+        out.display(),
+        if built.hierarchical.is_some() {
+            "push.mtx, links.mtx, pull.mtx, "
+        } else {
+            ""
+        }
     );
     Ok(())
 }

@@ -16,6 +16,7 @@
 //!   radius of K.
 
 use crate::error::{Error, Result};
+use crate::radiosity::hierarchy::{Block, HierarchicalOperator};
 use crate::radiosity::operator::Operator;
 use nalgebra_sparse::CooMatrix;
 use serde::{Deserialize, Serialize};
@@ -204,7 +205,34 @@ pub struct SystemInfo {
     pub solver_residual: f64,
     /// The files and their formats.
     pub files: std::collections::BTreeMap<String, String>,
+    /// `--method hierarchical`: the hierarchy behind the leaf-level A (absent for dense).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hierarchical: Option<HierarchicalExport>,
 }
+
+/// What `system.json` says about an exported hierarchy: the unknowns are its leaves
+/// (`patches` counts leaves, `patch_areas` and `patch_parts` are the leaves'), and A.mtx
+/// is the leaf-level equivalent I − P · L · R of eq. 46, whose factors are written too.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct HierarchicalExport {
+    pub eps: f64,
+    pub elements: usize,
+    pub leaves: usize,
+    pub links: usize,
+    /// Element index of each leaf (row of pull.mtx / column of push.mtx is 4·element + c).
+    pub leaf_elements: Vec<usize>,
+    /// Parent element of every element (null for a part's root).
+    pub element_parents: Vec<Option<usize>>,
+    pub element_areas: Vec<f64>,
+    /// How the factors compose.
+    pub factors: String,
+}
+
+/// The text of `hierarchical.factors`.
+pub const FACTORS: &str = "K_h = P * L * R (docs/model.md eq. 46) and A = I - K_h: pull.mtx is R (4*elements x 4*leaves; block (e, k) = (A_k / A_e) I4 for each leaf k under element e, area-weighted mean, eq. 44), links.mtx is L (4*elements x 4*elements; block (r, s) = the 4x4 transfer of the link r <- s, only its (0,0) entry for an intensity-only link), push.mtx is P (4*leaves x 4*elements; block (k, e) = I4 for e the leaf's element and each ancestor, eq. 45). Element unknown 4*e + c, leaf unknown 4*k + c.";
+
+/// The text of `unknown_order` for a hierarchy.
+pub const LEAF_UNKNOWN_ORDER: &str = "leaf-major: 0-based unknown 4*p + c is Stokes component c (0 = I, 1 = Q, 2 = U, 3 = V) of leaf p, the hierarchy's leaves in element order (hierarchical.leaf_elements; MatrixMarket indices are 1-based: 4*p + c + 1)";
 
 /// The text of `unknown_order`.
 pub const UNKNOWN_ORDER: &str = "patch-major: 0-based unknown 4*p + c is Stokes component c \
@@ -222,5 +250,162 @@ K_ij = 0 for patches on the same flat part, so A_ii = I. Conductors also couple 
 dielectrics leave V coupled only to itself. In scalar mode only the I entries of \
 K are non-zero (the Q, U, V rows are identity rows, b = 0 there)."
             .to_string(),
+    }
+}
+
+/// The hierarchical operator in matrix form (docs/model.md eq. 46): K_h = P · L · R, each
+/// factor a sparse matrix of 4 × 4 blocks over the elements (e) and the leaves (k, the
+/// unknowns, in `op.leaves` order):
+///
+/// - `pull` R (4·elements × 4·leaves, eq. 44): block (e, k) = (A_k / A_e) I₄ for every leaf
+///   k in the subtree of e (a leaf's own row is I₄);
+/// - `links` L (4·elements × 4·elements): block (r, s) = the link block r ← s (eq. 24 with
+///   elements for patches); an intensity-only link has its (0, 0) entry alone;
+/// - `push` P (4·leaves × 4·elements, eq. 45): block (k, e) = I₄ for e = k's element and
+///   each of its ancestors.
+///
+/// Entries are written row-major per factor; no two triplets share a position.
+pub struct HierarchicalFactors {
+    pub push: CooMatrix<f64>,
+    pub links: CooMatrix<f64>,
+    pub pull: CooMatrix<f64>,
+}
+
+/// For every element, the leaves (indices into `op.leaves`) of its subtree with their
+/// weights A_k / A_e, in leaf order.
+fn subtree_leaves(op: &HierarchicalOperator) -> Vec<Vec<(usize, f64)>> {
+    let h = &op.hierarchy;
+    let mut under: Vec<Vec<(usize, f64)>> = vec![Vec::new(); h.len()];
+    for (k, &e) in op.leaves.iter().enumerate() {
+        under[e].push((k, 1.0));
+    }
+    // Children are stored after their parent: the reverse order visits children first.
+    for e in (0..h.len()).rev() {
+        if let Some(c) = h.elements[e].children {
+            let a = h.elements[e].area;
+            let mut v: Vec<(usize, f64)> = c
+                .iter()
+                .flat_map(|&ci| {
+                    let w = h.elements[ci].area / a;
+                    under[ci].iter().map(move |&(k, x)| (k, x * w))
+                })
+                .collect();
+            v.sort_by_key(|&(k, _)| k);
+            under[e] = v;
+        }
+    }
+    under
+}
+
+/// The element of leaf k and its ancestors, leaf first.
+fn ancestors_or_self(op: &HierarchicalOperator, k: usize) -> Vec<usize> {
+    let mut v = Vec::new();
+    let mut e = Some(op.leaves[k]);
+    while let Some(el) = e {
+        v.push(el);
+        e = op.hierarchy.elements[el].parent;
+    }
+    v
+}
+
+/// The three factors of eq. 46.
+pub fn hierarchical_factors(op: &HierarchicalOperator) -> HierarchicalFactors {
+    let (ne, nl) = (op.hierarchy.len(), op.leaves.len());
+    let under = subtree_leaves(op);
+    let mut pull = CooMatrix::new(4 * ne, 4 * nl);
+    for (e, leaves) in under.iter().enumerate() {
+        for c in 0..4 {
+            for &(k, w) in leaves {
+                pull.push(4 * e + c, 4 * k + c, w);
+            }
+        }
+    }
+    let mut links = CooMatrix::new(4 * ne, 4 * ne);
+    for r in 0..ne {
+        let into = op.links_into(r);
+        for i in 0..4 {
+            for l in into {
+                match l.block {
+                    Block::Intensity(k) => {
+                        if i == 0 && k != 0.0 {
+                            links.push(4 * r, 4 * l.src, k);
+                        }
+                    }
+                    Block::Full(m) => {
+                        for j in 0..4 {
+                            if m[(i, j)] != 0.0 {
+                                links.push(4 * r + i, 4 * l.src + j, m[(i, j)]);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut push = CooMatrix::new(4 * nl, 4 * ne);
+    for k in 0..nl {
+        let mut anc = ancestors_or_self(op, k);
+        anc.sort_unstable();
+        for c in 0..4 {
+            for &e in &anc {
+                push.push(4 * k + c, 4 * e + c, 1.0);
+            }
+        }
+    }
+    HierarchicalFactors { push, links, pull }
+}
+
+/// Bytes of the dense leaf-level matrix of `op` (what [`hierarchical_leaf_matrix`] holds
+/// while it sums): (4·leaves)² · 8.
+pub fn leaf_matrix_bytes(op: &HierarchicalOperator) -> u64 {
+    let n = 4 * op.leaves.len() as u64;
+    n.saturating_mul(n).saturating_mul(8)
+}
+
+/// The leaf-level equivalent of the hierarchical operator, A = I − P · L · R (eq. 46):
+/// block (i, j) = δ_ij I − Σ over the links r ← s with r an ancestor-or-self of leaf i and
+/// s one of leaf j, of (A_j / A_s) · block(r ← s). A x is then exactly what
+/// [`Operator::apply`] computes on the hierarchy (up to the order of the sums). Exact
+/// zeros are dropped, as for the dense operator; entries in column-major order.
+pub fn hierarchical_leaf_matrix(op: &HierarchicalOperator) -> Exported {
+    use rayon::prelude::*;
+    let nl = op.leaves.len();
+    let n = 4 * nl;
+    let under = subtree_leaves(op);
+    // Row-major, one chunk of 4 rows (one leaf's block row) per receiving leaf.
+    let mut k = vec![0.0f64; n * n];
+    k.par_chunks_mut(4 * n).enumerate().for_each(|(i, rows)| {
+        for e in ancestors_or_self(op, i) {
+            for l in op.links_into(e) {
+                for &(j, w) in &under[l.src] {
+                    match l.block {
+                        Block::Intensity(v) => rows[4 * j] += w * v,
+                        Block::Full(m) => {
+                            for r in 0..4 {
+                                for c in 0..4 {
+                                    rows[r * n + 4 * j + c] += w * m[(r, c)];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    });
+    let mut coo = CooMatrix::new(n, n);
+    let mut dropped = 0;
+    for c in 0..n {
+        for r in 0..n {
+            let v = if r == c { 1.0 } else { 0.0 } - k[r * n + c];
+            if v == 0.0 {
+                dropped += 1;
+            } else {
+                coo.push(r, c, v);
+            }
+        }
+    }
+    Exported {
+        a: coo,
+        dropped_zeros: dropped,
     }
 }

@@ -188,7 +188,7 @@ pub fn detector_table(
 
 /// The files polarad's commands write into an `--out` directory. A directory that holds
 /// anything else is not replaced (see [`OutputSet::begin`]).
-pub const OUTPUT_FILES: [&str; 10] = [
+pub const OUTPUT_FILES: [&str; 17] = [
     "detectors.csv",
     "patches.csv",
     "summary.json",
@@ -199,6 +199,13 @@ pub const OUTPUT_FILES: [&str; 10] = [
     "compare.csv",
     "compare.svg",
     "compare.png",
+    "A.mtx",
+    "b.mtx",
+    "x.mtx",
+    "system.json",
+    "push.mtx",
+    "links.mtx",
+    "pull.mtx",
 ];
 
 /// The files of one run, written as a set: into a private temporary sibling of `--out`

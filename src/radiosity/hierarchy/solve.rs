@@ -91,6 +91,9 @@ pub struct HierSolution {
     /// Per scene patch: the area-weighted mean of the leaves over it.
     pub patch_radiosity: Vec<Stokes>,
     pub detectors: Vec<Stokes>,
+    /// The right-hand side b of the last cycle's system (4 per leaf: the leaves' source
+    /// terms B_e + B_lum), for `polarad export --method hierarchical`.
+    pub rhs: Vec<f64>,
     pub report: SolveReport,
     pub stats: HierStats,
     pub gather_seconds: f64,
@@ -239,7 +242,7 @@ pub fn solve(
     }
     let mut all_links: Vec<Link> = Vec::new();
     let mut stats = HierStats::default();
-    let mut last: Option<(HierarchicalOperator, SolveReport)> = None;
+    let mut last: Option<(HierarchicalOperator, Vec<f64>, SolveReport)> = None;
     for cycle in 0..h.max_cycles {
         let t0 = Instant::now();
         if cycle > 0 {
@@ -312,9 +315,9 @@ pub fn solve(
         b_node = op.hierarchy.pull(&op.leaves, &x);
         all_links = op.links.clone();
         hier = op.hierarchy.clone();
-        last = Some((op, report));
+        last = Some((op, b, report));
     }
-    let (op, report) = last.expect("at least one cycle");
+    let (op, rhs, report) = last.expect("at least one cycle");
     let leaf_radiosity = op.leaf_values(&report.x);
     stats.elements = op.hierarchy.len();
     stats.leaves = op.leaves.len();
@@ -337,6 +340,7 @@ pub fn solve(
         leaf_radiosity,
         patch_radiosity,
         detectors,
+        rhs,
         report,
         stats,
         gather_seconds,
