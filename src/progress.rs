@@ -33,3 +33,14 @@ pub fn check_cancelled(p: &dyn Progress) -> crate::error::Result<()> {
         Ok(())
     }
 }
+
+/// Forwards only [`Progress::cancelled`] of another sink: a run nested in a longer one
+/// (e.g. the coarse solve behind the error columns) stays cancellable without drawing
+/// phases of its own.
+pub struct CancelOnly<'a>(pub &'a dyn Progress);
+
+impl Progress for CancelOnly<'_> {
+    fn cancelled(&self) -> bool {
+        self.0.cancelled()
+    }
+}

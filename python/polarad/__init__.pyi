@@ -53,13 +53,14 @@ class Result:
     """The detectors' Stokes irradiance of a solve or a Monte Carlo run."""
 
     method: str
-    """"dense" or "mc"."""
+    """"dense", "hierarchical" or "mc"."""
     stokes: npt.NDArray[np.float64]
     """(n, 4): I, Q, U, V at each detector, in its incidence frames."""
     se: Optional[npt.NDArray[np.float64]]
     """(n, 4) standard errors (Monte Carlo), else None."""
     err: Optional[npt.NDArray[np.float64]]
-    """The error estimate where there is one: ``se`` for Monte Carlo, None for dense."""
+    """The error estimate where there is one: ``se`` for Monte Carlo, the I_err..V_err
+    columns for hierarchical, None for dense."""
     positions: npt.NDArray[np.float64]
     """(n, 3) detector positions."""
     names: List[str]
@@ -116,16 +117,22 @@ class Scene:
     def solve(
         self,
         method: str = "dense",
-        solver: str = "gauss-seidel",
+        solver: Optional[str] = None,
         tol: float = 1e-10,
         scalar: bool = False,
+        eps: Optional[float] = None,
         progress: Optional[ProgressCallback] = None,
     ) -> Result:
         """The deterministic solve (``polarad solve``).
 
-        ``solver``: "lu", "jacobi", "gauss-seidel" or "bicgstab"; ``tol``: relative
-        residual; ``scalar``: intensity-only transport. Releases the GIL; Ctrl-C raises
-        KeyboardInterrupt. Raises SceneError, MemoryLimitError, NoConvergenceError.
+        ``method``: "dense" (uniform patches) or "hierarchical" (refined to ``eps``,
+        default 1e-4, as ``polarad solve --method hierarchical``; ``err`` then holds the
+        I_err..V_err columns and ``patches["B"]`` the per-patch means of the leaves).
+        ``solver``: "lu", "jacobi", "gauss-seidel", "bicgstab", "gmres", ... (default
+        "gauss-seidel" for dense, "jacobi" for hierarchical; "lu" only with dense);
+        ``tol``: relative residual; ``scalar``: intensity-only transport. Releases the
+        GIL; Ctrl-C raises KeyboardInterrupt (also during the assembly). Raises
+        SceneError, MemoryLimitError, NoConvergenceError.
         """
     def mc(
         self,

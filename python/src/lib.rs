@@ -14,12 +14,10 @@ use polarad::optics::material::Material;
 use polarad::optics::stokes::Stokes;
 use polarad::optics::Polarization;
 use polarad::progress::Progress;
+use polarad::radiosity::hierarchy::{self, HierOptions};
 use polarad::radiosity::{self, solvers::SolverKind};
 use polarad::report::compare::{self, CompareOptions, Frame, Row, Table};
-use polarad::report::output;
-use polarad::report::records::{
-    detector_set_stats, scene_fingerprint, McSummary, SolveSummary, FORMAT_VERSION,
-};
+use polarad::report::records::{McSummary, SolveSummary};
 use polarad::report::sweep::{sweep_mc, sweep_solve, SweepSpec};
 use polarad::scene::Scene as CoreScene;
 use pyo3::create_exception;
@@ -366,16 +364,21 @@ fn parse_estimator(py: Python<'_>, s: &str) -> PyResult<Estimator> {
     })
 }
 
-fn check_method(py: Python<'_>, method: &str) -> PyResult<()> {
+/// The discretization of `Scene.solve`.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Method {
+    Dense,
+    Hierarchical,
+}
+
+fn parse_method(py: Python<'_>, method: &str) -> PyResult<Method> {
     match method {
-        "dense" => Ok(()),
-        "hierarchical" => Err(input(
+        "dense" => Ok(Method::Dense),
+        "hierarchical" => Ok(Method::Hierarchical),
+        other => Err(input(
             py,
-            "method='hierarchical' is not supported by the Python binding yet (the command \
-             line has it: `polarad solve SCENE --method hierarchical`); use method='dense'"
-                .into(),
+            format!("method must be 'dense' or 'hierarchical', got '{other}'"),
         )),
-        other => Err(input(py, format!("method must be 'dense', got '{other}'"))),
     }
 }
 
@@ -603,24 +606,40 @@ impl Scene {
         )
     }
 
-    /// The deterministic solve (`polarad solve`): assemble the dense patch system,
-    /// solve it with `solver` ("lu", "jacobi", "gauss-seidel", "bicgstab") to relative
-    /// residual `tol`, gather the detectors. `scalar`: intensity-only transport.
+    /// The deterministic solve (`polarad solve`). `method="dense"`: assemble the dense
+    /// patch system, solve it with `solver` ("lu", "jacobi", "gauss-seidel", "bicgstab",
+    /// "gmres", ...; default "gauss-seidel") to relative residual `tol`, gather the
+    /// detectors. `method="hierarchical"`: the hierarchical solve refined to `eps`
+    /// (default 1e-4; `solver` default "jacobi", "lu" refused), as `polarad solve
+    /// --method hierarchical`: `err` holds the I_err..V_err columns, `patches["B"]` the
+    /// per-patch means of the leaves. `scalar`: intensity-only transport.
     /// `progress(phase, done, total, status)` is called a few times a second.
     /// Releases the GIL; Ctrl-C raises KeyboardInterrupt.
-    #[pyo3(signature = (method="dense", solver="gauss-seidel", tol=1e-10, scalar=false, progress=None))]
+    #[pyo3(signature = (method="dense", solver=None, tol=1e-10, scalar=false, eps=None, progress=None))]
+    #[allow(clippy::too_many_arguments)]
     fn solve(
         &self,
         py: Python<'_>,
         method: &str,
-        solver: &str,
+        solver: Option<&str>,
         tol: f64,
         scalar: bool,
+        eps: Option<f64>,
         progress: Option<Py<PyAny>>,
     ) -> PyResult<SolveResult> {
-        check_method(py, method)?;
-        let kind = SolverKind::parse(solver).map_err(|e| to_py(py, e))?;
+        let method = parse_method(py, method)?;
+        let kind = match (solver, method) {
+            (Some(s), _) => SolverKind::parse(s).map_err(|e| to_py(py, e))?,
+            (None, Method::Dense) => SolverKind::GaussSeidel,
+            (None, Method::Hierarchical) => SolverKind::Jacobi,
+        };
         check_tol(py, tol)?;
+        if eps.is_some() && method != Method::Hierarchical {
+            return Err(input(
+                py,
+                "eps applies only to method='hierarchical'".into(),
+            ));
+        }
         let polarization = Polarization::from_scalar_flag(scalar);
         let opts = radiosity::Options {
             solver: kind,
@@ -629,32 +648,53 @@ impl Scene {
             ..Default::default()
         };
         let scene = &self.inner;
+        if method == Method::Hierarchical {
+            let eps = eps.unwrap_or(HierOptions::default().eps);
+            if !(eps.is_finite() && eps > 0.0 && eps < 0.25) {
+                return Err(input(
+                    py,
+                    format!("eps must lie in (0, 0.25) (the error columns also solve at 4 × eps), got {eps}"),
+                ));
+            }
+            if kind == SolverKind::Lu {
+                return Err(input(
+                    py,
+                    "solver lu needs a dense matrix; with method='hierarchical' choose jacobi, bicgstab or gauss-seidel".into(),
+                ));
+            }
+            let h = HierOptions {
+                eps,
+                ..Default::default()
+            };
+            let t0 = Instant::now();
+            let (fine, err, coarse) = run_long(py, progress.as_ref(), |p| {
+                hierarchy::solve_with_error(scene, &opts, &h, p)
+            })?;
+            let summary = SolveSummary::hierarchical(
+                scene,
+                &self.overrides,
+                &opts,
+                eps,
+                &fine,
+                &coarse,
+                t0.elapsed().as_secs_f64(),
+            );
+            let summary = to_json_py(py, &summary)?;
+            let mut r = self.result(
+                py,
+                "hierarchical",
+                &fine.detectors,
+                None,
+                Some(&fine.patch_radiosity),
+                summary,
+            )?;
+            r.err = Some(stokes_array(py, &err).into_any().unbind());
+            return Ok(r);
+        }
         let sol = run_long(py, progress.as_ref(), |p| {
             radiosity::solve_with(scene, &opts, p)
         })?;
-        let summary = SolveSummary {
-            format_version: FORMAT_VERSION,
-            scene_fingerprint: scene_fingerprint(scene),
-            scene: scene.source.display().to_string(),
-            overrides: self.overrides.clone(),
-            mode: polarization,
-            surfaces: scene.surfaces.len(),
-            patches: scene.patches.len(),
-            unknowns: 4 * scene.patches.len(),
-            detectors: scene.detectors.len(),
-            solver: kind.name().to_string(),
-            tol,
-            iterations: sol.report.iterations,
-            residual: sol.report.residual,
-            assembly_seconds: sol.assembly_seconds,
-            solve_seconds: sol.report.seconds,
-            gather_seconds: sol.gather_seconds,
-            matrix_bytes: sol.matrix_bytes,
-            peak_memory_bytes: output::peak_memory_bytes(),
-            detector_sets: detector_set_stats(scene, &sol.detectors),
-            method: Some("dense".to_string()),
-            hierarchical: None,
-        };
+        let summary = SolveSummary::dense(scene, &self.overrides, &opts, &sol);
         let summary = to_json_py(py, &summary)?;
         self.result(
             py,
@@ -725,13 +765,14 @@ fn toml_text(py: Python<'_>, d: &Bound<'_, PyAny>) -> PyResult<String> {
 /// The detectors' Stokes irradiance of a solve or a Monte Carlo run.
 #[pyclass(module = "polarad._polarad", name = "Result", frozen, get_all)]
 struct SolveResult {
-    /// "dense" or "mc".
+    /// "dense", "hierarchical" or "mc".
     method: String,
     /// (n, 4) float64: I, Q, U, V at each detector, in its incidence frames.
     stokes: Py<PyAny>,
     /// (n, 4) float64 standard errors (Monte Carlo), or None.
     se: Option<Py<PyAny>>,
-    /// The error estimate where there is one: `se` for Monte Carlo, None for dense.
+    /// The error estimate where there is one: `se` for Monte Carlo, the I_err..V_err
+    /// columns (|E(eps) − E(4 eps)| × 2) for hierarchical, None for dense.
     err: Option<Py<PyAny>>,
     /// (n, 3) float64 detector positions.
     positions: Py<PyAny>,

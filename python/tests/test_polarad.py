@@ -77,6 +77,28 @@ def test_solve_matches_cli(tmp_path, solved, scene):
     assert solved.summary["overrides"] == scene.overrides
 
 
+def test_hierarchical_solve_matches_cli(tmp_path, scene):
+    out = tmp_path / "hier"
+    run_cli(
+        "solve", str(PAPER), *sum((["--set", a] for a in COARSE_ARGS), []),
+        "--method", "hierarchical", "--eps", "1e-3", "--out", str(out),
+    )
+    h = scene.solve(method="hierarchical", eps=1e-3)
+    rows, cols = read_detectors(out / "detectors.csv")
+    assert [r["name"] for r in rows] == h.names
+    assert np.array_equal(cols(["I", "Q", "U", "V"]), h.stokes)
+    assert np.array_equal(cols(["I_err", "Q_err", "U_err", "V_err"]), h.err)
+    assert h.se is None and h.err.shape == (len(scene), 4) and h.err.dtype == np.float64
+    with open(out / "patches.csv", newline="") as f:
+        prow = list(csv.DictReader(f))
+    b = np.array([[float(r[c]) for c in ("B_I", "B_Q", "B_U", "B_V")] for r in prow])
+    assert np.array_equal(b, h.patches["B"])
+    assert h.method == "hierarchical"
+    assert h.summary["method"] == "hierarchical" and h.summary["solver"] == "jacobi"
+    assert h.summary["hierarchical"]["eps"] == 1e-3
+    assert h.summary["hierarchical"]["leaves"] * 4 == h.summary["unknowns"]
+
+
 @pytest.mark.parametrize(
     "kw",
     [
@@ -241,8 +263,14 @@ def test_bad_arguments(scene):
         scene.solve(solver="nope")
     with pytest.raises(polarad.SceneError, match="tol"):
         scene.solve(tol=0.0)
-    with pytest.raises(polarad.SceneError, match="hierarchical"):
-        scene.solve(method="hierarchical")
+    with pytest.raises(polarad.SceneError, match="method must be 'dense' or 'hierarchical'"):
+        scene.solve(method="sparse")
+    with pytest.raises(polarad.SceneError, match="lu needs a dense matrix"):
+        scene.solve(method="hierarchical", solver="lu")
+    with pytest.raises(polarad.SceneError, match="eps applies only"):
+        scene.solve(eps=1e-3)
+    with pytest.raises(polarad.SceneError, match="eps must lie in"):
+        scene.solve(method="hierarchical", eps=0.5)
     with pytest.raises(polarad.SceneError, match="mode"):
         scene.mc(walks=10, mode="sideways")
     with pytest.raises(polarad.SceneError, match="estimator"):
@@ -307,6 +335,38 @@ def test_ctrl_c_stops_a_long_mc():
     assert p.returncode == 130, (out, err)
     assert "KeyboardInterrupt" in out
     assert elapsed < 10
+
+
+def test_ctrl_c_stops_a_dense_assembly():
+    # 2400 patches with Fresnel walls: the assembly alone takes ~30 s on two cores, so SIGINT lands in it.
+    code = textwrap.dedent(
+        f"""
+        import sys, polarad
+        s = polarad.Scene.load({str(PAPER)!r}, set={{"mesh.divisions": 20, "materials.wall.fresnel_fraction": 0.5}})
+        phases = []
+        def cb(phase, done, total, status):
+            if not phases or phases[-1] != phase:
+                phases.append(phase)
+                print("phase", phase, flush=True)
+        try:
+            s.solve(progress=cb)
+        except KeyboardInterrupt:
+            print("KeyboardInterrupt", phases, flush=True)
+            sys.exit(130)
+        print("finished", flush=True)
+        """
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "phase assembly"
+    time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    try:
+        out, err = p.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        pytest.fail("the assembly did not stop within 10 s of SIGINT")
+    assert p.returncode == 130, (out, err)
+    assert "KeyboardInterrupt ['assembly']" in out, out
 
 
 # ---------------------------------------------------------------------------------------

@@ -8,10 +8,7 @@ use polarad::optics::Polarization;
 use polarad::radiosity::hierarchy::{self, HierOptions};
 use polarad::radiosity::{self, solvers::SolverKind};
 use polarad::report::output;
-use polarad::report::records::{
-    detector_set_stats, scene_fingerprint, to_json, HierarchicalRecord, SolveSummary,
-    FORMAT_VERSION,
-};
+use polarad::report::records::{to_json, SolveSummary};
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -107,29 +104,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         ..Default::default()
     };
     let sol = radiosity::solve_with(&scene, &opts, &TerminalProgress::new(quiet))?;
-    let summary = SolveSummary {
-        format_version: FORMAT_VERSION,
-        scene_fingerprint: scene_fingerprint(&scene),
-        scene: scene.source.display().to_string(),
-        overrides: a.scene.set.clone(),
-        mode: polarization,
-        surfaces: scene.surfaces.len(),
-        patches: scene.patches.len(),
-        unknowns: 4 * scene.patches.len(),
-        detectors: scene.detectors.len(),
-        solver: solver.name().to_string(),
-        tol: a.tol,
-        iterations: sol.report.iterations,
-        residual: sol.report.residual,
-        assembly_seconds: sol.assembly_seconds,
-        solve_seconds: sol.report.seconds,
-        gather_seconds: sol.gather_seconds,
-        matrix_bytes: sol.matrix_bytes,
-        peak_memory_bytes: output::peak_memory_bytes(),
-        detector_sets: detector_set_stats(&scene, &sol.detectors),
-        method: Some("dense".to_string()),
-        hierarchical: None,
-    };
+    let summary = SolveSummary::dense(&scene, &a.scene.set, &opts, &sol);
     set.write(
         "detectors.csv",
         &output::detectors_csv(&scene, &sol.detectors, None)?,
@@ -192,40 +167,15 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
     let (sol, err, coarse) =
         hierarchy::solve_with_error(&scene, &opts, &h, &TerminalProgress::new(quiet))?;
     let total_seconds = t0.elapsed().as_secs_f64();
-    let summary = SolveSummary {
-        format_version: FORMAT_VERSION,
-        scene_fingerprint: scene_fingerprint(&scene),
-        scene: scene.source.display().to_string(),
-        overrides: a.scene.set.clone(),
-        mode: polarization,
-        surfaces: scene.surfaces.len(),
-        patches: scene.patches.len(),
-        unknowns: 4 * sol.stats.leaves,
-        detectors: scene.detectors.len(),
-        solver: solver.name().to_string(),
-        tol: a.tol,
-        iterations: sol.report.iterations,
-        residual: sol.report.residual,
-        assembly_seconds: sol.stats.link_seconds,
-        solve_seconds: sol.stats.solve_seconds,
-        gather_seconds: sol.gather_seconds,
-        matrix_bytes: sol.stats.memory_bytes,
-        peak_memory_bytes: output::peak_memory_bytes(),
-        detector_sets: detector_set_stats(&scene, &sol.detectors),
-        method: Some("hierarchical".to_string()),
-        hierarchical: Some(HierarchicalRecord {
-            eps,
-            elements: sol.stats.elements,
-            leaves: sol.stats.leaves,
-            links: sol.stats.links,
-            full_links: sol.stats.full_links,
-            cycles: sol.stats.cycles,
-            memory_bytes: sol.stats.memory_bytes,
-            coarse_eps: 4.0 * eps,
-            coarse_links: coarse.stats.links,
-            total_seconds,
-        }),
-    };
+    let summary = SolveSummary::hierarchical(
+        &scene,
+        &a.scene.set,
+        &opts,
+        eps,
+        &sol,
+        &coarse,
+        total_seconds,
+    );
     set.write(
         "detectors.csv",
         &output::detectors_csv_with_err(&scene, &sol.detectors, &err)?,

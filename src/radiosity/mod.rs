@@ -153,6 +153,11 @@ fn assemble_dense(
     let mut a = vec![0.0; n * n];
     // Column block j holds K_ij for every receiver i: the light leaving patch j.
     a.par_chunks_mut(4 * n).enumerate().for_each(|(j, cols)| {
+        // A cancelled run skips the remaining columns; the caller checks
+        // `progress.cancelled()` after the assembly and returns Error::Cancelled.
+        if progress.cancelled() {
+            return;
+        }
         let pj = &scene.patches[j];
         let src = Source::patch(pj, &parts_on[j]);
         for (i, pi) in scene.patches.iter().enumerate() {
@@ -317,6 +322,9 @@ fn gather_with(
         .detectors
         .par_iter()
         .map(|d| {
+            if progress.cancelled() {
+                return Stokes::zeros(); // discarded: the caller returns Error::Cancelled
+            }
             let recv = SurfacePoint {
                 position: d.position,
                 normal: d.normal,
@@ -549,6 +557,7 @@ pub fn solve_system_with(
         progress,
     );
     progress.end();
+    check_cancelled(progress)?;
     Ok(Solution {
         radiosity,
         detectors,

@@ -86,6 +86,89 @@ pub struct SolveSummary {
     pub hierarchical: Option<HierarchicalRecord>,
 }
 
+impl SolveSummary {
+    /// The record of a dense solve of `scene` with `opts` (the one place it is built: the
+    /// command line and the Python binding both call it).
+    pub fn dense(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        sol: &crate::radiosity::Solution,
+    ) -> Self {
+        SolveSummary {
+            format_version: FORMAT_VERSION,
+            scene_fingerprint: scene_fingerprint(scene),
+            scene: scene.source.display().to_string(),
+            overrides: overrides.to_vec(),
+            mode: opts.polarization,
+            surfaces: scene.surfaces.len(),
+            patches: scene.patches.len(),
+            unknowns: 4 * scene.patches.len(),
+            detectors: scene.detectors.len(),
+            solver: opts.solver.name().to_string(),
+            tol: opts.tol,
+            iterations: sol.report.iterations,
+            residual: sol.report.residual,
+            assembly_seconds: sol.assembly_seconds,
+            solve_seconds: sol.report.seconds,
+            gather_seconds: sol.gather_seconds,
+            matrix_bytes: sol.matrix_bytes,
+            peak_memory_bytes: crate::report::output::peak_memory_bytes(),
+            detector_sets: detector_set_stats(scene, &sol.detectors),
+            method: Some("dense".to_string()),
+            hierarchical: None,
+        }
+    }
+
+    /// The record of a hierarchical solve at `eps` (`fine`) with its error-column solve
+    /// at 4·eps (`coarse`), both taking `total_seconds`.
+    pub fn hierarchical(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        eps: f64,
+        fine: &crate::radiosity::hierarchy::HierSolution,
+        coarse: &crate::radiosity::hierarchy::HierSolution,
+        total_seconds: f64,
+    ) -> Self {
+        let st = &fine.stats;
+        SolveSummary {
+            format_version: FORMAT_VERSION,
+            scene_fingerprint: scene_fingerprint(scene),
+            scene: scene.source.display().to_string(),
+            overrides: overrides.to_vec(),
+            mode: opts.polarization,
+            surfaces: scene.surfaces.len(),
+            patches: scene.patches.len(),
+            unknowns: 4 * st.leaves,
+            detectors: scene.detectors.len(),
+            solver: opts.solver.name().to_string(),
+            tol: opts.tol,
+            iterations: fine.report.iterations,
+            residual: fine.report.residual,
+            assembly_seconds: st.link_seconds,
+            solve_seconds: st.solve_seconds,
+            gather_seconds: fine.gather_seconds,
+            matrix_bytes: st.memory_bytes,
+            peak_memory_bytes: crate::report::output::peak_memory_bytes(),
+            detector_sets: detector_set_stats(scene, &fine.detectors),
+            method: Some("hierarchical".to_string()),
+            hierarchical: Some(HierarchicalRecord {
+                eps,
+                elements: st.elements,
+                leaves: st.leaves,
+                links: st.links,
+                full_links: st.full_links,
+                cycles: st.cycles,
+                memory_bytes: st.memory_bytes,
+                coarse_eps: (4.0 * eps).min(0.5),
+                coarse_links: coarse.stats.links,
+                total_seconds,
+            }),
+        }
+    }
+}
+
 /// What summary.json records of a hierarchical solve.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HierarchicalRecord {

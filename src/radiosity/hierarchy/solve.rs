@@ -14,7 +14,7 @@ use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
 use crate::geom::region::Region;
 use crate::optics::stokes::Stokes;
-use crate::progress::{check_cancelled, Progress, Silent};
+use crate::progress::{check_cancelled, CancelOnly, Progress};
 use crate::radiosity::assembly::{point_from_source, Accuracy, Receiver, Source};
 use crate::radiosity::solvers::{self, SolveReport};
 use crate::radiosity::{detector_direct, luminaire_clear, memory_limit, receiver_source, Options};
@@ -333,6 +333,7 @@ pub fn solve(
     progress.begin("gather", scene.detectors.len() as u64, "detectors");
     let detectors = gather(scene, &op, &leaf_radiosity, opts, progress);
     progress.end();
+    check_cancelled(progress)?;
     let gather_seconds = t1.elapsed().as_secs_f64();
     let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
     Ok(HierSolution {
@@ -362,6 +363,9 @@ fn gather(
         .detectors
         .par_iter()
         .map(|d| {
+            if progress.cancelled() {
+                return Stokes::zeros(); // discarded: solve returns Error::Cancelled
+            }
             let recv = SurfacePoint {
                 position: d.position,
                 normal: d.normal,
@@ -448,7 +452,7 @@ pub fn solve_with_error(
             eps: (4.0 * h.eps).min(0.5),
             ..*h
         },
-        &Silent,
+        &CancelOnly(progress),
     )?;
     let err = fine
         .detectors
