@@ -2,11 +2,11 @@
 //! Monte Carlo table): se·√N at x = 0.05 and at the centre, and the wall-clock time to
 //! bring every point to a relative standard error (on I) of `target`.
 //!
-//!   cargo run --release --example estimators -- [fresnel_fraction] [target]
+//!   cargo run --release --example estimators -- [fresnel_fraction] [target] [estimators]
 //!
-//! defaults 0.0 and 1e-3. A pilot run of each estimator gives se·√N per point; the
-//! number of walks for the target is N = (max_d se_d·√N / (target·I_d))², run again and
-//! timed (all cores).
+//! defaults 0.0, 1e-3 and forward,adjoint,combined. A pilot run of each estimator gives
+//! se·√N per point; then `mc::run_to_target` (what `polarad mc --target-se` runs) walks
+//! until every point reaches the target, timed from start to stop (all cores).
 
 use polarad::mc::{self, Estimator, McOptions, Mode};
 use polarad::optics::Polarization;
@@ -19,6 +19,12 @@ fn main() {
         .get(1)
         .map_or(0.0, |s| s.parse().expect("fresnel fraction"));
     let target: f64 = args.get(2).map_or(1e-3, |s| s.parse().expect("target"));
+    let which: Vec<Estimator> = args
+        .get(3)
+        .map_or("forward,adjoint,combined", |s| s.as_str())
+        .split(',')
+        .map(|e| Estimator::parse(e).expect("forward, adjoint or combined"))
+        .collect();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml");
     let mut s =
         Scene::load(&path, &[format!("materials.wall.fresnel_fraction={a}")]).expect("paper room");
@@ -36,7 +42,7 @@ fn main() {
     let (edge, centre) = (0, 10); // x = 0.05 and x = 0.5
     println!("paper room, a = {a}, floor_line (11 points), target relative se {target:.0e}");
     println!(
-        "| estimator | se·√N at x = 0.05 | se·√N at the centre | walks for the target | time |"
+        "| estimator | se·√N at x = 0.05 | se·√N at the centre | walks to the target | time to the target |"
     );
     println!("|---|---|---|---|---|");
     for (estimator, pilot) in [
@@ -44,6 +50,9 @@ fn main() {
         (Estimator::Adjoint, 100_000),
         (Estimator::Combined, 200_000),
     ] {
+        if !which.contains(&estimator) {
+            continue;
+        }
         let opts = |walks, seed| McOptions {
             walks,
             seed,
@@ -54,17 +63,17 @@ fn main() {
         };
         let p = mc::run(&s, &opts(pilot, 1)).expect("pilot run");
         let sq = (pilot as f64).sqrt();
-        let need = (0..s.detectors.len())
-            .map(|d| {
-                let r = p.std_error[d][0] * sq / (target * p.irradiance[d][0]);
-                r * r
-            })
-            .fold(0.0, f64::max)
-            .ceil() as u64;
-        let r = mc::run(&s, &opts(need.max(2), 2)).expect("timed run");
-        let worst = (0..s.detectors.len())
-            .map(|d| r.std_error[d][0] / r.irradiance[d][0])
-            .fold(0.0, f64::max);
+        let (r, o) = mc::run_to_target(
+            &s,
+            &opts(1 << 40, 2),
+            mc::Target {
+                rel_se: Some(target),
+                max_seconds: None,
+            },
+            &polarad::progress::Silent,
+        )
+        .expect("target run");
+        let (need, worst) = (r.walks, o.worst_rel_se);
         println!(
             "| {} | {:.3} | {:.3} | {:.2e} | {:.2} s (worst relative se {:.2e}) |",
             estimator.name(),

@@ -303,3 +303,79 @@ points = [[0.0, 0.5, 0.001]]
         }
     }
 }
+
+/// `--target-se`: the run stops at a checkpoint where every detector's se(I)/I is at
+/// most the target (checked on the returned tallies, not trusted from the outcome), its
+/// numbers are bit for bit the plain run of the walks it reports, for one and two
+/// threads alike, and a walk cap below the target's need stops it at the cap.
+#[test]
+fn target_se_runs_are_reproducible_and_reach_the_target() {
+    use polarad::mc::{StoppedBy, Target};
+    let s = paper_room(&["materials.wall.fresnel_fraction=0.6"]);
+    // Targets that take a few checkpoints (the adjoint walks are ~10× less noisy here).
+    for (estimator, r) in [(Estimator::Forward, 3e-3), (Estimator::Adjoint, 4e-4)] {
+        let target = Target {
+            rel_se: Some(r),
+            max_seconds: None,
+        };
+        let opts = |threads| McOptions {
+            walks: 1 << 30,
+            seed: 5,
+            estimator,
+            threads: Some(threads),
+            ..Default::default()
+        };
+        let (a, oa) = mc::run_to_target(&s, &opts(1), target, &polarad::progress::Silent).unwrap();
+        let (b, ob) = mc::run_to_target(&s, &opts(2), target, &polarad::progress::Silent).unwrap();
+        assert_eq!(
+            a.tally, b.tally,
+            "{estimator:?}: threads changed the tallies"
+        );
+        assert_eq!(oa.stopped_by, StoppedBy::Target);
+        assert_eq!(
+            (oa.checkpoints, ob.checkpoints),
+            (ob.checkpoints, oa.checkpoints)
+        );
+        let worst = a
+            .irradiance
+            .iter()
+            .zip(&a.std_error)
+            .map(|(e, se)| se[0] / e[0].abs())
+            .fold(0.0, f64::max);
+        println!(
+            "{estimator:?}: {} walks, {} checkpoints, worst se/I {worst:.3e}",
+            a.walks, oa.checkpoints
+        );
+        assert!(worst <= r, "{worst}");
+        assert_eq!(worst, oa.worst_rel_se);
+        assert_eq!(a.walks % mc::BLOCK_WALKS, 0);
+        let plain = run(&s, estimator, a.walks, 5, Mode::Continuous, Some(2));
+        assert_eq!(
+            plain.tally, a.tally,
+            "{estimator:?}: not the plain run of its walks"
+        );
+        // A cap below what the target needs: stops at the cap, the plain run of the cap.
+        let cap = a.walks / 2 + 17;
+        let capped = McOptions {
+            walks: cap,
+            ..opts(2)
+        };
+        let (c, oc) = mc::run_to_target(&s, &capped, target, &polarad::progress::Silent).unwrap();
+        assert_eq!(oc.stopped_by, StoppedBy::Walks);
+        assert!(oc.worst_rel_se > r);
+        assert_eq!(
+            c.tally,
+            run(&s, estimator, cap, 5, Mode::Continuous, Some(1)).tally
+        );
+    }
+    // Bad budgets are refused.
+    for bad in [0.0, 1.0, f64::NAN] {
+        let t = Target {
+            rel_se: Some(bad),
+            max_seconds: None,
+        };
+        assert!(
+            mc::run_to_target(&s, &McOptions::default(), t, &polarad::progress::Silent).is_err()
+        );
+    }
+}

@@ -285,3 +285,61 @@ fn out_naming_a_file_is_a_bad_argument_and_threads_are_clamped() {
     let _ = std::fs::remove_file(&file);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `mc --target-se`: stops when every detector reached the target, says how to reproduce
+/// the run, records the budget in summary.json, and gives the numbers of `--walks N` for
+/// the N it reports; bad budgets and shards with a budget are refused (exit 2).
+#[test]
+fn mc_target_se_reports_and_reproduces() {
+    let dir = std::env::temp_dir().join(format!("polarad-cli-target-{}", std::process::id()));
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let base = [
+        "mc",
+        "scenes/paper_room.toml",
+        "--set",
+        "mesh.divisions=4",
+        "--estimator",
+        "adjoint",
+        "-q",
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--target-se", "1e-2", "--out", a.to_str().unwrap()]);
+    let o = polarad(&args);
+    assert_exit(&o, 0, "mc --target-se");
+    let text = stdout(&o);
+    assert!(text.contains("every detector reached the target"), "{text}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["target"]["stopped_by"], "target");
+    assert!(summary["target"]["worst_rel_se"].as_f64().unwrap() <= 1e-2);
+    let walks = summary["walks"].as_u64().unwrap().to_string();
+    assert!(text.contains(&format!("`--walks {walks}`")), "{text}");
+    let mut args = base.to_vec();
+    args.extend(["--walks", &walks, "--out", b.to_str().unwrap()]);
+    assert_exit(&polarad(&args), 0, "mc --walks N");
+    assert_eq!(
+        std::fs::read_to_string(a.join("detectors.csv")).unwrap(),
+        std::fs::read_to_string(b.join("detectors.csv")).unwrap()
+    );
+    for (extra, needle) in [
+        (vec!["--target-se", "0"], "--target-se must lie in (0, 1)"),
+        (
+            vec!["--max-seconds", "0"],
+            "--max-seconds must be a positive",
+        ),
+        (
+            vec!["--target-se", "1e-3", "--blocks", "0..2"],
+            "cannot be combined with --target-se",
+        ),
+    ] {
+        let c = dir.join("c");
+        let mut args = base.to_vec();
+        args.extend(extra.iter().copied());
+        args.extend(["--out", c.to_str().unwrap()]);
+        let o = polarad(&args);
+        assert_exit(&o, 2, needle);
+        assert!(stderr(&o).contains(needle), "{}", stderr(&o));
+        assert!(!c.exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

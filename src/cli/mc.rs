@@ -6,11 +6,11 @@ use super::{
 };
 use clap::Args;
 use polarad::error::{Error, Result};
-use polarad::mc::{self, Estimator, McOptions, Mode};
+use polarad::mc::{self, Estimator, McOptions, Mode, StoppedBy, Target};
 use polarad::optics::Polarization;
 use polarad::report::output;
 use polarad::report::records::{
-    to_json, BlockRange, BlockRecord, BlocksRecord, McSummary, FORMAT_VERSION,
+    to_json, BlockRange, BlockRecord, BlocksRecord, McSummary, TargetRecord, FORMAT_VERSION,
 };
 use std::path::PathBuf;
 
@@ -18,9 +18,20 @@ use std::path::PathBuf;
 pub struct McArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
-    /// Number of random walks.
-    #[arg(long, default_value_t = 1_000_000)]
-    pub walks: u64,
+    /// Number of random walks (default 1000000). With --target-se or --max-seconds: the
+    /// most walks to run (default: no cap).
+    #[arg(long)]
+    pub walks: Option<u64>,
+    /// Keep sampling until every detector's relative standard error on I, se(I)/|I|, is
+    /// at most R (or --max-seconds, or --walks). Stops only at checkpoints that depend
+    /// on the tallies, not on the threads: the result is the plain run of `--walks N`
+    /// for the N it reports, bit for bit.
+    #[arg(long, value_name = "R")]
+    pub target_se: Option<f64>,
+    /// Stop after about S seconds (between blocks); the walks done are recorded, and
+    /// `--walks` with that number reproduces the numbers.
+    #[arg(long, value_name = "S")]
+    pub max_seconds: Option<f64>,
     /// Seed of the random streams: the same seed and walks give the same numbers on any
     /// number of threads.
     #[arg(long, default_value_t = 1)]
@@ -86,19 +97,34 @@ pub fn parse_blocks(s: &str) -> Result<std::ops::Range<u64>> {
     Ok(a..b)
 }
 
+/// The walk cap of a budgeted run without --walks: 2^50 walks (weeks on two cores).
+const NO_CAP: u64 = 1 << 50;
+
 pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
     let mode = parse_mode(&a.mode)?;
     let estimator = parse_estimator(&a.estimator)?;
-    check_walks(a.walks)?;
+    let budgeted = a.target_se.is_some() || a.max_seconds.is_some();
+    let target = Target {
+        rel_se: a.target_se,
+        max_seconds: a.max_seconds,
+    };
+    target.check()?;
+    if budgeted && a.blocks.is_some() {
+        return Err(Error::input(
+            "--blocks runs a fixed shard of --walks; it cannot be combined with --target-se or --max-seconds",
+        ));
+    }
+    let walks = a.walks.unwrap_or(if budgeted { NO_CAP } else { 1_000_000 });
+    check_walks(walks)?;
     let threads = check_threads(a.threads)?;
-    let total_blocks = mc::block_count(a.walks);
+    let total_blocks = mc::block_count(walks);
     let range = match &a.blocks {
         Some(b) => {
             let r = parse_blocks(b)?;
             if r.end > total_blocks {
                 return Err(Error::input(format!(
                     "--blocks {b}: a run of {} walks has {total_blocks} blocks (0..{total_blocks}) of {} walks",
-                    a.walks,
+                    walks,
                     mc::BLOCK_WALKS
                 )));
             }
@@ -116,20 +142,21 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
     let set = output::OutputSet::begin(&out)?;
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = McOptions {
-        walks: a.walks,
+        walks,
         seed: a.seed,
         mode,
         polarization,
         threads,
         estimator,
     };
-    let (r, blocks) = mc::run_blocks(
-        &scene,
-        &opts,
-        range.clone(),
-        a.blocks.is_some(),
-        &TerminalProgress::new(quiet),
-    )?;
+    let progress = TerminalProgress::new(quiet);
+    let (r, blocks, outcome) = if budgeted {
+        let (r, o) = mc::run_to_target(&scene, &opts, target, &progress)?;
+        (r, Vec::new(), Some(o))
+    } else {
+        let (r, b) = mc::run_blocks(&scene, &opts, range.clone(), a.blocks.is_some(), &progress)?;
+        (r, b, None)
+    };
     let mut summary = McSummary::new(
         &scene,
         &a.scene.set,
@@ -139,18 +166,36 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         a.seed,
         &r,
     );
-    summary.blocks = Some(BlockRange {
-        start: range.start,
-        end: range.end,
-        total: total_blocks,
-        run_walks: a.walks,
+    summary.blocks = Some(match &outcome {
+        // A budgeted run is the plain run of the walks it did.
+        Some(_) => BlockRange {
+            start: 0,
+            end: mc::block_count(r.walks),
+            total: mc::block_count(r.walks),
+            run_walks: r.walks,
+        },
+        None => BlockRange {
+            start: range.start,
+            end: range.end,
+            total: total_blocks,
+            run_walks: walks,
+        },
+    });
+    summary.target = outcome.as_ref().map(|o| TargetRecord {
+        rel_se: a.target_se,
+        max_seconds: a.max_seconds,
+        max_walks: a.walks,
+        stopped_by: o.stopped_by,
+        worst_rel_se: o.worst_rel_se,
+        worst_detector: o.worst_detector,
+        checkpoints: o.checkpoints,
     });
     if a.blocks.is_some() {
         let rec = BlocksRecord {
             format_version: FORMAT_VERSION,
             fingerprint: summary.fingerprint.clone(),
             seed: a.seed,
-            walks: a.walks,
+            walks,
             blocks: blocks.iter().map(BlockRecord::from_block).collect(),
         };
         set.write("blocks.json", &to_json(&rec)?)?;
@@ -169,10 +214,26 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
     set.commit()?;
+    if let Some(o) = &outcome {
+        let why = match o.stopped_by {
+            StoppedBy::Target => "every detector reached the target",
+            StoppedBy::MaxSeconds => "--max-seconds ran out",
+            StoppedBy::Walks => "--walks reached",
+        };
+        println!(
+            "stopped after {} walks: {why}; largest se(I)/I = {:.3e} at detector {}{}; `--walks {}` with --seed {} gives these numbers again",
+            r.walks,
+            o.worst_rel_se,
+            o.worst_detector,
+            a.target_se.map(|t| format!(" (target {t:e})")).unwrap_or_default(),
+            r.walks,
+            a.seed
+        );
+    }
     if a.blocks.is_some() {
         println!(
             "shard: blocks {}..{} of {total_blocks} (seed {}, --walks {}); merge the shards with `polarad merge`",
-            range.start, range.end, a.seed, a.walks
+            range.start, range.end, a.seed, walks
         );
         println!(
             "wrote {}/{{detectors.csv, summary.json, blocks.json}}",

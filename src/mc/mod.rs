@@ -795,27 +795,75 @@ fn run_in_pool(
     t0: Instant,
 ) -> Result<(McResult, Vec<BlockTally>)> {
     let ctx = Ctx::new(scene, opts)?;
-    let nd = scene.detectors.len();
+    let mut acc = Accumulated::new(scene.detectors.len());
     let blocks = block_count(opts.walks);
-    let walks_of = |b: u64| {
-        if b + 1 == blocks {
-            opts.walks - b * BLOCK_WALKS
-        } else {
-            BLOCK_WALKS
+    let shard_walks: u64 = range.clone().map(|b| walks_of(opts.walks, blocks, b)).sum();
+    progress.begin("mc", shard_walks, "walks");
+    run_range(&ctx, opts, range, keep, progress, &mut acc, &|| false)?;
+    progress.end();
+    Ok((acc.result(t0), acc.kept))
+}
+
+/// Walks of block `b` of a run of `walks` walks in `blocks` blocks (the last may be short).
+fn walks_of(walks: u64, blocks: u64, b: u64) -> u64 {
+    if b + 1 == blocks {
+        walks - b * BLOCK_WALKS
+    } else {
+        BLOCK_WALKS
+    }
+}
+
+/// The tallies summed so far, in block order.
+struct Accumulated {
+    total: Tally,
+    collisions: u64,
+    local_estimates: u64,
+    kept: Vec<BlockTally>,
+}
+
+impl Accumulated {
+    fn new(nd: usize) -> Self {
+        Accumulated {
+            total: Tally::new(nd),
+            collisions: 0,
+            local_estimates: 0,
+            kept: Vec::new(),
         }
-    };
+    }
+
+    fn result(&self, t0: Instant) -> McResult {
+        McResult::from_tally(
+            self.total.clone(),
+            self.collisions,
+            self.local_estimates,
+            t0.elapsed().as_secs_f64(),
+        )
+    }
+}
+
+/// Runs blocks `range` a window at a time and adds them to `acc` in block order. Stops
+/// early, at a window boundary, when `stop()` says so (`Ok(false)`); `Ok(true)` when the
+/// whole range ran.
+fn run_range(
+    ctx: &Ctx,
+    opts: &McOptions,
+    range: std::ops::Range<u64>,
+    keep: bool,
+    progress: &dyn Progress,
+    acc: &mut Accumulated,
+    stop: &dyn Fn() -> bool,
+) -> Result<bool> {
+    let blocks = block_count(opts.walks);
     let threads = rayon::current_num_threads() as u64;
     // Blocks run a window at a time; the window only bounds memory (and paces progress
     // and cancellation): the tallies are summed in block order, whatever ran where.
     let window = (8 * threads).max(16);
-    let mut total = Tally::new(nd);
-    let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    let mut kept = Vec::new();
     let mut next = range.start;
-    let shard_walks: u64 = range.clone().map(walks_of).sum();
-    progress.begin("mc", shard_walks, "walks");
     while next < range.end {
         check_cancelled(progress)?;
+        if next > range.start && stop() {
+            return Ok(false);
+        }
         let size = if next == range.start {
             threads.min(range.end - next)
         } else {
@@ -824,7 +872,7 @@ fn run_in_pool(
         let results: Vec<BlockTally> = (next..next + size)
             .into_par_iter()
             .map(|b| {
-                let r = ctx.block(opts.seed, b, walks_of(b));
+                let r = ctx.block(opts.seed, b, walks_of(opts.walks, blocks, b));
                 progress.advance(r.tally.count);
                 r
             })
@@ -838,25 +886,194 @@ fn run_in_pool(
         }
         // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
-            total.merge(&r.tally)?;
-            collisions += r.collisions;
-            local_estimates += r.local_estimates;
+            acc.total.merge(&r.tally)?;
+            acc.collisions += r.collisions;
+            acc.local_estimates += r.local_estimates;
         }
         if keep {
-            kept.extend(results);
+            acc.kept.extend(results);
         }
         next += size;
     }
-    progress.end();
-    Ok((
-        McResult::from_tally(
-            total,
-            collisions,
-            local_estimates,
-            t0.elapsed().as_secs_f64(),
-        ),
-        kept,
-    ))
+    Ok(true)
+}
+
+// ---------------------------------------------------------------------------------------
+// Sampling to a target standard error
+// ---------------------------------------------------------------------------------------
+
+/// A sampling budget: walk until every detector's relative standard error on I is at
+/// most `rel_se`, or `max_seconds` have passed, or `opts.walks` walks are done.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Target {
+    /// se(I)/|I| to reach at every detector (a detector with I = se = 0 counts as reached).
+    pub rel_se: Option<f64>,
+    /// Wall-clock limit: checked between windows of blocks.
+    pub max_seconds: Option<f64>,
+}
+
+impl Target {
+    /// Refuses a target outside (0, 1) and a time limit that is not positive.
+    pub fn check(&self) -> Result<()> {
+        if let Some(r) = self.rel_se {
+            if !(r.is_finite() && r > 0.0 && r < 1.0) {
+                return Err(Error::input(format!(
+                    "--target-se must lie in (0, 1) (a relative standard error on I), got {r}"
+                )));
+            }
+        }
+        if let Some(s) = self.max_seconds {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(Error::input(format!(
+                    "--max-seconds must be a positive number of seconds, got {s}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a budgeted run stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StoppedBy {
+    /// Every detector reached the target.
+    Target,
+    /// The time limit.
+    MaxSeconds,
+    /// The walk cap (`--walks`).
+    Walks,
+}
+
+/// What a budgeted run reached.
+#[derive(Clone, Debug)]
+pub struct TargetOutcome {
+    pub stopped_by: StoppedBy,
+    /// The largest se(I)/|I| over the detectors, and where.
+    pub worst_rel_se: f64,
+    pub worst_detector: usize,
+    /// Checkpoints evaluated (target runs only).
+    pub checkpoints: usize,
+}
+
+/// The largest se(I)/|I| over the detectors of `t` (0 for I = se = 0; infinite for
+/// I = 0 < se or fewer than two walks), and its detector.
+pub fn worst_rel_se(t: &Tally) -> (f64, usize) {
+    let (m, se) = (t.mean(), t.std_error());
+    let mut worst = (0.0f64, 0usize);
+    for (k, (e, s)) in m.iter().zip(&se).enumerate() {
+        let r = if s[0] == 0.0 {
+            0.0
+        } else if e[0] == 0.0 {
+            f64::INFINITY
+        } else {
+            s[0] / e[0].abs()
+        };
+        if r > worst.0 {
+            worst = (r, k);
+        }
+    }
+    worst
+}
+
+/// Blocks of the first target checkpoint (2 · 4096 walks; later ones grow at most 4×).
+pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
+
+/// Runs walks to `target` (see [`Target`]), `opts.walks` being the cap.
+///
+/// **Reproducible.** The run stops only at *checkpoints*: block counts that depend on
+/// the tallies alone, never on the thread count. The first is 2 blocks; at each one the
+/// walks a detector still needs are predicted from se ∝ 1/√N, N_next = 1.05 · N ·
+/// (worst/target)², clamped to [N + 1 block, 4 N] and rounded up to whole blocks. The
+/// result of a run stopped at N walks is therefore bit for bit the plain run of
+/// `--walks N` with the same seed (when N is below the cap; at the cap, the run of the
+/// cap), for any thread count. Only `max_seconds` depends on the machine: it stops at a
+/// window boundary once the time is out, and the recorded walks again reproduce the
+/// numbers with `--walks`.
+pub fn run_to_target(
+    scene: &Scene,
+    opts: &McOptions,
+    target: Target,
+    progress: &dyn Progress,
+) -> Result<(McResult, TargetOutcome)> {
+    scene.check_steady_state()?;
+    target.check()?;
+    if opts.walks == 0 {
+        return Err(Error::input(
+            "the number of Monte Carlo walks must be at least 1",
+        ));
+    }
+    let t0 = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::failure(format!("cannot start the worker threads: {e}")))?;
+    pool.install(|| {
+        let ctx = Ctx::new(scene, opts)?;
+        let mut acc = Accumulated::new(scene.detectors.len());
+        let total = block_count(opts.walks);
+        progress.begin("mc", opts.walks, "walks");
+        let out_of_time = || {
+            target
+                .max_seconds
+                .is_some_and(|s| t0.elapsed().as_secs_f64() >= s)
+        };
+        let mut done = 0u64;
+        let mut checkpoint = match target.rel_se {
+            Some(_) => FIRST_CHECKPOINT_BLOCKS.min(total),
+            None => total,
+        };
+        let mut checkpoints = 0;
+        let stopped_by = loop {
+            let whole = run_range(
+                &ctx,
+                opts,
+                done..checkpoint,
+                false,
+                progress,
+                &mut acc,
+                &out_of_time,
+            )?;
+            done = acc.total.count.div_ceil(BLOCK_WALKS);
+            if !whole {
+                break StoppedBy::MaxSeconds;
+            }
+            let (worst, _) = worst_rel_se(&acc.total);
+            if let Some(r) = target.rel_se {
+                checkpoints += 1;
+                if worst <= r {
+                    break StoppedBy::Target;
+                }
+            }
+            if done >= total {
+                break StoppedBy::Walks;
+            }
+            if out_of_time() {
+                break StoppedBy::MaxSeconds;
+            }
+            let r = target
+                .rel_se
+                .expect("only target runs have checkpoints before the cap");
+            let want = if worst.is_finite() {
+                (1.05 * done as f64 * (worst / r).powi(2)).ceil()
+            } else {
+                f64::INFINITY
+            };
+            let next = (want.min((4 * done) as f64) as u64).max(done + 1);
+            checkpoint = next.min(total);
+        };
+        progress.end();
+        let (worst_rel_se, worst_detector) = worst_rel_se(&acc.total);
+        Ok((
+            acc.result(t0),
+            TargetOutcome {
+                stopped_by,
+                worst_rel_se,
+                worst_detector,
+                checkpoints,
+            },
+        ))
+    })
 }
 
 #[cfg(test)]

@@ -272,6 +272,23 @@ pub struct McSummary {
     /// Set by `polarad merge`: what was merged and how.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merge: Option<MergeInfo>,
+    /// Set by `polarad mc --target-se/--max-seconds`: the budget and where it stopped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<TargetRecord>,
+}
+
+/// The budget of a `--target-se`/`--max-seconds` run and what it reached.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetRecord {
+    /// `--target-se`: se(I)/|I| asked of every detector.
+    pub rel_se: Option<f64>,
+    pub max_seconds: Option<f64>,
+    /// `--walks` (the cap), if given.
+    pub max_walks: Option<u64>,
+    pub stopped_by: crate::mc::StoppedBy,
+    pub worst_rel_se: f64,
+    pub worst_detector: usize,
+    pub checkpoints: usize,
 }
 
 /// Blocks `start..end` of a run of `total` blocks (of [`crate::mc::BLOCK_WALKS`] walks).
@@ -345,6 +362,7 @@ impl McSummary {
             tallies: TallyRecord::from_tally(&r.tally),
             blocks: None,
             merge: None,
+            target: None,
         }
     }
 }
