@@ -8,7 +8,11 @@
 //!   T(r ← r') = ρ_r(θi) · R(φ(r, r')) · k(r, r')                         (eq. 19)
 //!   k(r, r')  = |N·(r − r')| |N'·(r − r')| / (π |r − r'|⁴) · Θ(r, r')     (eq. 20)
 //!
-//! A detector takes R(φ)·k, with no reflection matrix (eq. 22). Θ (visibility) is the
+//! A detector takes R(φ)·k, with no reflection matrix (eq. 22), R(φ) rotating into the
+//! detector's own frame ([`DetectorFrame`]: its incidence meridian frame, or the frame
+//! of a fixed axis, eqs. 10 and 46): [`detector_link`] forms that rotation, once, for
+//! every solver and estimator (the gather, the forward local estimates, the adjoint
+//! paths' first factor and direct term). Θ (visibility) is the
 //! caller's business through [`crate::geom::bvh::Geometry::visible`], so that a solver may
 //! skip it where it is known to be 1.
 //!
@@ -20,6 +24,7 @@
 //! cosines or ρ·R.
 
 use crate::optics::frames::meridian_rotation_with;
+pub use crate::optics::frames::DetectorFrame;
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Rotator, Stokes};
 pub use crate::optics::Polarization;
@@ -51,7 +56,11 @@ pub struct SurfacePoint<'a> {
 #[derive(Clone, Copy, Debug)]
 pub enum Response<'a> {
     Surface(&'a Material),
+    /// A detector measuring in its incidence meridian frames (the receiving point's
+    /// normal and tangent): the same as `DetectorIn` with that frame.
     Detector,
+    /// A detector measuring in the given frame (meridian or a fixed axis, eq. 46).
+    DetectorIn(DetectorFrame),
 }
 
 impl Response<'_> {
@@ -60,6 +69,27 @@ impl Response<'_> {
     #[inline]
     pub fn intensity_only(&self, polarization: Polarization) -> bool {
         polarization.is_scalar() || matches!(self, Response::Surface(m) if m.is_depolarizing())
+    }
+
+    /// The vector whose line through the receiving point marks the pole of the
+    /// receiving end's frames (where d ∥ it, the frame turns through 2π): the surface
+    /// normal, or the detector frame's pole (its normal, or the fixed axis).
+    #[inline]
+    pub fn frame_pole(&self, recv: &SurfacePoint) -> DVec3 {
+        match self {
+            Response::Surface(_) | Response::Detector => recv.normal,
+            Response::DetectorIn(f) => f.pole,
+        }
+    }
+
+    /// The link from `src` into `recv` as this end receives it: [`link`] for a surface
+    /// or a meridian detector, [`detector_link`] for a detector in a given frame.
+    #[inline]
+    pub fn link(&self, recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
+        match self {
+            Response::Surface(_) | Response::Detector => link(recv, src),
+            Response::DetectorIn(f) => detector_link(recv, f, src),
+        }
     }
 }
 
@@ -117,21 +147,37 @@ pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
 /// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
 #[inline]
 pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
+    link_into(recv, recv.normal, recv.tangent, src)
+}
+
+/// The link from `src` into a detector at `det` that measures in `frame`: the kernel and
+/// cosines of [`link`], and the rotation from the exit frame at the source into the
+/// detector's frame of the propagation direction d = r_d − r': for the meridian frame
+/// (pole = n_d) exactly [`link`]'s; for a fixed axis a (pole = a) eq. 46, i.e. eq. 8
+/// with the detector normal replaced by a in the rotation (not in the kernel), and the
+/// tangent fallback of eq. 47 when d ∥ a. Every detector response of every solver and
+/// estimator goes through here, so the frame is applied to each incoming contribution
+/// before it is summed.
+#[inline]
+pub fn detector_link(
+    det: &SurfacePoint,
+    frame: &DetectorFrame,
+    src: &SurfacePoint,
+) -> Option<Link> {
+    link_into(det, frame.pole, frame.tangent, src)
+}
+
+/// [`link`] with the receiving end's frame given by (`pole`, `tangent`) in place of its
+/// (normal, tangent).
+#[inline]
+fn link_into(recv: &SurfacePoint, pole: DVec3, tangent: DVec3, src: &SurfacePoint) -> Option<Link> {
     let e = ends(recv, src)?;
     let len = e.r2.sqrt();
     Some(Link {
         kernel: e.kernel(),
         cos_incidence: e.cos_recv / len,
-        // Exit frame at r' → incidence frame at r (eq. 8).
-        rotation: meridian_rotation_with(
-            src.normal,
-            src.tangent,
-            recv.normal,
-            recv.tangent,
-            e.d,
-            e.r2,
-            len,
-        ),
+        // Exit frame at r' → incidence frame at r (eq. 8), or a detector's frame (eq. 46).
+        rotation: meridian_rotation_with(src.normal, src.tangent, pole, tangent, e.d, e.r2, len),
     })
 }
 
@@ -162,7 +208,7 @@ pub fn reflection_block(
 pub fn intensity_transfer(response: Response, cos_i: f64, k: f64) -> f64 {
     match response {
         Response::Surface(m) => m.reflectance_scalar(cos_i) * k,
-        Response::Detector => k,
+        Response::Detector | Response::DetectorIn(_) => k,
     }
 }
 
@@ -177,13 +223,16 @@ pub fn transfer(
 ) -> Mueller {
     let mut m = match response {
         Response::Surface(material) => reflection_block(material, polarization, direction, link),
-        Response::Detector => detector_block(polarization, direction, link),
+        Response::Detector | Response::DetectorIn(_) => {
+            detector_block(polarization, direction, link)
+        }
     };
     m *= link.kernel;
     m
 }
 
-/// What a detector makes of a unit Stokes vector arriving along the link, without the
+/// What a detector makes of a unit Stokes vector arriving along the link (a
+/// [`detector_link`], whose rotation is into the detector's frame), without the
 /// kernel: R(φ) (Forward), Rᵀ = R(−φ) (Adjoint: the first weight Pᵀ_1 of a detector-side
 /// path, eq. 39), or E11 in scalar transport.
 #[inline]
@@ -196,7 +245,7 @@ pub fn detector_block(polarization: Polarization, direction: Direction, link: &L
 }
 
 /// The detector's local estimate R(φ)·S·k of a Stokes radiosity S leaving the source end
-/// (eq. 32; Θ not included).
+/// along a [`detector_link`] (eq. 32, in the detector's frame; Θ not included).
 #[inline]
 pub fn detector_response(polarization: Polarization, link: &Link, s: &Stokes) -> Stokes {
     match polarization {
@@ -224,7 +273,15 @@ mod tests {
         let recv = point([0.1, 0.2, 0.0], [0.0, 0.0, 1.0]);
         let src = point([0.7, -0.3, 0.9], [0.2, 0.1, -1.0]);
         let l = link(&recv, &src).expect("the points face each other");
-        for resp in [Response::Surface(&m), Response::Detector] {
+        let det = DetectorFrame {
+            pole: recv.normal,
+            tangent: recv.tangent,
+        };
+        for resp in [
+            Response::Surface(&m),
+            Response::Detector,
+            Response::DetectorIn(det),
+        ] {
             let f = transfer(resp, Polarization::Polarized, Direction::Forward, &l);
             let a = transfer(resp, Polarization::Polarized, Direction::Adjoint, &l);
             assert!((f.transpose() - a).abs().max() < 1e-15);
@@ -233,6 +290,80 @@ mod tests {
                 assert!((f - a).abs().max() > 1e-3);
             }
         }
+    }
+
+    /// A detector's fixed-axis frame (eq. 10): the rotation of [`detector_link`] must take
+    /// the exit frame at the source to s = normalize(a × d), built here explicitly, and
+    /// fall back to the tangent of eq. 47 when d ∥ a; the meridian frame must give
+    /// [`link`] bit for bit. Tolerance 1e-12: both sides are a few dot products of unit
+    /// vectors (rounding ~1e-16 each) divided by c² + σ², which is ≥ 1e-2 here (no
+    /// direction within 0.1 rad of a pole).
+    #[test]
+    fn detector_link_rotates_into_the_axis_frame() {
+        use crate::optics::frames::{meridian_s, rotation_between, FrameConvention};
+        let mut seed = 99u64;
+        let mut r = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let det = point([0.2, 0.3, 0.0], [0.0, 0.0, 1.0]);
+        let axis = FrameConvention::Axis(DVec3::new(1.0, 2.0, 3.0));
+        let a = axis.unit_axis().unwrap();
+        let frame = DetectorFrame::new(axis, det.normal, det.tangent);
+        let meridian = DetectorFrame::new(FrameConvention::Meridian, det.normal, det.tangent);
+        let mut tested = 0;
+        for _ in 0..500 {
+            let n = DVec3::new(r(), r(), r()).normalize();
+            let src = SurfacePoint {
+                position: det.position + DVec3::new(r(), r(), r().abs() + 0.1),
+                normal: n,
+                tangent: crate::optics::frames::any_perpendicular(n),
+                on: &[],
+            };
+            let Some(l) = detector_link(&det, &frame, &src) else {
+                continue;
+            };
+            let d = (det.position - src.position).normalize();
+            if d.cross(a).length() < 0.1 || d.cross(n).length() < 0.1 {
+                continue;
+            }
+            let want = rotation_between(meridian_s(n, d, src.tangent), a.cross(d).normalize(), d);
+            assert!((l.rotation.cos2 - want.cos2).abs() < 1e-12);
+            assert!((l.rotation.sin2 - want.sin2).abs() < 1e-12);
+            let plain = link(&det, &src).unwrap();
+            assert_eq!(
+                detector_link(&det, &meridian, &src).unwrap().rotation,
+                plain.rotation
+            );
+            assert_eq!(
+                (l.kernel, l.cos_incidence),
+                (plain.kernel, plain.cos_incidence)
+            );
+            // I (and V) are untouched by any frame.
+            let s = Stokes::new(0.7, 0.2, -0.3, 0.05);
+            let (x, y) = (
+                detector_response(Polarization::Polarized, &l, &s),
+                detector_response(Polarization::Polarized, &plain, &s),
+            );
+            assert_eq!((x[0], x[3]), (y[0], y[3]));
+            tested += 1;
+        }
+        assert!(tested > 100, "only {tested} configurations tested");
+        // d ∥ a: the source on the axis line; the frame's x-axis is t_a (eq. 47).
+        let src = SurfacePoint {
+            position: det.position + a,
+            normal: -a,
+            tangent: crate::optics::frames::any_perpendicular(a),
+            on: &[],
+        };
+        let l = detector_link(&det, &frame, &src).expect("the source faces the detector");
+        let want = rotation_between(src.tangent, frame.tangent, -a);
+        assert!(l.rotation.cos2.is_finite() && l.rotation.sin2.is_finite());
+        assert!((l.rotation.cos2 - want.cos2).abs() < 1e-12);
+        assert!((l.rotation.sin2 - want.sin2).abs() < 1e-12);
+        assert!(frame.tangent.dot(a).abs() < 1e-15);
     }
 
     #[test]

@@ -19,8 +19,9 @@
 //! by it. In patch mode every vertex is moved to a uniform point of its patch before it
 //! estimates and continues (eq. 35); the link that updates P uses the true hit point.
 //!
-//! Frames: P's rows come out in the detector's own frames, because the first factor is
-//! the very `link(detector, r_1)` rotation that the forward local estimate uses.
+//! Frames: P's rows come out in the detector's own frames (meridian or a fixed axis),
+//! because the first factor is the very `detector_link(detector, frame, r_1)` rotation
+//! that the forward local estimate uses.
 //!
 //! **What a walk is.** For [`Estimator::Adjoint`] one walk is one path from *every*
 //! detector (the walk's score x_w has one independent path per detector), so N walks cost
@@ -40,7 +41,8 @@
 use super::{luminaire_point_clear, scene_scale, uniform, Ctx, MAX_COLLISIONS, ROULETTE};
 use crate::optics::stokes::{Mueller, Stokes};
 use crate::transport::{
-    detector_block, detector_response, link, reflection_block, transfer, Direction, Response,
+    detector_block, detector_link, detector_response, link, reflection_block, transfer, Direction,
+    Response,
 };
 use rand_pcg::Pcg64;
 
@@ -177,6 +179,7 @@ impl Ctx<'_> {
         let pol = self.polarization;
         let nl = setup.lums.len();
         let det = &self.detectors[d];
+        let frame = &self.frames[d];
         let near_only = self.near2 > 0.0;
         let (mut vertices, mut connections) = (0u64, 0u64);
 
@@ -188,7 +191,7 @@ impl Ctx<'_> {
                 continue; // the forward walks' share
             }
             connections += 1;
-            if let Some(lk) = link(det, &src) {
+            if let Some(lk) = detector_link(det, frame, &src) {
                 if setup.det_lum_clear[d * nl + j]
                     || self.geom.visible(det.position, det.on, position, src.on)
                 {
@@ -204,7 +207,7 @@ impl Ctx<'_> {
         if near_only && det.position.distance_squared(vertex.position) >= self.near2 {
             return (vertices, connections); // the forward walks' share
         }
-        let Some(lk) = link(det, &vertex) else {
+        let Some(lk) = detector_link(det, frame, &vertex) else {
             return (vertices, connections); // the back of a surface
         };
         // Pᵀ_1 = (R k)ᵀ / k: transport's adjoint detector block without its kernel.

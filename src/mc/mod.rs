@@ -46,7 +46,8 @@ use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress, Silent};
 use crate::scene::Scene;
 use crate::transport::{
-    detector_response, link, reflection_block, Direction, Polarization, SurfacePoint,
+    detector_link, detector_response, link, reflection_block, DetectorFrame, Direction,
+    Polarization, SurfacePoint,
 };
 use glam::DVec3;
 use rand::Rng;
@@ -282,6 +283,9 @@ struct Ctx<'a> {
     polarization: Polarization,
     patches_mode: bool,
     detectors: Vec<SurfacePoint<'a>>,
+    /// Each detector's frame (the scene's convention, docs/model.md eqs. 10, 46–47): every
+    /// local estimate, adjoint first factor and direct term is rotated into it.
+    frames: Vec<DetectorFrame>,
     /// For each node key (part p, or nparts + luminaire index): the detectors that may
     /// see some point of it, `seen[seen_at[key]..seen_at[key + 1]]`, each with a flag
     /// saying that no part ever hides the key from it (then Θ = 1 needs no ray).
@@ -427,6 +431,7 @@ impl<'a> Ctx<'a> {
             polarization: opts.polarization,
             patches_mode: opts.mode == Mode::Patches,
             detectors,
+            frames: scene.detectors.iter().map(|d| scene.frame_of(d)).collect(),
             seen,
             seen_at,
             per_key,
@@ -553,7 +558,7 @@ impl<'a> Ctx<'a> {
             if self.near2 > 0.0 && det.position.distance_squared(src.position) < self.near2 {
                 continue; // the adjoint walks' share (combined estimator)
             }
-            if let Some(l) = link(det, src) {
+            if let Some(l) = detector_link(det, &self.frames[d as usize], src) {
                 if !clear
                     && !self
                         .geom
@@ -561,7 +566,7 @@ impl<'a> Ctx<'a> {
                 {
                     continue;
                 }
-                // The local estimate R(φ)·Q·k (eq. 32).
+                // The local estimate R(φ)·Q·k (eq. 32), in the detector's frame.
                 acc[d as usize] += detector_response(self.polarization, &l, q);
             }
         }

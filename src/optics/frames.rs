@@ -1,5 +1,6 @@
 //! Meridian reference frames and the rotations between them (docs/model.md §2: meridian frame eq. 3, tangent fallback eq. 4, φ eq. 5, dot-product
-//! rotation eqs. 7–8).
+//! rotation eqs. 7–8), and the detectors' frame conventions (meridian, or a fixed axis:
+//! eqs. 10, 46–48).
 
 use crate::optics::stokes::Rotator;
 use glam::DVec3;
@@ -79,6 +80,116 @@ pub fn meridian_rotation_with(
     Rotator {
         cos2: (c * c - s * s) / n,
         sin2: 2.0 * c * s / n,
+    }
+}
+
+/// The Stokes reference convention of the detectors (docs/model.md §2, "Detector
+/// frames"): the command line's `--frame meridian|axis:X,Y,Z`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FrameConvention {
+    /// Each detector's incidence meridian frame: s = normalize(n_d × d) (eq. 3 with
+    /// N = n_d, tangent fallback eq. 4). polarad's default.
+    Meridian,
+    /// A fixed reference axis a, as given (finite, not zero; normalized where used):
+    /// s = normalize(a × d), Q and U measured against the plane through a and the
+    /// propagation direction d (eq. 10; fallback eq. 47).
+    Axis(DVec3),
+}
+
+impl FrameConvention {
+    /// `meridian` or `axis:X,Y,Z` (three finite numbers, not all zero). The error says
+    /// what is allowed.
+    pub fn parse(s: &str) -> Result<FrameConvention, String> {
+        if s == "meridian" {
+            return Ok(FrameConvention::Meridian);
+        }
+        let Some(rest) = s.strip_prefix("axis:") else {
+            return Err(format!(
+                "the detector frame must be meridian or axis:X,Y,Z, got '{s}'"
+            ));
+        };
+        let v: Vec<f64> = rest
+            .split(',')
+            .map(|c| c.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| format!("axis:X,Y,Z needs three numbers, got '{s}'"))?;
+        if v.len() != 3 {
+            return Err(format!(
+                "axis:X,Y,Z needs three numbers, got {} in '{s}'",
+                v.len()
+            ));
+        }
+        let a = DVec3::new(v[0], v[1], v[2]);
+        if !a.is_finite() || a == DVec3::ZERO {
+            return Err(format!(
+                "the axis of '{s}' must be finite and not zero (a direction)"
+            ));
+        }
+        Ok(FrameConvention::Axis(a))
+    }
+
+    /// `meridian` or `axis:X,Y,Z` with the axis as given (shortest round-trip numbers,
+    /// so that [`FrameConvention::parse`] reads back the same bits).
+    pub fn name(&self) -> String {
+        match self {
+            FrameConvention::Meridian => "meridian".to_string(),
+            FrameConvention::Axis(a) => format!("axis:{},{},{}", a.x, a.y, a.z),
+        }
+    }
+
+    /// The unit axis of an axis convention (scaled before normalizing, so that tiny or
+    /// huge components neither underflow nor overflow).
+    pub fn unit_axis(&self) -> Option<DVec3> {
+        match self {
+            FrameConvention::Meridian => None,
+            FrameConvention::Axis(a) => Some((*a / a.abs().max_element()).normalize()),
+        }
+    }
+}
+
+/// A detector's frame, resolved for one detector: the x-axis of the frame of a
+/// propagation direction d is s ∝ `pole` × d (the detector normal n_d for meridian
+/// frames, the unit axis a for a fixed axis), and `tangent` is projected instead when
+/// |pole × d| < [`DEGENERATE_CROSS`] (eq. 4 for meridian frames, eq. 47 for an axis).
+/// With `pole = n_d, tangent = t_d` the rotation of a transfer into the detector is the
+/// meridian one bit for bit; with `pole = a` it is eq. 46.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DetectorFrame {
+    pub pole: DVec3,
+    pub tangent: DVec3,
+}
+
+impl DetectorFrame {
+    /// The frame of a detector of unit normal `normal` and unit tangent `tangent` (⊥
+    /// normal) under `convention`. For an axis a, the fallback tangent is (eq. 47)
+    /// t_a = normalize(t − (t·a)a) when |t − (t·a)a|² ≥ 1/2, else
+    /// normalize(n − (n·a)a): t ⊥ n gives |t − (t·a)a|² + |n − (n·a)a|² ≥ 1, so one of
+    /// the two is at least 1/2 and t_a is always a unit vector ⊥ a.
+    pub fn new(convention: FrameConvention, normal: DVec3, tangent: DVec3) -> DetectorFrame {
+        match convention.unit_axis() {
+            None => DetectorFrame {
+                pole: normal,
+                tangent,
+            },
+            Some(a) => {
+                let tp = tangent - a * tangent.dot(a);
+                let t = if tp.length_squared() >= 0.5 {
+                    tp
+                } else {
+                    normal - a * normal.dot(a)
+                };
+                DetectorFrame {
+                    pole: a,
+                    tangent: t.normalize(),
+                }
+            }
+        }
+    }
+
+    /// The x-axis s of this frame for the unit propagation direction `d` (eq. 10, or the
+    /// meridian eq. 3), with the tangent fallback.
+    pub fn s_axis(&self, d: DVec3) -> DVec3 {
+        meridian_s(self.pole, d, self.tangent)
     }
 }
 

@@ -18,7 +18,7 @@ use crate::optics::material::Material;
 use crate::optics::stokes::Mueller;
 pub use crate::transport::Response;
 use crate::transport::{
-    intensity_transfer, kernel, link, transfer, Direction, Polarization, SurfacePoint,
+    intensity_transfer, kernel, transfer, Direction, Polarization, SurfacePoint,
 };
 use glam::DVec3;
 
@@ -169,7 +169,7 @@ fn inner(
     // basis then reproduces separate solves to rounding).
     let ratio = if region.too_wide()
         || (check_visibility && depth < acc.min_shadow_depth)
-        || (depth < acc.max_inner_depth && holds_frame_pole(recv, src, region, c, d))
+        || (depth < acc.max_inner_depth && holds_frame_pole(recv, response, src, region, c, d))
     {
         0.0
     } else {
@@ -242,7 +242,7 @@ fn inner(
         return;
     }
     region.for_each_gauss(order, |p, w| {
-        let Some(l) = link(recv, &source_point(p)) else {
+        let Some(l) = response.link(recv, &source_point(p)) else {
             return;
         };
         if check_visibility && !geometry.visible(recv.position, recv.on, p, src.on) {
@@ -257,8 +257,18 @@ fn inner(
 /// through 2π around it), or the foot of the receiver on the source plane (d ∥ N': the
 /// exit frame does). R(φ) is bounded there but not smooth, so Gauss rules cannot resolve
 /// it: such cells are split to the largest depth, which confines the error to cells of
-/// size 2^-depth.
-fn holds_frame_pole(recv: &SurfacePoint, src: &Source, region: &Region, c: DVec3, d: f64) -> bool {
+/// size 2^-depth. A detector with a fixed-axis frame (eq. 46) has a third pole, where
+/// its axis line meets the source plane (d ∥ a); its normal's pole is kept as well, so
+/// that the axis frame only adds cells to the meridian frame's (I, which no rotation
+/// touches, then moves only by the rules' error in the added cells).
+fn holds_frame_pole(
+    recv: &SurfacePoint,
+    response: Response,
+    src: &Source,
+    region: &Region,
+    c: DVec3,
+    d: f64,
+) -> bool {
     let o = region.anchor();
     let h = (recv.position - o).dot(src.normal);
     // Foot of the perpendicular from the receiver to the source plane.
@@ -267,15 +277,14 @@ fn holds_frame_pole(recv: &SurfacePoint, src: &Source, region: &Region, c: DVec3
     if near(foot) {
         return true;
     }
-    let denom = recv.normal.dot(src.normal);
-    if denom.abs() > 1e-12 {
-        // recv + t·N on the plane: (recv + t N − o)·N' = 0.
-        let t = -h / denom;
-        if near(recv.position + recv.normal * t) {
-            return true;
-        }
-    }
-    false
+    // recv + t·P on the plane: (recv + t P − o)·N' = 0, for P the normal and the
+    // frame's pole (the same vector unless a detector has a fixed axis).
+    let line_meets = |p: DVec3| {
+        let denom = p.dot(src.normal);
+        denom.abs() > 1e-12 && near(recv.position + p * (-h / denom))
+    };
+    let pole = response.frame_pole(recv);
+    line_meets(recv.normal) || (pole != recv.normal && line_meets(pole))
 }
 
 /// The receiving side of a patch integral.

@@ -258,7 +258,7 @@ pub(crate) fn receiver_source(
     b
 }
 
-/// The luminaires' direct term E_lum at a detector (eq. 23).
+/// The luminaires' direct term E_lum at a detector (eq. 23), in the detector's frame.
 pub(crate) fn detector_direct(
     scene: &Scene,
     d: &crate::scene::Detector,
@@ -283,7 +283,7 @@ pub(crate) fn detector_direct(
         );
         let g = point_from_source(
             &recv,
-            Response::Detector,
+            Response::DetectorIn(scene.frame_of(d)),
             polarization,
             &src,
             geom,
@@ -295,7 +295,8 @@ pub(crate) fn detector_direct(
     e
 }
 
-/// E at every detector: E_lum(r_d) + Σ_j G_dj B_j.
+/// E at every detector: E_lum(r_d) + Σ_j G_dj B_j, in the detectors' frames
+/// ([`Scene::detector_frame`]).
 pub fn gather(
     scene: &Scene,
     radiosity: &[Stokes],
@@ -326,6 +327,9 @@ fn gather_with(
             let clear: Vec<bool> = (0..scene.parts.len())
                 .map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b))
                 .collect();
+            // Every contribution is rotated into the detector's frame before it is added
+            // (docs/model.md eqs. 26, 46).
+            let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct(scene, d, polarization, acc);
             for (j, p) in scene.patches.iter().enumerate() {
                 let b = radiosity[j];
@@ -336,7 +340,7 @@ fn gather_with(
                 let src = Source::patch(p, &on);
                 let g = point_from_source(
                     &recv,
-                    Response::Detector,
+                    response,
                     polarization,
                     &src,
                     geom,

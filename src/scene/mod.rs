@@ -25,6 +25,7 @@ use crate::error::{Error, Result};
 use crate::geom::bvh::Geometry;
 use crate::geom::mesh::PatchLayout;
 use crate::geom::region::Region;
+use crate::optics::frames::{DetectorFrame, FrameConvention};
 use crate::optics::material::Material;
 use crate::optics::stokes::Stokes;
 use crate::scene::patch::Patch;
@@ -86,7 +87,8 @@ impl Luminaire {
 }
 
 /// A detector point with its normal; it measures Stokes irradiance in its own
-/// incidence meridian frames.
+/// incidence meridian frames, or in the frames of the scene's fixed axis
+/// ([`Scene::set_detector_frame`], docs/model.md eq. 10).
 #[derive(Clone, Debug)]
 pub struct Detector {
     /// Index into [`Scene::detector_sets`].
@@ -115,6 +117,9 @@ pub struct Scene {
     pub detectors: Vec<Detector>,
     pub detector_sets: Vec<DetectorSet>,
     pub geometry: Geometry,
+    /// The detectors' Stokes frame convention (meridian unless set with
+    /// [`Scene::set_detector_frame`], which checks it).
+    pub(crate) detector_frame: FrameConvention,
 }
 
 /// Rays [`Scene::check_steady_state`] shoots to look for an exit from a lossless scene.
@@ -192,6 +197,34 @@ impl Scene {
              steady state; give a surface a reflectance below 1 or open the scene",
             self.source.display()
         )))
+    }
+
+    /// The convention in which every detector reports its Stokes irradiance: its
+    /// incidence meridian frames (the default), or a fixed axis (`--frame axis:X,Y,Z`,
+    /// docs/model.md eqs. 10, 46–47). The geometry and the scene fingerprint do not
+    /// depend on it; the results' Q and U do.
+    pub fn detector_frame(&self) -> FrameConvention {
+        self.detector_frame
+    }
+
+    /// Sets the detectors' frame convention; refuses an axis that is not finite or is
+    /// zero (an input error).
+    pub fn set_detector_frame(&mut self, convention: FrameConvention) -> Result<()> {
+        if let FrameConvention::Axis(a) = convention {
+            if !a.is_finite() || a == DVec3::ZERO {
+                return Err(Error::input(format!(
+                    "--frame {}: the axis must be finite and not zero",
+                    convention.name()
+                )));
+            }
+        }
+        self.detector_frame = convention;
+        Ok(())
+    }
+
+    /// Detector `d`'s frame under the scene's convention (docs/model.md eqs. 10, 47).
+    pub fn frame_of(&self, d: &Detector) -> DetectorFrame {
+        DetectorFrame::new(self.detector_frame, d.normal, d.tangent)
     }
 
     pub fn total_area(&self) -> f64 {

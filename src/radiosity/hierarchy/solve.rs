@@ -367,6 +367,7 @@ fn gather(
             let clear: Vec<bool> = (0..scene.parts.len())
                 .map(|p| geom.point_part_clear(d.position, d.normal, &d.on_parts, p))
                 .collect();
+            let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
             for (k, &el) in op.leaves.iter().enumerate() {
                 let part = hier.elements[el].part;
@@ -382,7 +383,7 @@ fn gather(
                 };
                 let g = point_from_source(
                     &recv,
-                    Response::Detector,
+                    response,
                     opts.polarization,
                     &src,
                     geom,

@@ -216,6 +216,7 @@ impl Builder<'_> {
             detectors,
             detector_sets,
             geometry,
+            detector_frame: crate::optics::frames::FrameConvention::Meridian,
         })
     }
 
