@@ -654,6 +654,7 @@ impl Scene {
             detector_sets: detector_set_stats(scene, &sol.detectors),
             method: Some("dense".to_string()),
             hierarchical: None,
+            frame: scene.detector_frame().name(),
         };
         let summary = to_json_py(py, &summary)?;
         self.result(

@@ -2,7 +2,8 @@
 //! errors) and summary.json (with the raw tallies).
 
 use super::{
-    check_out_dir, check_threads, check_walks, default_out, progress::TerminalProgress, SceneArgs,
+    check_out_dir, check_threads, check_walks, default_out, load_in_frame, parse_frame,
+    progress::TerminalProgress, SceneArgs, FRAME_HELP,
 };
 use clap::Args;
 use polarad::error::{Error, Result};
@@ -47,6 +48,8 @@ pub struct McArgs {
     /// tallies), so that merged shards are bit for bit one run over all blocks.
     #[arg(long, value_name = "A..B")]
     pub blocks: Option<String>,
+    #[arg(long, default_value = "meridian", value_name = "meridian|axis:X,Y,Z", help = FRAME_HELP)]
+    pub frame: String,
     /// Output directory (default: results/<scene file stem>-mc).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -106,7 +109,8 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         }
         None => 0..total_blocks,
     };
-    let scene = a.scene.load()?;
+    let frame = parse_frame(&a.frame)?;
+    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()
@@ -168,6 +172,7 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         "{}",
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
+    super::print_frame(&scene);
     set.commit()?;
     if a.blocks.is_some() {
         println!(

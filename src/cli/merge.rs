@@ -20,6 +20,7 @@ use super::check_out_dir;
 use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::mc::{self, BlockTally, McResult};
+use polarad::optics::frames::FrameConvention;
 use polarad::report::output;
 use polarad::report::records::{
     detector_set_stats, from_json, scene_fingerprint, to_json, BlockRange, BlockRecord,
@@ -155,10 +156,11 @@ pub fn run(a: &MergeArgs) -> Result<()> {
         let (s0, s1) = (&first.summary, &b.summary);
         if s0.fingerprint != s1.fingerprint {
             return Err(Error::input(format!(
-                "{} and {} are runs of different scenes or options and cannot be merged: fingerprint {} vs {} (scene fingerprint {} vs {}, overrides {:?} vs {:?}, mode {} vs {}, estimator {} vs {}, transport {} vs {})",
+                "{} and {} are runs of different scenes or options and cannot be merged: fingerprint {} vs {} (scene fingerprint {} vs {}, overrides {:?} vs {:?}, mode {} vs {}, estimator {} vs {}, transport {} vs {}, frame {} vs {})",
                 first.dir.display(), b.dir.display(), s0.fingerprint, s1.fingerprint,
                 s0.scene_fingerprint, s1.scene_fingerprint, s0.overrides, s1.overrides,
-                s0.mode, s1.mode, s0.estimator, s1.estimator, s0.transport.name(), s1.transport.name()
+                s0.mode, s1.mode, s0.estimator, s1.estimator, s0.transport.name(), s1.transport.name(),
+                s0.frame, s1.frame
             )));
         }
         if s1.tallies.per_detector.len() != nd {
@@ -236,12 +238,21 @@ pub fn run(a: &MergeArgs) -> Result<()> {
     // overrides, checked against the recorded fingerprint.
     let s0 = &first.summary;
     let scene_path = a.scene.clone().unwrap_or_else(|| PathBuf::from(&s0.scene));
-    let scene = Scene::load(&scene_path, &s0.overrides).map_err(|e| {
+    let mut scene = Scene::load(&scene_path, &s0.overrides).map_err(|e| {
         Error::input(format!(
             "cannot reload the scene of {} ({e}); give it with --scene FILE",
             first.dir.display()
         ))
     })?;
+    // The detectors' frame the runs were made in (recorded; part of the fingerprint).
+    let frame = FrameConvention::parse(&s0.frame).map_err(|e| {
+        Error::input(format!(
+            "{}: summary.json frame '{}': {e}",
+            first.dir.display(),
+            s0.frame
+        ))
+    })?;
+    scene.set_detector_frame(frame)?;
     let fp = scene_fingerprint(&scene);
     if fp != s0.scene_fingerprint {
         return Err(Error::input(format!(
@@ -344,6 +355,7 @@ pub fn run(a: &MergeArgs) -> Result<()> {
         "{}",
         output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
     );
+    super::print_frame(&scene);
     println!("wrote {}/{{{files}}}", a.out.display());
     Ok(())
 }

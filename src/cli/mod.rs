@@ -34,6 +34,36 @@ impl SceneArgs {
     }
 }
 
+/// `--frame meridian|axis:X,Y,Z` of `solve` and `mc` (docs/model.md eq. 10).
+pub fn parse_frame(s: &str) -> Result<polarad::optics::frames::FrameConvention> {
+    polarad::optics::frames::FrameConvention::parse(s)
+        .map_err(|e| Error::input(format!("--frame {s}: {e}")))
+}
+
+/// The scene of `args` with its detectors measuring in `frame`.
+pub fn load_in_frame(
+    args: &SceneArgs,
+    frame: polarad::optics::frames::FrameConvention,
+) -> Result<Scene> {
+    let mut scene = args.load()?;
+    scene.set_detector_frame(frame)?;
+    Ok(scene)
+}
+
+/// A line saying in which frame the detectors' Q and U are, when it is not meridian.
+pub fn print_frame(scene: &Scene) {
+    let f = scene.detector_frame();
+    if f != polarad::optics::frames::FrameConvention::Meridian {
+        println!(
+            "frame {}: Q and U against the plane through the axis and the propagation direction (docs/model.md eq. 10)",
+            f.name()
+        );
+    }
+}
+
+/// The help of `--frame` on `solve` and `mc`.
+pub const FRAME_HELP: &str = "The detectors' Stokes frame: meridian (each detector's incidence meridian frame, the default) or axis:X,Y,Z (Q and U against the plane through the fixed axis and the propagation direction, as codes with one reference axis tally them; docs/model.md eqs. 10, 46-47). Each contribution is rotated before it is summed; recorded in summary.json and as a last column `frame` of detectors.csv";
+
 /// results/<scene file stem><suffix>.
 pub fn default_out(scene: &Path, suffix: &str) -> PathBuf {
     let stem = scene

@@ -1,7 +1,10 @@
 //! `polarad solve`: the deterministic solve; writes detectors.csv, patches.csv and
 //! summary.json.
 
-use super::{check_out_dir, check_tol, default_out, progress::TerminalProgress, SceneArgs};
+use super::{
+    check_out_dir, check_tol, default_out, load_in_frame, parse_frame, progress::TerminalProgress,
+    SceneArgs, FRAME_HELP,
+};
 use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::optics::Polarization;
@@ -39,6 +42,8 @@ pub struct SolveArgs {
     /// Polarization-blind transport: only ρ11 (Q = U = V = 0).
     #[arg(long)]
     pub scalar: bool,
+    #[arg(long, default_value = "meridian", value_name = "meridian|axis:X,Y,Z", help = FRAME_HELP)]
+    pub frame: String,
 }
 
 /// The discretization `polarad solve` uses.
@@ -83,15 +88,17 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         ));
     }
     check_tol(a.tol)?;
+    let frame = parse_frame(&a.frame)?;
     if method == Method::Hierarchical {
         return run_hierarchical(
             a,
+            frame,
             solver,
             a.eps.unwrap_or(HierOptions::default().eps),
             quiet,
         );
     }
-    let scene = a.scene.load()?;
+    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()
@@ -129,6 +136,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         detector_sets: detector_set_stats(&scene, &sol.detectors),
         method: Some("dense".to_string()),
         hierarchical: None,
+        frame: frame.name(),
     };
     set.write(
         "detectors.csv",
@@ -151,6 +159,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         "{}",
         output::detector_table(&scene, &sol.detectors, None, 24)
     );
+    super::print_frame(&scene);
     for (name, s) in &summary.detector_sets {
         println!(
             "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",
@@ -168,8 +177,14 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
 /// `--method hierarchical`: solves at ε and 4ε (for the error columns), writes the same
 /// three files; patches.csv has one row per scene patch (the area-weighted mean of the
 /// leaves over it), detectors.csv gains I_err, Q_err, U_err, V_err = |E(ε) − E(4ε)|.
-fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) -> Result<()> {
-    let scene = a.scene.load()?;
+fn run_hierarchical(
+    a: &SolveArgs,
+    frame: polarad::optics::frames::FrameConvention,
+    solver: SolverKind,
+    eps: f64,
+    quiet: bool,
+) -> Result<()> {
+    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()
@@ -225,6 +240,7 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
             coarse_links: coarse.stats.links,
             total_seconds,
         }),
+        frame: frame.name(),
     };
     set.write(
         "detectors.csv",
@@ -256,6 +272,7 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
         "{}",
         output::detector_table(&scene, &sol.detectors, None, 24)
     );
+    super::print_frame(&scene);
     for (name, s) in &summary.detector_sets {
         println!(
             "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",

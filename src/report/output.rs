@@ -52,12 +52,30 @@ pub fn num(x: f64) -> String {
 
 pub const DETECTOR_COLUMNS: [&str; 9] = ["detector", "name", "x", "y", "z", "I", "Q", "U", "V"];
 
+/// The last column of detectors.csv when the detectors measure in a fixed-axis frame
+/// (`--frame axis:X,Y,Z`): the convention on every row. Meridian results (the default)
+/// have no such column, so their files are as before.
+pub const FRAME_COLUMN: &str = "frame";
+
+/// The frame column's value for `scene`, or None for meridian frames.
+fn frame_value(scene: &Scene) -> Option<String> {
+    match scene.detector_frame() {
+        crate::optics::frames::FrameConvention::Meridian => None,
+        f => Some(f.name()),
+    }
+}
+
 /// detectors.csv: one row per detector point, in file order; with standard errors when
-/// `se` is given (columns I_se, Q_se, U_se, V_se).
+/// `se` is given (columns I_se, Q_se, U_se, V_se), and a last column `frame` when the
+/// detectors measure against a fixed axis ([`FRAME_COLUMN`]).
 pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Result<Vec<u8>> {
     let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
     if se.is_some() {
         header.extend(["I_se", "Q_se", "U_se", "V_se"]);
+    }
+    let frame = frame_value(scene);
+    if frame.is_some() {
+        header.push(FRAME_COLUMN);
     }
     let rows = scene.detectors.iter().enumerate().map(|(i, d)| {
         let mut r = vec![
@@ -71,16 +89,21 @@ pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Resu
         if let Some(se) = se {
             r.extend(se[i].iter().map(|x| num(*x)));
         }
+        r.extend(frame.clone());
         r
     });
     csv_bytes(&header, rows)
 }
 
 /// detectors.csv of a hierarchical solve: the columns of [`detectors_csv`] and the error
-/// estimates I_err, Q_err, U_err, V_err.
+/// estimates I_err, Q_err, U_err, V_err (then `frame` for a fixed-axis frame).
 pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Result<Vec<u8>> {
     let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
     header.extend(["I_err", "Q_err", "U_err", "V_err"]);
+    let frame = frame_value(scene);
+    if frame.is_some() {
+        header.push(FRAME_COLUMN);
+    }
     let rows = scene.detectors.iter().enumerate().map(|(i, d)| {
         let mut r = vec![
             i.to_string(),
@@ -91,6 +114,7 @@ pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Re
         ];
         r.extend(e[i].iter().map(|x| num(*x)));
         r.extend(err[i].iter().map(|x| num(*x)));
+        r.extend(frame.clone());
         r
     });
     csv_bytes(&header, rows)

@@ -5,6 +5,7 @@
 
 use crate::error::{Error, Result};
 use crate::mc::{Estimator, McResult, Tally};
+use crate::optics::frames::FrameConvention;
 use crate::optics::stokes::Stokes;
 use crate::optics::Polarization;
 use crate::scene::Scene;
@@ -84,6 +85,10 @@ pub struct SolveSummary {
     /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hierarchical: Option<HierarchicalRecord>,
+    /// The detectors' Stokes frame: "meridian" or "axis:X,Y,Z" (`--frame`; docs/model.md
+    /// eq. 10). Summaries written before the option existed read as "meridian".
+    #[serde(default = "meridian_frame")]
+    pub frame: String,
 }
 
 /// What summary.json records of a hierarchical solve.
@@ -189,6 +194,11 @@ pub struct McSummary {
     /// Set by `polarad merge`: what was merged and how.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merge: Option<MergeInfo>,
+    /// The detectors' Stokes frame: "meridian" or "axis:X,Y,Z" (`--frame`; docs/model.md
+    /// eq. 10). Part of `fingerprint` when it is an axis. Summaries written before the
+    /// option existed read as "meridian".
+    #[serde(default = "meridian_frame")]
+    pub frame: String,
 }
 
 /// Blocks `start..end` of a run of `total` blocks (of [`crate::mc::BLOCK_WALKS`] walks).
@@ -230,7 +240,8 @@ impl McSummary {
         })
     }
 
-    /// The record of a run of `mode` and `transport` on `scene`.
+    /// The record of a run of `mode` and `transport` on `scene` (in the scene's detector
+    /// frame).
     pub fn new(
         scene: &Scene,
         overrides: &[String],
@@ -242,9 +253,16 @@ impl McSummary {
     ) -> Self {
         let scene_fp = scene_fingerprint(scene);
         let per_s = |x: u64| x as f64 / r.seconds.max(1e-12);
+        let frame = scene.detector_frame().name();
+        let mut parts = vec![scene_fp.as_str(), mode, estimator.name(), transport.name()];
+        // Meridian runs keep the fingerprint they had before frames were an option, so
+        // that their shards still merge.
+        if scene.detector_frame() != FrameConvention::Meridian {
+            parts.push(&frame);
+        }
         McSummary {
             format_version: FORMAT_VERSION,
-            fingerprint: fingerprint(&[&scene_fp, mode, estimator.name(), transport.name()]),
+            fingerprint: fingerprint(&parts),
             scene_fingerprint: scene_fp,
             scene: scene.source.display().to_string(),
             overrides: overrides.to_vec(),
@@ -262,6 +280,7 @@ impl McSummary {
             tallies: TallyRecord::from_tally(&r.tally),
             blocks: None,
             merge: None,
+            frame,
         }
     }
 }
@@ -326,6 +345,10 @@ impl BlockRecord {
             capped: false,
         })
     }
+}
+
+fn meridian_frame() -> String {
+    FrameConvention::Meridian.name()
 }
 
 fn forward_estimator() -> String {
