@@ -142,7 +142,8 @@ fn compare_statistics_on_hand_made_tables() {
     let f = compare::compare(&r, &c, &o).unwrap();
     assert!(close(f.pairs[0].z[3], -0.4));
     assert!(close(f.pairs[2].z[3], 0.2)); // −0.01 → +0.01 against −0.01
-    assert!(Frame::parse("axis:0,0,1").is_err());
+    assert!(matches!(Frame::parse("axis:0,0,1"), Ok(Frame::Axis(a)) if a == glam::DVec3::Z));
+    assert!(Frame::parse("axis:0,0").is_err() && Frame::parse("axis:0,0,0").is_err());
     assert_eq!(Frame::parse("flip-u").unwrap(), Frame::FlipU);
     // A tighter position tolerance drops the row at z = 1e-7, and says so.
     let tight = CompareOptions {

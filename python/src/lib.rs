@@ -1002,6 +1002,7 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
                 s: stokes[i],
                 se: se.as_ref().map_or([0.0; 4], |v| v[i]),
                 err: [0.0; 4],
+                direction: None,
             })
             .collect();
         return Ok(Table {
@@ -1009,6 +1010,7 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
             rows,
             has_se: se.is_some(),
             has_err: false,
+            frame: None,
         });
     }
     let path: PathBuf = x.extract().map_err(|_| {
@@ -1024,7 +1026,8 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
 /// The statistics of `polarad compare` between a reference and a candidate, each a
 /// `Result`, a result directory (its detectors.csv) or a CSV `x,y,z,I,Q,U,V[,I_se..]
 /// [,I_err..][,nx,ny,nz]`, rows matched by position within `pos_tol`; `frame` is the
-/// candidate's Stokes frame ("meridian", "flip-u", "flip-v"). Returns a dict:
+/// candidate's Stokes frame ("meridian", "flip-u", "flip-v", or "axis:X,Y,Z", which a CSV
+/// must make convertible with dx,dy,dz and nx,ny,nz columns, README). Returns a dict:
 /// `components` {I, Q, U, V: {n, mean_abs_ref, mean_abs_cand, max_abs_z, max_at_row,
 /// rms_diff_pct, within_2sigma, chi2, p_value, floored}}, `max_abs_z`, `mean_abs_i`,
 /// `sigma_floor`, `matched`, `unmatched_reference` / `unmatched_candidate` (row

@@ -27,9 +27,13 @@ pub struct CompareArgs {
     #[arg(long, default_value_t = 5.0)]
     pub max_z: f64,
     /// The candidate's Stokes frame: meridian (ours), flip-u (U negated), flip-v (V
-    /// negated). axis:X,Y,Z is refused (not convertible after the fact; see README).
-    #[arg(long, default_value = "meridian")]
-    pub frame: String,
+    /// negated), or axis:X,Y,Z (Q, U against the plane through a fixed axis and the
+    /// propagation direction): compared as is with a reference in the same axis frame
+    /// (`polarad mc|solve --frame axis:X,Y,Z`), else only for rows that give their one
+    /// direction of light (dx,dy,dz); see README. Default: the frame the candidate's
+    /// `frame` column declares, else meridian.
+    #[arg(long)]
+    pub frame: Option<String>,
     /// Largest distance between matched positions (scene units).
     #[arg(long, default_value_t = 1e-5)]
     pub pos_tol: f64,
@@ -39,7 +43,7 @@ pub struct CompareArgs {
 }
 
 pub fn run(a: &CompareArgs) -> Result<i32> {
-    let frame = Frame::parse(&a.frame)?;
+    let given = a.frame.as_deref().map(Frame::parse).transpose()?;
     if !(a.max_z.is_finite() && a.max_z > 0.0) {
         return Err(polarad::error::Error::input(format!(
             "--max-z must be a positive number, got {}",
@@ -51,6 +55,7 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
     }
     let r = compare::read_table(&a.reference)?;
     let c = compare::read_table(&a.candidate)?;
+    let frame = given.unwrap_or_else(|| c.frame.map_or(Frame::Meridian, Frame::from_convention));
     let opts = CompareOptions {
         pos_tol: a.pos_tol,
         frame,
@@ -69,8 +74,20 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
         c.rows.len(),
         if c.has_se { ", with _se" } else { "" },
         if c.has_err { ", with _err" } else { "" },
-        a.frame
+        frame.name()
     );
+    if cmp.rotated > 0 {
+        println!(
+            "frames: candidate {} rotated into the reference's {} row by row, by each row's direction dx,dy,dz (docs/model.md eq. 48; exact only where all of a row's light travels along it)",
+            frame.name(),
+            cmp.reference_frame.name()
+        );
+    } else if cmp.reference_frame != polarad::optics::frames::FrameConvention::Meridian {
+        println!(
+            "frames: both in {} (no conversion)",
+            cmp.reference_frame.name()
+        );
+    }
     println!(
         "matched {} rows (position tolerance {}); mean |I_ref| = {:.6e}",
         cmp.pairs.len(),

@@ -10,10 +10,21 @@
 //! tolerance. Per component: max |z|, the RMS difference in % of mean |I_ref|, the
 //! fraction of rows with |z| ≤ 2, the mean absolute values, χ² = Σ z² and its p-value
 //! P(χ²_n ≥ χ²) for n rows (the upper regularized incomplete gamma Q(n/2, χ²/2)).
+//!
+//! Frames: the candidate is brought into the reference's frame before anything is
+//! compared. The reference's frame is the one its `frame` column declares (polarad's
+//! detectors.csv of `--frame axis:X,Y,Z`), else meridian; the candidate's is
+//! [`CompareOptions::frame`]. Sign flips (U, V) and identical frames are exact for any
+//! light; a change between meridian and fixed-axis frames (or two axes) is a rotation by
+//! an angle that depends on the light's direction (docs/model.md eq. 48), so it is made
+//! only for rows that give that one direction (columns `dx,dy,dz`, exact when all the
+//! light a row measures travels along it) and is refused otherwise.
 
 #![allow(clippy::needless_range_loop)] // component loops index several arrays at once
 
 use crate::error::{Error, Result};
+use crate::optics::frames::{rotation_between, FrameConvention, DEGENERATE_CROSS};
+use glam::DVec3;
 use std::path::Path;
 
 /// σ floor, relative to mean |I_ref|, where both errors are 0.
@@ -35,6 +46,10 @@ pub struct Row {
     pub se: [f64; 4],
     /// Deterministic error bounds (0 when absent).
     pub err: [f64; 4],
+    /// The one direction in which the light this row measures travels (columns
+    /// `dx,dy,dz`, towards the detector), when there is one: what a change between
+    /// meridian and fixed-axis frames needs (eq. 48).
+    pub direction: Option<[f64; 3]>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -44,6 +59,10 @@ pub struct Table {
     pub rows: Vec<Row>,
     pub has_se: bool,
     pub has_err: bool,
+    /// The frame the table declares in a `frame` column (polarad's detectors.csv of a
+    /// `--frame axis:X,Y,Z` run, or a CSV that says so), the same on every row; None
+    /// when there is no such column (then meridian for a reference).
+    pub frame: Option<FrameConvention>,
 }
 
 /// Reads a CSV, or `DIR/detectors.csv` when `path` is a directory. Header names are
@@ -109,6 +128,17 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
             )))
         }
     };
+    let direction = match (col("dx"), col("dy"), col("dz")) {
+        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+        (None, None, None) => None,
+        _ => {
+            return Err(Error::input(format!(
+                "{source}: give all of dx,dy,dz or none"
+            )))
+        }
+    };
+    let frame_col = col("frame");
+    let mut frame: Option<(FrameConvention, String)> = None;
     let label = col("name");
     let mut rows = Vec::new();
     for (k, rec) in rd.records().enumerate() {
@@ -129,6 +159,24 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
                 Some(c) => Ok([num(c[0])?, num(c[1])?, num(c[2])?, num(c[3])?]),
             }
         };
+        if let Some(fc) = frame_col {
+            let text = rec.get(fc).unwrap_or("").to_string();
+            match &frame {
+                Some((_, first)) if *first != text => {
+                    return Err(Error::input(format!(
+                        "{source}: data row {}: frame '{text}' differs from the first row's '{first}'; a table has one frame",
+                        k + 1
+                    )))
+                }
+                Some(_) => {}
+                None => {
+                    let f = FrameConvention::parse(&text).map_err(|e| {
+                        Error::input(format!("{source}: data row {}: column 'frame': {e}", k + 1))
+                    })?;
+                    frame = Some((f, text));
+                }
+            }
+        }
         rows.push(Row {
             row: k + 1,
             label: label.and_then(|c| rec.get(c)).unwrap_or("").to_string(),
@@ -140,6 +188,10 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
             s: four(Some(s))?,
             se: four(se)?,
             err: four(err)?,
+            direction: match direction {
+                Some(d) => Some([num(d[0])?, num(d[1])?, num(d[2])?]),
+                None => None,
+            },
         });
     }
     if rows.is_empty() {
@@ -150,11 +202,12 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
         rows,
         has_se: se.is_some(),
         has_err: err.is_some(),
+        frame: frame.map(|(f, _)| f),
     })
 }
 
 /// The candidate's Stokes frame (`--frame`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Frame {
     /// polarad's: each detector's incidence meridian frame (docs/model.md §1–2).
     Meridian,
@@ -162,34 +215,151 @@ pub enum Frame {
     FlipU,
     /// The same frames with V negated (the other circular sign convention).
     FlipV,
+    /// Q and U against the plane through a fixed axis (as given) and the propagation
+    /// direction (docs/model.md eq. 10): what `polarad mc|solve --frame axis:X,Y,Z`
+    /// computes. Comparable without conversion with a reference in the same axis frame;
+    /// against a meridian reference only row by row, for rows with one direction of
+    /// light (`dx,dy,dz`, eq. 48).
+    Axis(DVec3),
 }
 
 impl Frame {
-    /// `meridian`, `flip-u` or `flip-v`. `axis:X,Y,Z` is refused: see the README
-    /// ("Frames"): a detector's Stokes irradiance sums directions whose meridian planes
-    /// differ, so a fixed-axis Q, U cannot be rotated into meridian ones afterwards.
+    /// `meridian`, `flip-u`, `flip-v` or `axis:X,Y,Z`.
     pub fn parse(s: &str) -> Result<Frame> {
         match s {
             "meridian" => Ok(Frame::Meridian),
             "flip-u" => Ok(Frame::FlipU),
             "flip-v" => Ok(Frame::FlipV),
-            a if a.starts_with("axis:") => Err(Error::input(format!(
-                "--frame {a}: Q and U measured against a fixed axis cannot be converted after the fact: a detector's Stokes irradiance is a sum over incoming directions, each with its own rotation angle between the axis plane and our meridian plane, and only the sum is stored. Compute the candidate's quantity in our convention instead (tally Q, U in the detector's incidence meridian frame, README \"Checking your own Monte Carlo code\"); `polarad mc --frame axis:` is not implemented yet"
-            ))),
+            a if a.starts_with("axis:") => match FrameConvention::parse(a) {
+                Ok(FrameConvention::Axis(v)) => Ok(Frame::Axis(v)),
+                Ok(FrameConvention::Meridian) => Ok(Frame::Meridian),
+                Err(e) => Err(Error::input(format!("--frame {a}: {e}"))),
+            },
             other => Err(Error::input(format!(
-                "--frame must be meridian, flip-u, flip-v (or axis:X,Y,Z, which is refused), got '{other}'"
+                "--frame must be meridian, flip-u, flip-v or axis:X,Y,Z, got '{other}'"
             ))),
         }
     }
 
-    /// The candidate's Stokes vector in our frame.
+    /// The frame of a table that declares `f` (its `frame` column).
+    pub fn from_convention(f: FrameConvention) -> Frame {
+        match f {
+            FrameConvention::Meridian => Frame::Meridian,
+            FrameConvention::Axis(a) => Frame::Axis(a),
+        }
+    }
+
+    /// The underlying convention: meridian for the sign flips.
+    pub fn convention(self) -> FrameConvention {
+        match self {
+            Frame::Axis(a) => FrameConvention::Axis(a),
+            _ => FrameConvention::Meridian,
+        }
+    }
+
+    /// `meridian`, `flip-u`, `flip-v` or `axis:X,Y,Z`.
+    pub fn name(self) -> String {
+        match self {
+            Frame::Meridian => "meridian".into(),
+            Frame::FlipU => "flip-u".into(),
+            Frame::FlipV => "flip-v".into(),
+            Frame::Axis(a) => FrameConvention::Axis(a).name(),
+        }
+    }
+
+    /// Undoes the sign flips: the candidate's Stokes vector in [`Frame::convention`].
     pub fn apply(self, s: [f64; 4]) -> [f64; 4] {
         match self {
-            Frame::Meridian => s,
+            Frame::Meridian | Frame::Axis(_) => s,
             Frame::FlipU => [s[0], s[1], -s[2], s[3]],
             Frame::FlipV => [s[0], s[1], s[2], -s[3]],
         }
     }
+}
+
+/// Whether two conventions are the same frames (axes compared as unit vectors, to 1e-12:
+/// `axis:0,0,1` and `axis:0,0,2` are one frame; an axis and its negative give the same s
+/// up to sign, which R(π) = I makes irrelevant, eq. 9).
+pub fn same_frames(a: FrameConvention, b: FrameConvention) -> bool {
+    match (a.unit_axis(), b.unit_axis()) {
+        (None, None) => true,
+        (Some(x), Some(y)) => x.cross(y).length() < 1e-12,
+        _ => false,
+    }
+}
+
+/// The x-axis of `f`'s frame for the unit direction `d` at a detector of normal `n`
+/// (eq. 3 or eq. 10), or None where it would be the tangent fallback (eqs. 4, 47),
+/// which a table does not give.
+fn frame_s(f: FrameConvention, d: DVec3, n: Option<DVec3>) -> Option<DVec3> {
+    let pole = match f.unit_axis() {
+        Some(a) => a,
+        None => n?,
+    };
+    let s = pole.cross(d);
+    (s.length() >= DEGENERATE_CROSS).then(|| s.normalize())
+}
+
+/// The candidate row's Stokes vector in the reference's frame `to` (eq. 48), or an error
+/// saying why it cannot be converted. `reference` supplies a direction or normal the
+/// candidate row lacks.
+pub fn convert_row(
+    cand: &Row,
+    reference: Option<&Row>,
+    from: Frame,
+    to: FrameConvention,
+) -> Result<[f64; 4]> {
+    let s = from.apply(cand.s);
+    let from = from.convention();
+    if same_frames(from, to) {
+        return Ok(s);
+    }
+    let unit = |v: [f64; 3]| {
+        let v = DVec3::from(v);
+        (v.is_finite() && v != DVec3::ZERO).then(|| (v / v.abs().max_element()).normalize())
+    };
+    let Some(dir) = cand.direction.or(reference.and_then(|r| r.direction)) else {
+        return Err(Error::input(format!(
+            "the candidate is in frame {} and the reference in frame {}: Q and U measured against a fixed axis cannot be converted after the fact into meridian ones (or another axis): a detector's Stokes irradiance is a sum over incoming directions, each with its own rotation angle between the two frames, and only the sum is stored. Either give each row the one direction its light travels in, where there is one (columns dx,dy,dz, with the detector normal nx,ny,nz; docs/model.md eq. 48), or compute the reference in the candidate's convention: `polarad mc|solve SCENE --frame {}`",
+            from.name(),
+            to.name(),
+            if from == FrameConvention::Meridian { to.name() } else { from.name() }
+        )));
+    };
+    let row = cand.row;
+    let d = unit(dir).ok_or_else(|| {
+        Error::input(format!(
+            "candidate data row {row}: the direction dx,dy,dz must be finite and not zero"
+        ))
+    })?;
+    let n = match cand.normal.or(reference.and_then(|r| r.normal)) {
+        Some(n) => Some(unit(n).ok_or_else(|| {
+            Error::input(format!(
+                "candidate data row {row}: the normal nx,ny,nz must be finite and not zero"
+            ))
+        })?),
+        None => None,
+    };
+    let axis_of = |f: FrameConvention| -> Result<DVec3> {
+        frame_s(f, d, n).ok_or_else(|| {
+            Error::input(match (f, n) {
+                (FrameConvention::Meridian, None) => format!(
+                    "candidate data row {row}: converting to or from meridian frames needs the detector normal (columns nx,ny,nz in either table)"
+                ),
+                _ => format!(
+                    "candidate data row {row}: the light travels along the {} there, where the frame is the tangent fallback (docs/model.md eqs. 4, 47), which a table does not give: not convertible",
+                    if f == FrameConvention::Meridian { "detector normal".to_string() } else { f.name() }
+                ),
+            })
+        })
+    };
+    let r = rotation_between(axis_of(from)?, axis_of(to)?, d);
+    Ok([
+        s[0],
+        r.cos2 * s[1] + r.sin2 * s[2],
+        -r.sin2 * s[1] + r.cos2 * s[2],
+        s[3],
+    ])
 }
 
 #[derive(Clone, Debug)]
@@ -213,7 +383,9 @@ impl Default for CompareOptions {
 pub struct Pair {
     pub reference: usize,
     pub candidate: usize,
-    /// Candidate (in our frame) − reference.
+    /// The candidate's values in the reference's frame.
+    pub cand: [f64; 4],
+    /// Candidate (in the reference's frame) − reference.
     pub diff: [f64; 4],
     /// The σ used (the floor where the errors are all 0).
     pub sigma: [f64; 4],
@@ -251,6 +423,11 @@ pub struct Comparison {
     /// Mean |I_ref| over the matched rows.
     pub mean_abs_i: f64,
     pub sigma_floor: f64,
+    /// The reference's frame (what the candidate was brought into).
+    pub reference_frame: FrameConvention,
+    /// Matched rows whose candidate values were rotated into the reference's frame by
+    /// their own direction (eq. 48); 0 when the frames agree up to sign flips.
+    pub rotated: usize,
 }
 
 impl Comparison {
@@ -287,6 +464,17 @@ pub fn compare(r: &Table, c: &Table, opts: &CompareOptions) -> Result<Comparison
             opts.pos_tol
         )));
     }
+    if let Some(declared) = c.frame {
+        if !same_frames(declared, opts.frame.convention()) {
+            return Err(Error::input(format!(
+                "{} declares frame {} (its `frame` column), but the candidate's frame was given as {}",
+                c.source,
+                declared.name(),
+                opts.frame.name()
+            )));
+        }
+    }
+    let reference_frame = r.frame.unwrap_or(FrameConvention::Meridian);
     let tol2 = opts.pos_tol * opts.pos_tol;
     let mut used = vec![false; c.rows.len()];
     let mut matched: Vec<(usize, usize)> = Vec::new();
@@ -326,14 +514,20 @@ pub fn compare(r: &Table, c: &Table, opts: &CompareOptions) -> Result<Comparison
     } else {
         f64::MIN_POSITIVE
     };
+    let rotated = if same_frames(opts.frame.convention(), reference_frame) {
+        0
+    } else {
+        n
+    };
     let pairs: Vec<Pair> = matched
         .iter()
         .map(|&(i, j)| {
             let (rr, cr) = (&r.rows[i], &c.rows[j]);
-            let cs = opts.frame.apply(cr.s);
+            let cs = convert_row(cr, Some(rr), opts.frame, reference_frame)?;
             let mut p = Pair {
                 reference: i,
                 candidate: j,
+                cand: cs,
                 diff: [0.0; 4],
                 sigma: [0.0; 4],
                 z: [0.0; 4],
@@ -352,9 +546,9 @@ pub fn compare(r: &Table, c: &Table, opts: &CompareOptions) -> Result<Comparison
                 p.sigma[k] = sigma;
                 p.z[k] = d / sigma;
             }
-            p
+            Ok(p)
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let components = (0..4)
         .map(|k| {
             let (mut max_abs_z, mut max_at) = (0.0f64, 0usize);
@@ -377,7 +571,7 @@ pub fn compare(r: &Table, c: &Table, opts: &CompareOptions) -> Result<Comparison
                     floored += 1;
                 }
                 ar += r.rows[p.reference].s[k].abs();
-                ac += opts.frame.apply(c.rows[p.candidate].s)[k].abs();
+                ac += p.cand[k].abs();
             }
             ComponentStats {
                 name: COMPONENTS[k],
@@ -401,12 +595,15 @@ pub fn compare(r: &Table, c: &Table, opts: &CompareOptions) -> Result<Comparison
         components,
         mean_abs_i,
         sigma_floor,
+        reference_frame,
+        rotated,
     })
 }
 
 /// compare.csv: one row per matched pair (status `matched`) and per unmatched row
 /// (`reference_only`, `candidate_only`), with reference and candidate values (the
-/// candidate in our frame), difference, σ and z per component.
+/// candidate in the reference's frame; an unmatched candidate row as far as it converts
+/// alone, else as given), difference, σ and z per component.
 pub fn compare_csv(r: &Table, c: &Table, cmp: &Comparison, frame: Frame) -> Result<Vec<u8>> {
     let mut header: Vec<String> = ["status", "ref_row", "cand_row", "name", "x", "y", "z"]
         .iter()
@@ -421,7 +618,7 @@ pub fn compare_csv(r: &Table, c: &Table, cmp: &Comparison, frame: Frame) -> Resu
     let mut rows: Vec<Vec<String>> = Vec::new();
     for p in &cmp.pairs {
         let (rr, cr) = (&r.rows[p.reference], &c.rows[p.candidate]);
-        let cs = frame.apply(cr.s);
+        let cs = p.cand;
         let mut v = vec![
             "matched".to_string(),
             rr.row.to_string(),
@@ -475,7 +672,8 @@ pub fn compare_csv(r: &Table, c: &Table, cmp: &Comparison, frame: Frame) -> Resu
     }
     for &j in &cmp.unmatched_candidate {
         let row = &c.rows[j];
-        rows.push(lone("candidate_only", row, false, frame.apply(row.s)));
+        let cs = convert_row(row, None, frame, cmp.reference_frame).unwrap_or(row.s);
+        rows.push(lone("candidate_only", row, false, cs));
     }
     let h: Vec<&str> = header.iter().map(|s| s.as_str()).collect();
     crate::report::output::csv_bytes(&h, rows.into_iter())
