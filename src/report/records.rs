@@ -5,6 +5,7 @@
 
 use crate::error::{Error, Result};
 use crate::mc::{Estimator, McResult, Tally};
+use crate::optics::frames::FrameConvention;
 use crate::optics::stokes::Stokes;
 use crate::optics::Polarization;
 use crate::scene::Scene;
@@ -84,6 +85,10 @@ pub struct SolveSummary {
     /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hierarchical: Option<HierarchicalRecord>,
+    /// The detectors' Stokes frame: "meridian" or "axis:X,Y,Z" (`--frame`; docs/model.md
+    /// eq. 10). Summaries written before the option existed read as "meridian".
+    #[serde(default = "meridian_frame")]
+    pub frame: String,
 }
 
 impl SolveSummary {
@@ -117,6 +122,7 @@ impl SolveSummary {
             detector_sets: detector_set_stats(scene, &sol.detectors),
             method: Some("dense".to_string()),
             hierarchical: None,
+            frame: scene.detector_frame().name(),
         }
     }
 
@@ -165,6 +171,7 @@ impl SolveSummary {
                 coarse_links: coarse.stats.links,
                 total_seconds,
             }),
+            frame: scene.detector_frame().name(),
         }
     }
 }
@@ -272,6 +279,11 @@ pub struct McSummary {
     /// Set by `polarad merge`: what was merged and how.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merge: Option<MergeInfo>,
+    /// The detectors' Stokes frame: "meridian" or "axis:X,Y,Z" (`--frame`; docs/model.md
+    /// eq. 10). Part of `fingerprint` when it is an axis. Summaries written before the
+    /// option existed read as "meridian".
+    #[serde(default = "meridian_frame")]
+    pub frame: String,
     /// Set by `polarad mc --target-se/--max-seconds`: the budget and where it stopped.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target: Option<TargetRecord>,
@@ -330,7 +342,8 @@ impl McSummary {
         })
     }
 
-    /// The record of a run of `mode` and `transport` on `scene`.
+    /// The record of a run of `mode` and `transport` on `scene` (in the scene's detector
+    /// frame).
     pub fn new(
         scene: &Scene,
         overrides: &[String],
@@ -342,9 +355,16 @@ impl McSummary {
     ) -> Self {
         let scene_fp = scene_fingerprint(scene);
         let per_s = |x: u64| x as f64 / r.seconds.max(1e-12);
+        let frame = scene.detector_frame().name();
+        let mut parts = vec![scene_fp.as_str(), mode, estimator.name(), transport.name()];
+        // Meridian runs keep the fingerprint they had before frames were an option, so
+        // that their shards still merge.
+        if scene.detector_frame() != FrameConvention::Meridian {
+            parts.push(&frame);
+        }
         McSummary {
             format_version: FORMAT_VERSION,
-            fingerprint: fingerprint(&[&scene_fp, mode, estimator.name(), transport.name()]),
+            fingerprint: fingerprint(&parts),
             scene_fingerprint: scene_fp,
             scene: scene.source.display().to_string(),
             overrides: overrides.to_vec(),
@@ -363,6 +383,7 @@ impl McSummary {
             blocks: None,
             merge: None,
             target: None,
+            frame,
         }
     }
 }
@@ -427,6 +448,10 @@ impl BlockRecord {
             capped: false,
         })
     }
+}
+
+fn meridian_frame() -> String {
+    FrameConvention::Meridian.name()
 }
 
 fn forward_estimator() -> String {
