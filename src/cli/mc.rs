@@ -161,6 +161,13 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         let (r, b) = mc::run_blocks(&scene, &opts, range.clone(), a.blocks.is_some(), &progress)?;
         (r, b, None)
     };
+    if r.walks < 2 {
+        // Its standard errors would be infinite, and no infinity is written.
+        return Err(Error::input(format!(
+            "--walks {}: this run has {} walk, and standard errors need at least 2; nothing is written",
+            walks, r.walks
+        )));
+    }
     let mut summary = McSummary::new(
         &scene,
         &a.scene.set,

@@ -562,6 +562,8 @@ pub fn solve_system_with(
     );
     progress.end();
     check_cancelled(progress)?;
+    scene.check_finite(&radiosity, "patch", "the solved radiosity")?;
+    scene.check_finite(&detectors, "detector", "the solved irradiance")?;
     Ok(Solution {
         radiosity,
         detectors,
