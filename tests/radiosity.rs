@@ -269,6 +269,88 @@ fn partly_occluded_source() {
     assert!(f < 0.8 * 4.0 * corner_factor(0.5, 0.5, 1.0));
 }
 
+/// Boxes standing on the floor and on each other (tests/fixtures/stacked_boxes.toml): the
+/// floor under box a, a's top under box b and b's bottom on a's top are covered, and Θ = 0
+/// at the covered points (eq. 46). Every exposed point sees a closed enclosure, so the row
+/// sum Σ_j F_ij of patch i is its exposed fraction A_exposed,i / A_i (and 0 for a's bottom,
+/// which faces out of the room). A Gauss rule over the whole patch instead counts the
+/// covered part by whichever of its points fall there — what made the dense solve
+/// disagree with patch-mode Monte Carlo, which samples the whole patch, in the furniture
+/// room.
+#[test]
+fn closure_of_partly_covered_patches_is_their_exposed_fraction() {
+    let s = scene(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/stacked_boxes.toml"
+        ))
+        .unwrap(),
+        &[],
+    );
+    let rho = s.materials[0].lambert;
+    // Shadow edges split to depth 3 only: the default 9 takes minutes here.
+    let acc = Accuracy {
+        max_shadow_depth: 3,
+        ..Accuracy::default()
+    };
+    let sys = assemble(&s, Polarization::Scalar, &acc);
+    let a = sys.dense().expect("the assembled system is dense");
+    let np = sys.patches();
+    let row = |i: usize| {
+        (0..np)
+            .filter(|&j| j != i)
+            .map(|j| -a[(4 * i, 4 * j)])
+            .sum::<f64>()
+            / rho
+    };
+    // Footprints (x0, x1, y0, y1) of the covers.
+    let (a_top, b_bottom) = ((0.1, 0.4, 0.1, 0.4), (0.25, 0.55, 0.2, 0.35));
+    let overlap = |(x0, x1, y0, y1): (f64, f64, f64, f64), lo: DVec3, hi: DVec3| {
+        (x1.min(hi.x) - x0.max(lo.x)).max(0.0) * (y1.min(hi.y) - y0.max(lo.y)).max(0.0)
+    };
+    let (mut covered, mut uncovered) = (Vec::new(), Vec::new());
+    for (i, p) in s.patches.iter().enumerate() {
+        let (b0, b1) = p.region.bounds();
+        let at = |z: f64| (b1.z - b0.z).abs() < 1e-12 && (b0.z - z).abs() < 1e-12;
+        let up = p.normal.z > 0.0;
+        let hidden = match (at(0.0), at(0.3), up) {
+            (true, _, true) => overlap(a_top, b0, b1), // the floor under a
+            (true, _, false) => p.area,                // a's bottom: faces out
+            (_, true, true) => overlap(b_bottom, b0, b1), // a's top under b
+            (_, true, false) => overlap(a_top, b0, b1), // b's bottom on a
+            _ => 0.0,
+        };
+        let want = 1.0 - hidden / p.area;
+        println!(
+            "patch {i:2} {:12} row sum {:.6}, exposed fraction {want:.6}",
+            s.parts[p.part].name,
+            row(i)
+        );
+        if hidden == 0.0 {
+            uncovered.push((row(i) - 1.0).abs());
+        } else {
+            covered.push((i, row(i), want));
+        }
+    }
+    // Error estimate: the same rules on the uncovered patches of this scene, whose row
+    // sums are exactly 1, show the quadrature error here (shadow edges of the boxes cut
+    // at depth 3, and not refined at all on the receiving side); twice their largest
+    // error is allowed.
+    let err = uncovered.iter().cloned().fold(0.0, f64::max);
+    let tol = 2.0 * err + 1e-4;
+    println!("largest error of the uncovered rows {err:.2e}: tolerance {tol:.2e}");
+    assert!(
+        covered.len() >= 4,
+        "the fixture must cover parts of some patches"
+    );
+    for (i, got, want) in covered {
+        assert!(
+            (got - want).abs() <= tol,
+            "patch {i}: row sum {got:.6}, exposed fraction {want:.6}"
+        );
+    }
+}
+
 /// Icosphere of radius 1 (normals inward) written as OBJ; returns the path.
 fn icosphere_obj(level: usize, dir: &Path) -> std::path::PathBuf {
     let t = (1.0 + 5f64.sqrt()) / 2.0;

@@ -4,13 +4,19 @@
 //!
 //! A point never is shadowed by the part it lies on: callers pass, for each end of a
 //! query, the parts that end lies on, and those are skipped.
+//!
+//! The index also knows where faces of solids lie back to back on other parts (a box
+//! standing on the floor): Θ = 0 at the covered points (docs/model.md eq. 46), and
+//! [`Geometry::exposed`] gives the rest of a region, which is what integrals run over.
 
+use crate::geom::cover;
 use crate::geom::region::Region;
 use glam::{DVec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::ray::Ray;
 use obvhs::{Boundable, BvhBuildParams};
+use std::borrow::Cow;
 use std::time::Duration;
 
 /// Relative length at both ends of a visibility segment within which hits are ignored.
@@ -29,6 +35,9 @@ pub struct Geometry {
     all_clear: bool,
     /// Tolerance of the plane-side tests (SIDE_EPS × the scene's size).
     eps: f64,
+    /// covers[p]: the faces of solids lying back to back on part p, as polygons
+    /// counter-clockwise about p's normal (see [`Geometry::set_solid_faces`]).
+    covers: Vec<Vec<Vec<DVec3>>>,
 }
 
 /// Up to this many parts the part-pair table of [`Geometry::parts_clear`] is built.
@@ -125,6 +134,7 @@ impl Geometry {
             clear: Vec::new(),
             all_clear: false,
             eps: SIDE_EPS * mag,
+            covers: vec![Vec::new(); parts.len()],
         };
         let n = parts.len();
         let eps = g.eps;
@@ -169,6 +179,72 @@ impl Geometry {
             let (ne, re) = &self.parts[e];
             rc.plane_extent(re.anchor(), *ne).1 <= eps
         })
+    }
+
+    /// Tells the index which parts are faces of solids (`solid[c]`: part c bounds a solid
+    /// that lies behind it, as a box with `facing = "outside"`), and records each such
+    /// face that lies back to back on another part: in the same plane, facing the other
+    /// way, overlapping it. The covered points of that part look only into the solid, so
+    /// Θ = 0 between them and any other point (eq. 46); [`Geometry::exposed`] cuts them
+    /// out of the regions that integrals run over.
+    pub fn set_solid_faces(&mut self, solid: &[bool]) {
+        let n = self.parts.len();
+        let mut covers = vec![Vec::new(); n];
+        for (p, list) in covers.iter_mut().enumerate() {
+            let (np, rp) = &self.parts[p];
+            for c in (0..n).filter(|&c| c != p && solid.get(c) == Some(&true)) {
+                let (nc, rc) = &self.parts[c];
+                if nc.dot(*np) > -1.0 + 1e-9 || rp.plane_distance(rc.anchor()).abs() > self.eps {
+                    continue;
+                }
+                if let Some(poly) = cover::cover_polygon(rc) {
+                    if cover::subtract(rp, &poly).is_some() {
+                        list.push(poly);
+                    }
+                }
+            }
+        }
+        self.covers = covers;
+    }
+
+    /// Whether some face of a solid lies back to back on part `p` (see
+    /// [`Geometry::set_solid_faces`]).
+    pub fn is_covered(&self, p: usize) -> bool {
+        self.covers.get(p).is_some_and(|c| !c.is_empty())
+    }
+
+    /// The exposed pieces of `region`, which lies on the parts `on` (facing as they do):
+    /// the region itself when no solid's face covers any of it, else the convex pieces
+    /// that the covers leave (empty when it is all covered). Integrals over the region
+    /// are integrals over these pieces, since Θ = 0 at the covered points (eq. 46).
+    /// Disk sectors are not cut.
+    pub fn exposed<'r>(&self, on: &[usize], region: &'r Region) -> Cow<'r, [Region]> {
+        let mut pieces = Cow::Borrowed(std::slice::from_ref(region));
+        for &p in on {
+            let Some(list) = self.covers.get(p) else {
+                continue;
+            };
+            if list.is_empty() || region.normal().dot(self.parts[p].0) <= 0.0 {
+                continue;
+            }
+            for poly in list {
+                let mut next = Vec::new();
+                let mut changed = false;
+                for r in pieces.iter() {
+                    match cover::subtract(r, poly) {
+                        Some(v) => {
+                            next.extend(v);
+                            changed = true;
+                        }
+                        None => next.push(*r),
+                    }
+                }
+                if changed {
+                    pieces = Cow::Owned(next);
+                }
+            }
+        }
+        pieces
     }
 
     /// Θ = 1 for every pair of mutually facing points on parts a and b (see `clear`).

@@ -3,6 +3,7 @@
 //! Knows nothing of scene files or materials.
 
 pub mod bvh;
+pub mod cover;
 pub mod mesh;
 pub mod quadrature;
 pub mod region;

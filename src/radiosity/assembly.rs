@@ -134,18 +134,27 @@ pub fn point_from_source(
     acc: &Accuracy,
 ) -> Mueller {
     let mut sum = Mueller::zeros();
-    inner(
-        recv,
-        response,
-        polarization,
-        src,
-        &src.region,
-        geometry,
-        check_visibility,
-        acc,
-        0,
-        &mut sum,
-    );
+    // Only the source's exposed part: Θ = 0 where a solid covers it (eq. 46).
+    for piece in geometry.exposed(src.on, &src.region).iter() {
+        let split = if check_visibility {
+            acc.min_shadow_depth
+        } else {
+            0
+        };
+        inner(
+            recv,
+            response,
+            polarization,
+            src,
+            piece,
+            geometry,
+            check_visibility,
+            acc,
+            split,
+            0,
+            &mut sum,
+        );
+    }
     sum
 }
 
@@ -159,6 +168,7 @@ fn inner(
     geometry: &Geometry,
     check_visibility: bool,
     acc: &Accuracy,
+    split: u32,
     depth: u32,
     sum: &mut Mueller,
 ) {
@@ -168,7 +178,7 @@ fn inner(
     // every transport mode and every material integrates at the same points (a sweep's
     // basis then reproduces separate solves to rounding).
     let ratio = if region.too_wide()
-        || (check_visibility && depth < acc.min_shadow_depth)
+        || depth < split
         || (depth < acc.max_inner_depth && holds_frame_pole(recv, src, region, c, d))
     {
         0.0
@@ -186,6 +196,7 @@ fn inner(
                 geometry,
                 check_visibility,
                 acc,
+                split,
                 depth + 1,
                 sum,
             );
@@ -307,19 +318,24 @@ pub fn region_from_source(
     let mut sum = Mueller::zeros();
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
-    outer(
-        recv,
-        &recv.region,
-        polarization,
-        src,
-        src_c,
-        src_d,
-        geometry,
-        check_visibility,
-        acc,
-        0,
-        &mut sum,
-    );
+    // Over the receiver's exposed part only (Θ = 0 where a solid covers it, eq. 46), but
+    // divided by its whole area A_i (eq. 24): a Gauss rule over the whole region would
+    // weigh the covered part by whichever of its points happen to fall there.
+    for piece in geometry.exposed(recv.on, &recv.region).iter() {
+        outer(
+            recv,
+            piece,
+            polarization,
+            src,
+            src_c,
+            src_d,
+            geometry,
+            check_visibility,
+            acc,
+            0,
+            &mut sum,
+        );
+    }
     sum / recv.region.area()
 }
 

@@ -205,7 +205,14 @@ impl Builder<'_> {
             )));
         }
         let regions: Vec<Region> = parts.iter().map(|p| p.region).collect();
-        let geometry = Geometry::build(&regions);
+        let mut geometry = Geometry::build(&regions);
+        // Faces of solid boxes: where one lies back to back on another part (a box
+        // standing on the floor), the part's covered points see nothing (eq. 46).
+        let solid: Vec<bool> = parts
+            .iter()
+            .map(|p| matches!(surfaces[p.surface].box_bounds, Some((_, _, false))))
+            .collect();
+        geometry.set_solid_faces(&solid);
         Ok(Scene {
             source: self.path.to_path_buf(),
             materials: materials.list,
