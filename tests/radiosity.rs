@@ -269,6 +269,67 @@ fn partly_occluded_source() {
     assert!(f < 0.8 * 4.0 * corner_factor(0.5, 0.5, 1.0));
 }
 
+/// A thin strip (a table leg seen side on) between a detector and a distant source can
+/// cast a shadow that falls between the points at which the source's visibility is tested
+/// (a far source is integrated whole, tested at its corners and Gauss points): it is then
+/// taken as fully seen, and the light the strip blocks is counted. Here the unit source
+/// x ∈ [1.5, 2.5] at height 4 is tested at x = 1.5, 1.613, 2, 2.387, 2.5, and the strip's
+/// shadow on it is x ∈ [2.05, 2.3]; the shadow probe (`Accuracy::shadow_probe`, a 5 × 5
+/// grid) sees it.
+#[test]
+fn a_narrow_shadow_between_the_test_points_is_found() {
+    let text = "[materials.black]\nlambert = 0.0\n\
+        [[surfaces]]\nname = \"strip\"\ntype = \"quad\"\norigin = [0.25625, -2.0, 0.5]\nedge1 = [0.03125, 0.0, 0.0]\nedge2 = [0.0, 4.0, 0.0]\nmaterial = \"black\"\n\
+        [[luminaires]]\ntype = \"rectangle\"\norigin = [1.5, -0.5, 4.0]\nedge1 = [0.0, 1.0, 0.0]\nedge2 = [1.0, 0.0, 0.0]\nflux = 1.0\n\
+        [[detectors]]\nname = \"d\"\ntype = \"points\"\nnormal = [0,0,1]\npoints = [[0,0,0]]\n";
+    let s = scene(text, &[]);
+    let d = &s.detectors[0];
+    let recv = SurfacePoint {
+        position: d.position,
+        normal: d.normal,
+        tangent: d.tangent,
+        on: &d.on_parts,
+    };
+    let l = &s.luminaires[0];
+    // The luminaire's region as a patch source (patch sources get no forced split).
+    let src = Source {
+        region: l.region,
+        normal: l.normal,
+        tangent: l.tangent,
+        on: &l.on_parts,
+    };
+    let factor = |acc: &Accuracy| {
+        point_from_source(
+            &recv,
+            Response::Detector,
+            Polarization::Scalar,
+            &src,
+            &s.geometry,
+            true,
+            acc,
+        )[(0, 0)]
+    };
+    let f = factor(&Accuracy::default());
+    let unprobed = factor(&Accuracy {
+        shadow_probe: 0,
+        ..Accuracy::default()
+    });
+    // Visible: the source x ∈ [1.5, 2.5], y ∈ [−0.5, 0.5] less the band x ∈ [2.05, 2.3].
+    let strip = |a: f64, b: f64| 2.0 * (corner_factor(b, 0.5, 4.0) - corner_factor(a, 0.5, 4.0));
+    let whole = strip(1.5, 2.5);
+    let want = whole - strip(2.05, 2.3);
+    let rel = (f - want).abs() / want;
+    println!(
+        "strip: point factor {f:.6e} (without the probe {unprobed:.6e}, unoccluded {whole:.6e}) vs {want:.6e}: relative error {rel:.1e}"
+    );
+    // Error estimate: as in `partly_occluded_source`, each of the two shadow edges leaves
+    // ≲ 1 × 2⁻⁹ of the unit source misjudged (cells split to depth 9), half of it wrong on
+    // average: ~1e-3 of F per edge; 5e-3 leaves a margin. The strip hides 23% of the source.
+    assert!(rel < 5e-3);
+    // The case is the one the probe is for: without it the shadow is missed.
+    assert!((unprobed - whole).abs() < 1e-3 * whole);
+}
+
 /// Boxes standing on the floor and on each other (tests/fixtures/stacked_boxes.toml): the
 /// floor under box a, a's top under box b and b's bottom on a's top are covered, and Θ = 0
 /// at the covered points (eq. 46). Every exposed point sees a closed enclosure, so the row

@@ -68,6 +68,13 @@ pub struct Accuracy {
     /// Depth to which a source whose visibility is in doubt is always split before its
     /// cells are tested for shadow edges (so small shadows are not missed).
     pub min_shadow_depth: u32,
+    /// Before a source whose visibility is in doubt is integrated, Θ is probed on a
+    /// (2^p + 1) × (2^p + 1) grid of its points; if any is hidden, the source is split to
+    /// depth p (at least) before its cells are tested for shadow edges. A cell's own test
+    /// (its corners and Gauss points) misses a shadow that falls between them — a table
+    /// leg's, seen from the floor beside it — and then counts light the leg blocks; the
+    /// probe costs (2^p + 1)² rays and no kernel evaluations where nothing is hidden.
+    pub shadow_probe: u32,
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
     /// last one a region is split.
     pub thresholds: [f64; 4],
@@ -92,6 +99,7 @@ impl Default for Accuracy {
             outer_leaf_order: 8,
             max_shadow_depth: 9,
             min_shadow_depth: 0,
+            shadow_probe: 2,
             thresholds: [3.0, 1.5, 0.75, 0.4],
         }
     }
@@ -136,10 +144,14 @@ pub fn point_from_source(
     let mut sum = Mueller::zeros();
     // Only the source's exposed part: Θ = 0 where a solid covers it (eq. 46).
     for piece in geometry.exposed(src.on, &src.region).iter() {
-        let split = if check_visibility {
-            acc.min_shadow_depth
-        } else {
+        let split = if !check_visibility {
             0
+        } else if acc.shadow_probe > acc.min_shadow_depth
+            && probe_hides(recv, src, piece, geometry, acc.shadow_probe)
+        {
+            acc.shadow_probe
+        } else {
+            acc.min_shadow_depth
         };
         inner(
             recv,
@@ -156,6 +168,27 @@ pub fn point_from_source(
         );
     }
     sum
+}
+
+/// Whether some point of a (2^p + 1)² grid over `region` is hidden from `recv` (see
+/// [`Accuracy::shadow_probe`]). Points behind either end (k = 0) are not tested.
+fn probe_hides(
+    recv: &SurfacePoint,
+    src: &Source,
+    region: &Region,
+    geometry: &Geometry,
+    p: u32,
+) -> bool {
+    let m = 1usize << p.min(8);
+    let step = 1.0 / m as f64;
+    (0..=m).any(|a| {
+        (0..=m).any(|b| {
+            let q = region.point(a as f64 * step, b as f64 * step);
+            let facing =
+                src.normal.dot(recv.position - q) > 0.0 && recv.normal.dot(q - recv.position) > 0.0;
+            facing && !geometry.visible(recv.position, recv.on, q, src.on)
+        })
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
