@@ -162,13 +162,19 @@ fn mesh_room_checks() {
 
 /// The occluded example scenes through the library: the dense solve's shadow refinement
 /// (depth 9 by default) takes minutes on them, so the deterministic side runs at two
-/// lower shadow depths d = 4 and 5 and its quadrature error is estimated from the pair.
-/// A shadow edge crossing a cell leaves an error of the order of the cell's share of the
-/// edge, which halves with each level: err(5) ≈ |E(5) − E(4)|; twice that is allowed.
-/// Patch-mode walks estimate the exact patch system (eq. 35), so
-///   |E_mc − E(5)| ≤ 4·se + 2·|E(5) − E(4)| + 1e-4·|E.I|
+/// lower shadow depths d and d + 1 (`depths`) and its quadrature error is estimated from
+/// the pair. A shadow edge crossing a cell leaves an error of the order of the cell's
+/// share of the edge, which halves with each level: err(d + 1) ≈ |E(d + 1) − E(d)|; twice
+/// that is allowed. Patch-mode walks estimate the exact patch system (eq. 35), so
+///   |E_mc − E(d + 1)| ≤ 4·se + 2·|E(d + 1) − E(d)| + 1e-4·|E.I|
 /// per component (4·se: two-sided probability 6·10⁻⁵ per comparison, fixed seeds).
-fn occluded_agreement(tag: &str, scene: &str, sets: &[&str], walks: u64) -> f64 {
+fn occluded_agreement(
+    tag: &str,
+    scene: &str,
+    sets: &[&str],
+    walks: u64,
+    depths: (u32, u32),
+) -> f64 {
     use polarad::mc::{self, McOptions, Mode};
     use polarad::radiosity::{self, assembly::Accuracy};
     use polarad::scene::Scene;
@@ -188,7 +194,7 @@ fn occluded_agreement(tag: &str, scene: &str, sets: &[&str], walks: u64) -> f64 
             .detectors
     };
     let t0 = std::time::Instant::now();
-    let (lo, hi) = (at_depth(4), at_depth(5));
+    let (lo, hi) = (at_depth(depths.0), at_depth(depths.1));
     let t_solve = t0.elapsed().as_secs_f64();
     let r = mc::run(
         &s,
@@ -212,7 +218,8 @@ fn occluded_agreement(tag: &str, scene: &str, sets: &[&str], walks: u64) -> f64 
             }
             if diff > 4.0 * se + quad {
                 failures.push(format!(
-                    "detector {k} component {c}: solve {e:.6e} (depth 4: {:.6e}), mc {m:.6e} ± {se:.2e}",
+                    "detector {k} component {c}: solve {e:.6e} (depth {}: {:.6e}), mc {m:.6e} ± {se:.2e}",
+                    depths.0,
                     lo[k][c]
                 ));
             }
@@ -231,25 +238,33 @@ fn occluded_agreement(tag: &str, scene: &str, sets: &[&str], walks: u64) -> f64 
     worst
 }
 
-/// KNOWN FAILURE, ignored so that it is visible but does not block CI: at
-/// `mesh.patch_size=1.0` the deterministic solve is 1.2–2.5% above patch-mode Monte
-/// Carlo at detectors in the umbra under the table (up to 9 se beyond the quadrature
-/// allowance; the shadow-depth estimate |E(5) − E(4)| is only 0.4%), e.g. detector 4:
-/// solve 29.52, mc 28.79 ± 0.08. Both estimate the same patch system, so one of them is
-/// wrong there. Not the "provably unoccluded" shortcuts: with them disabled
-/// (`parts_clear`, `set_part_clear`, `sets_clear` returning false) the solve moves by
-/// 1e-5 relative and the walks are bit-identical. The remaining suspect: floor patches
-/// partly covered by the boxes standing on them (the box bottom coincides with the floor,
-/// back to back), where the quadrature's visibility segments and the walks' rays may
-/// treat the touching face differently. Run: `cargo test --release --test example_scenes furniture -- --ignored --nocapture`.
+/// The furnished room's umbra under the table. This used to fail (the solve 1.2–2.5%
+/// above patch-mode Monte Carlo there, e.g. floor_line x = 0.9: 29.52 against
+/// 28.79 ± 0.08) through two quadrature faults of the solve: a table leg's shadow falling
+/// between the points where a distant source's visibility is tested was missed (fixed by
+/// `Accuracy::shadow_probe`; tests/radiosity.rs `a_narrow_shadow_between_the_test_points_is_found`),
+/// and the floor under a box standing on it was counted by whichever Gauss points fell
+/// there (fixed by integrating over the exposed part, eq. 46;
+/// `closure_of_partly_covered_patches_is_their_exposed_fraction`). For CI time the scene
+/// is reduced by overrides that keep the umbra (the table, its legs, the boxes and the
+/// umbra detectors): Lambertian floor and wood (the shadow rays, not the Fresnel
+/// matrices, are the cost), a 4 × 3 work plane, and shadow depths 3 and 4 instead of 4 and
+/// 5 — the same error estimate 2·|E(4) − E(3)|, one level coarser. At depths 4–5 with the
+/// polarizing materials and all detectors it also passes (largest excess 2.41 se), in
+/// about three times the time.
 #[test]
-#[ignore]
 fn furniture_room_solve_and_mc_agree() {
     occluded_agreement(
         "furniture",
         "scenes/furniture_room.toml",
-        &["mesh.patch_size=1.0"],
+        &[
+            "mesh.patch_size=1.0",
+            "materials.floor.fresnel_fraction=0",
+            "materials.wood.fresnel_fraction=0",
+            "detectors.2.counts=[4, 3]",
+        ],
         200_000,
+        (3, 4),
     );
 }
 
@@ -260,5 +275,6 @@ fn mesh_room_solve_and_mc_agree() {
         "scenes/mesh_room.toml",
         &["mesh.divisions=2", "surfaces.1.divisions=1"],
         200_000,
+        (4, 5),
     );
 }
