@@ -742,7 +742,7 @@ impl<'a> Ctx<'a> {
         let Some(t) = l.region.intersect(det.position, dir) else {
             return;
         };
-        if !(t > 0.0) {
+        if t.is_nan() || t <= 0.0 {
             return;
         }
         let src = SurfacePoint {
