@@ -92,13 +92,16 @@ pub struct SolveSummary {
 }
 
 impl SolveSummary {
-    /// The record of a dense solve of `scene` with `opts` (the one place it is built: the
-    /// command line and the Python binding both call it).
-    pub fn dense(
+    /// The fields every method fills the same way; the method-specific ones (unknowns,
+    /// timings, memory, method, hierarchy) are set by [`SolveSummary::dense`] and
+    /// [`SolveSummary::hierarchical`], the one place each is built (the command line and
+    /// the Python binding both call them).
+    fn common(
         scene: &Scene,
         overrides: &[String],
         opts: &crate::radiosity::Options,
-        sol: &crate::radiosity::Solution,
+        report: &crate::radiosity::solvers::SolveReport,
+        detectors: &[Stokes],
     ) -> Self {
         SolveSummary {
             format_version: FORMAT_VERSION,
@@ -112,22 +115,39 @@ impl SolveSummary {
             detectors: scene.detectors.len(),
             solver: opts.solver.name().to_string(),
             tol: opts.tol,
-            iterations: sol.report.iterations,
-            residual: sol.report.residual,
-            assembly_seconds: sol.assembly_seconds,
-            solve_seconds: sol.report.seconds,
-            gather_seconds: sol.gather_seconds,
-            matrix_bytes: sol.matrix_bytes,
+            iterations: report.iterations,
+            residual: report.residual,
+            assembly_seconds: 0.0,
+            solve_seconds: report.seconds,
+            gather_seconds: 0.0,
+            matrix_bytes: 0,
             peak_memory_bytes: crate::report::output::peak_memory_bytes(),
-            detector_sets: detector_set_stats(scene, &sol.detectors),
-            method: Some("dense".to_string()),
+            detector_sets: detector_set_stats(scene, detectors),
+            method: None,
             hierarchical: None,
             frame: scene.detector_frame().name(),
         }
     }
 
+    /// The record of a dense solve of `scene` with `opts`.
+    pub fn dense(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        sol: &crate::radiosity::Solution,
+    ) -> Self {
+        SolveSummary {
+            assembly_seconds: sol.assembly_seconds,
+            gather_seconds: sol.gather_seconds,
+            matrix_bytes: sol.matrix_bytes,
+            method: Some("dense".to_string()),
+            ..Self::common(scene, overrides, opts, &sol.report, &sol.detectors)
+        }
+    }
+
     /// The record of a hierarchical solve at `eps` (`fine`) with its error-column solve
-    /// at 4·eps (`coarse`), both taking `total_seconds`.
+    /// at 4·eps (`coarse`), both taking `total_seconds`. There `unknowns` is 4 × the
+    /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
     pub fn hierarchical(
         scene: &Scene,
         overrides: &[String],
@@ -139,25 +159,11 @@ impl SolveSummary {
     ) -> Self {
         let st = &fine.stats;
         SolveSummary {
-            format_version: FORMAT_VERSION,
-            scene_fingerprint: scene_fingerprint(scene),
-            scene: scene.source.display().to_string(),
-            overrides: overrides.to_vec(),
-            mode: opts.polarization,
-            surfaces: scene.surfaces.len(),
-            patches: scene.patches.len(),
             unknowns: 4 * st.leaves,
-            detectors: scene.detectors.len(),
-            solver: opts.solver.name().to_string(),
-            tol: opts.tol,
-            iterations: fine.report.iterations,
-            residual: fine.report.residual,
             assembly_seconds: st.link_seconds,
             solve_seconds: st.solve_seconds,
             gather_seconds: fine.gather_seconds,
             matrix_bytes: st.memory_bytes,
-            peak_memory_bytes: crate::report::output::peak_memory_bytes(),
-            detector_sets: detector_set_stats(scene, &fine.detectors),
             method: Some("hierarchical".to_string()),
             hierarchical: Some(HierarchicalRecord {
                 eps,
@@ -171,7 +177,7 @@ impl SolveSummary {
                 coarse_links: coarse.stats.links,
                 total_seconds,
             }),
-            frame: scene.detector_frame().name(),
+            ..Self::common(scene, overrides, opts, &fine.report, &fine.detectors)
         }
     }
 }
