@@ -521,18 +521,43 @@ pub fn block_count(walks: u64) -> u64 {
     walks.div_ceil(BLOCK_WALKS)
 }
 
-/// Adds block tallies, in the order given, into one tally starting from zero: the one
-/// summation that both [`run`] and a merge of shards use, so that the same blocks in the
-/// same order give the same bits.
-pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
-    let mut total = Tally::new(detectors);
-    let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    for r in blocks {
-        total.merge(&r.tally)?;
-        collisions += r.collisions;
-        local_estimates += r.local_estimates;
+/// The running sum of block tallies, from zero, one block after another: the one
+/// summation that [`run`], a merge of shards ([`sum_blocks`]) and the command line's MPI
+/// reduction all make, so that the same blocks in the same order give the same bits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockSum {
+    pub tally: Tally,
+    pub collisions: u64,
+    pub local_estimates: u64,
+}
+
+impl BlockSum {
+    pub fn new(detectors: usize) -> Self {
+        BlockSum {
+            tally: Tally::new(detectors),
+            collisions: 0,
+            local_estimates: 0,
+        }
     }
-    Ok((total, collisions, local_estimates))
+
+    /// Adds the next block (the caller keeps the global block order).
+    pub fn add(&mut self, b: &BlockTally) -> Result<()> {
+        self.tally.merge(&b.tally)?;
+        self.collisions += b.collisions;
+        self.local_estimates += b.local_estimates;
+        Ok(())
+    }
+}
+
+/// Adds block tallies, in the order given, into one tally starting from zero (a
+/// [`BlockSum`]): the one summation that both [`run`] and a merge of shards use, so that
+/// the same blocks in the same order give the same bits.
+pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
+    let mut sum = BlockSum::new(detectors);
+    for r in blocks {
+        sum.add(r)?;
+    }
+    Ok((sum.tally, sum.collisions, sum.local_estimates))
 }
 
 /// A walk node: where it is, what it lies on and its clear-table key.
@@ -813,8 +838,7 @@ fn run_in_pool(
     // Blocks run a window at a time; the window only bounds memory (and paces progress
     // and cancellation): the tallies are summed in block order, whatever ran where.
     let window = (8 * threads).max(16);
-    let mut total = Tally::new(nd);
-    let (mut collisions, mut local_estimates) = (0u64, 0u64);
+    let mut total = BlockSum::new(nd);
     let mut kept = Vec::new();
     let mut next = range.start;
     let shard_walks: u64 = range.clone().map(walks_of).sum();
@@ -843,9 +867,7 @@ fn run_in_pool(
         }
         // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
-            total.merge(&r.tally)?;
-            collisions += r.collisions;
-            local_estimates += r.local_estimates;
+            total.add(r)?;
         }
         if keep {
             kept.extend(results);
@@ -855,9 +877,9 @@ fn run_in_pool(
     progress.end();
     Ok((
         McResult::from_tally(
-            total,
-            collisions,
-            local_estimates,
+            total.tally,
+            total.collisions,
+            total.local_estimates,
             t0.elapsed().as_secs_f64(),
         ),
         kept,
