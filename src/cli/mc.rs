@@ -89,7 +89,37 @@ pub fn parse_blocks(s: &str) -> Result<std::ops::Range<u64>> {
     Ok(a..b)
 }
 
+/// Which processes run the blocks: this one, or the ranks of an MPI job.
+enum Ranks<'a> {
+    Alone,
+    #[cfg(feature = "mpi")]
+    Mpi(&'a super::mpi::World),
+    #[cfg(not(feature = "mpi"))]
+    #[allow(dead_code)]
+    Never(std::marker::PhantomData<&'a ()>),
+}
+
 pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
+    #[cfg(feature = "mpi")]
+    {
+        let world = super::mpi::World::init()?;
+        if world.size() > 1 {
+            // An error on any rank ends every rank (MPI_Abort), so none waits forever.
+            return match run_on(a, quiet, Ranks::Mpi(&world)) {
+                Ok(()) => Ok(()),
+                Err(e) => world.fail(&e),
+            };
+        }
+    }
+    run_on(a, quiet, Ranks::Alone)
+}
+
+fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
+    let root = match &ranks {
+        #[cfg(feature = "mpi")]
+        Ranks::Mpi(w) => w.rank() == 0,
+        _ => true,
+    };
     let mode = parse_mode(&a.mode)?;
     let estimator = parse_estimator(&a.estimator)?;
     check_walks(a.walks)?;
@@ -116,8 +146,13 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_out(&a.scene.scene, "-mc"));
     check_out_dir(&out)?;
-    // Taken before any work: a second run into the same --out fails at once.
-    let set = output::OutputSet::begin(&out)?;
+    // Taken before any work: a second run into the same --out fails at once. Only the
+    // process that writes (rank 0 of an MPI job) takes it.
+    let set = if root {
+        Some(output::OutputSet::begin(&out)?)
+    } else {
+        None
+    };
     let polarization = Polarization::from_scalar_flag(a.scalar);
     let opts = McOptions {
         walks: a.walks,
@@ -127,13 +162,19 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         threads,
         estimator,
     };
-    let (r, blocks) = mc::run_blocks(
-        &scene,
-        &opts,
-        range.clone(),
-        a.blocks.is_some(),
-        &TerminalProgress::new(quiet),
-    )?;
+    let keep = a.blocks.is_some();
+    let progress = TerminalProgress::new(quiet || !root);
+    let (r, blocks) = match &ranks {
+        #[cfg(feature = "mpi")]
+        Ranks::Mpi(w) => match w.run_blocks(&scene, &opts, range.clone(), keep, &progress)? {
+            Some(res) => res,
+            None => return Ok(()), // not rank 0: its blocks are sent
+        },
+        _ => mc::run_blocks(&scene, &opts, range.clone(), keep, &progress)?,
+    };
+    let Some(set) = set else {
+        return Err(Error::failure("only rank 0 writes the results"));
+    };
     let mut summary = McSummary::new(
         &scene,
         &a.scene.set,
@@ -149,6 +190,21 @@ pub fn run(a: &McArgs, quiet: bool) -> Result<()> {
         total: total_blocks,
         run_walks: a.walks,
     });
+    #[cfg(feature = "mpi")]
+    if let Ranks::Mpi(w) = &ranks {
+        summary.mpi_ranks = Some(w.size());
+        let shares: Vec<String> = (0..w.size())
+            .map(|k| {
+                let s = super::mpi::share(&range, k, w.size());
+                format!("rank {k}: {}..{}", s.start, s.end)
+            })
+            .collect();
+        println!(
+            "MPI: {} ranks ({}), tallies summed on rank 0 in block order: the same numbers as one process",
+            w.size(),
+            shares.join(", ")
+        );
+    }
     if a.blocks.is_some() {
         let rec = BlocksRecord {
             format_version: FORMAT_VERSION,

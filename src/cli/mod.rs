@@ -7,6 +7,8 @@ pub mod compare;
 pub mod export;
 pub mod mc;
 pub mod merge;
+#[cfg(feature = "mpi")]
+pub mod mpi;
 pub mod mueller;
 pub mod paper;
 pub mod progress;

@@ -199,6 +199,10 @@ pub struct McSummary {
     /// option existed read as "meridian".
     #[serde(default = "meridian_frame")]
     pub frame: String,
+    /// The MPI ranks that ran the blocks (`mpirun -n K polarad mc`, a build with the
+    /// cargo feature `mpi`); absent for one process. The tallies do not depend on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpi_ranks: Option<usize>,
 }
 
 /// Blocks `start..end` of a run of `total` blocks (of [`crate::mc::BLOCK_WALKS`] walks).
@@ -281,6 +285,7 @@ impl McSummary {
             blocks: None,
             merge: None,
             frame,
+            mpi_ranks: None,
         }
     }
 }
