@@ -94,6 +94,7 @@ enum Ranks<'a> {
     Alone,
     #[cfg(feature = "mpi")]
     Mpi(&'a super::mpi::World),
+    /// Never built: only keeps the lifetime used in a build without the feature.
     #[cfg(not(feature = "mpi"))]
     #[allow(dead_code)]
     Never(std::marker::PhantomData<&'a ()>),

@@ -323,7 +323,7 @@ pub fn convert_row(
             "the candidate is in frame {} and the reference in frame {}: Q and U measured against a fixed axis cannot be converted after the fact into meridian ones (or another axis): a detector's Stokes irradiance is a sum over incoming directions, each with its own rotation angle between the two frames, and only the sum is stored. Either give each row the one direction its light travels in, where there is one (columns dx,dy,dz, with the detector normal nx,ny,nz; docs/model.md eq. 48), or compute the reference in the candidate's convention: `polarad mc|solve SCENE --frame {}`",
             from.name(),
             to.name(),
-            if from == FrameConvention::Meridian { to.name() } else { from.name() }
+            from.name()
         )));
     };
     let row = cand.row;
