@@ -576,18 +576,43 @@ pub fn block_count(walks: u64) -> u64 {
     walks.div_ceil(BLOCK_WALKS)
 }
 
-/// Adds block tallies, in the order given, into one tally starting from zero: the one
-/// summation that both [`run`] and a merge of shards use, so that the same blocks in the
-/// same order give the same bits.
-pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
-    let mut total = Tally::new(detectors);
-    let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    for r in blocks {
-        total.merge(&r.tally)?;
-        collisions += r.collisions;
-        local_estimates += r.local_estimates;
+/// The running sum of block tallies, from zero, one block after another: the one
+/// summation that [`run`], a merge of shards ([`sum_blocks`]) and the command line's MPI
+/// reduction all make, so that the same blocks in the same order give the same bits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockSum {
+    pub tally: Tally,
+    pub collisions: u64,
+    pub local_estimates: u64,
+}
+
+impl BlockSum {
+    pub fn new(detectors: usize) -> Self {
+        BlockSum {
+            tally: Tally::new(detectors),
+            collisions: 0,
+            local_estimates: 0,
+        }
     }
-    Ok((total, collisions, local_estimates))
+
+    /// Adds the next block (the caller keeps the global block order).
+    pub fn add(&mut self, b: &BlockTally) -> Result<()> {
+        self.tally.merge(&b.tally)?;
+        self.collisions += b.collisions;
+        self.local_estimates += b.local_estimates;
+        Ok(())
+    }
+}
+
+/// Adds block tallies, in the order given, into one tally starting from zero (a
+/// [`BlockSum`]): the one summation that both [`run`] and a merge of shards use, so that
+/// the same blocks in the same order give the same bits.
+pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
+    let mut sum = BlockSum::new(detectors);
+    for r in blocks {
+        sum.add(r)?;
+    }
+    Ok((sum.tally, sum.collisions, sum.local_estimates))
 }
 
 /// A walk node: where it is, what it lies on and its clear-table key.
@@ -917,7 +942,7 @@ fn run_in_pool(
     progress.begin("mc", shard_walks, "walks");
     run_range(&ctx, opts, range, keep, progress, &mut acc, &|| false)?;
     progress.end();
-    check_tally_finite(scene, &acc.total)?;
+    check_tally_finite(scene, &acc.sum.tally)?;
     Ok((acc.result(t0), acc.kept))
 }
 
@@ -941,29 +966,26 @@ fn walks_of(walks: u64, blocks: u64, b: u64) -> u64 {
     }
 }
 
-/// The tallies summed so far, in block order.
+/// The tallies summed so far, in block order (a [`BlockSum`]), and, for a merge, the
+/// blocks themselves.
 struct Accumulated {
-    total: Tally,
-    collisions: u64,
-    local_estimates: u64,
+    sum: BlockSum,
     kept: Vec<BlockTally>,
 }
 
 impl Accumulated {
     fn new(nd: usize) -> Self {
         Accumulated {
-            total: Tally::new(nd),
-            collisions: 0,
-            local_estimates: 0,
+            sum: BlockSum::new(nd),
             kept: Vec::new(),
         }
     }
 
     fn result(&self, t0: Instant) -> McResult {
         McResult::from_tally(
-            self.total.clone(),
-            self.collisions,
-            self.local_estimates,
+            self.sum.tally.clone(),
+            self.sum.collisions,
+            self.sum.local_estimates,
             t0.elapsed().as_secs_f64(),
         )
     }
@@ -1014,9 +1036,7 @@ fn run_range(
         }
         // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
-            acc.total.merge(&r.tally)?;
-            acc.collisions += r.collisions;
-            acc.local_estimates += r.local_estimates;
+            acc.sum.add(r)?;
         }
         if keep {
             acc.kept.extend(results);
@@ -1162,11 +1182,11 @@ pub fn run_to_target(
                 &mut acc,
                 &out_of_time,
             )?;
-            done = acc.total.count.div_ceil(BLOCK_WALKS);
+            done = acc.sum.tally.count.div_ceil(BLOCK_WALKS);
             if !whole {
                 break StoppedBy::MaxSeconds;
             }
-            let (worst, _) = worst_rel_se(&acc.total);
+            let (worst, _) = worst_rel_se(&acc.sum.tally);
             if let Some(r) = target.rel_se {
                 checkpoints += 1;
                 if worst <= r {
@@ -1191,8 +1211,8 @@ pub fn run_to_target(
             checkpoint = next.min(total);
         };
         progress.end();
-        check_tally_finite(scene, &acc.total)?;
-        let (worst_rel_se, worst_detector) = worst_rel_se(&acc.total);
+        check_tally_finite(scene, &acc.sum.tally)?;
+        let (worst_rel_se, worst_detector) = worst_rel_se(&acc.sum.tally);
         Ok((
             acc.result(t0),
             TargetOutcome {

@@ -293,6 +293,10 @@ pub struct McSummary {
     /// Set by `polarad mc --target-se/--max-seconds`: the budget and where it stopped.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target: Option<TargetRecord>,
+    /// The MPI ranks that ran the blocks (`mpirun -n K polarad mc`, a build with the
+    /// cargo feature `mpi`); absent for one process. The tallies do not depend on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpi_ranks: Option<usize>,
 }
 
 /// The budget of a `--target-se`/`--max-seconds` run and what it reached.
@@ -390,6 +394,7 @@ impl McSummary {
             merge: None,
             target: None,
             frame,
+            mpi_ranks: None,
         }
     }
 }
