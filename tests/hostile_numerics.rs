@@ -61,7 +61,7 @@ fn load(text: &str) -> Scene {
 }
 
 /// Irradiance on a floor point at horizontal distance `a` from the axis of a Lambertian
-/// disk of radius `r` and flux 1 at height `z` facing it (docs/model.md eq. 47).
+/// disk of radius `r` and flux 1 at height `z` facing it (docs/model.md eq. 51).
 fn disk_irradiance(r: f64, z: f64, a: f64) -> f64 {
     let exitance = 1.0 / (PI * r * r);
     let (a2, z2, r2) = (a * a, z * z, r * r);
@@ -286,7 +286,7 @@ fn near_field_detectors_match_the_closed_form_in_solve() {
 /// The same detectors in Monte Carlo, for every estimator: before the fix the forward
 /// estimate at z = 1e-6 read 0.17 ± 0.002 (exact 127.32): the start points' local
 /// estimates Φ·k have a second moment ~ 1/z², and almost every walk scores ~0. Near
-/// pairs are now estimated by a cosine ray from the detector (eq. 46), bounded by Φ/A.
+/// pairs are now estimated by a cosine ray from the detector (eq. 50), bounded by Φ/A.
 ///
 /// Tolerance: 4·se (the statistical allowance of eq. 43) plus 5·(Φ/A)/N: where nearly
 /// every ray meets the lamp (miss probability q ≪ 1/N) the sample spread can be 0 while

@@ -1,17 +1,17 @@
 //! `polarad solve`: the deterministic solve; writes detectors.csv, patches.csv and
 //! summary.json.
 
-use super::{check_out_dir, check_tol, default_out, progress::TerminalProgress, SceneArgs};
+use super::{
+    check_out_dir, check_tol, default_out, load_in_frame, parse_frame, progress::TerminalProgress,
+    SceneArgs, FRAME_HELP,
+};
 use clap::Args;
 use polarad::error::{Error, Result};
 use polarad::optics::Polarization;
 use polarad::radiosity::hierarchy::{self, HierOptions};
 use polarad::radiosity::{self, solvers::SolverKind};
 use polarad::report::output;
-use polarad::report::records::{
-    detector_set_stats, scene_fingerprint, to_json, HierarchicalRecord, IntegrationRecord,
-    SolveSummary, FORMAT_VERSION,
-};
+use polarad::report::records::{to_json, SolveSummary};
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -44,6 +44,8 @@ pub struct SolveArgs {
     /// budget). When it runs out the result is still computed, with a warning.
     #[arg(long, value_name = "CELLS")]
     pub cell_budget: Option<u64>,
+    #[arg(long, default_value = "meridian", value_name = "meridian|axis:X,Y,Z", help = FRAME_HELP)]
+    pub frame: String,
 }
 
 /// The discretization `polarad solve` uses.
@@ -98,15 +100,17 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
             )));
         }
     }
+    let frame = parse_frame(&a.frame)?;
     if method == Method::Hierarchical {
         return run_hierarchical(
             a,
+            frame,
             solver,
             a.eps.unwrap_or(HierOptions::default().eps),
             quiet,
         );
     }
-    let scene = a.scene.load()?;
+    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()
@@ -126,30 +130,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         opts.accuracy.max_cells_per_point = opts.accuracy.max_cells_per_point.max(b / 8);
     }
     let sol = radiosity::solve_with(&scene, &opts, &TerminalProgress::new(quiet))?;
-    let summary = SolveSummary {
-        format_version: FORMAT_VERSION,
-        scene_fingerprint: scene_fingerprint(&scene),
-        scene: scene.source.display().to_string(),
-        overrides: a.scene.set.clone(),
-        mode: polarization,
-        surfaces: scene.surfaces.len(),
-        patches: scene.patches.len(),
-        unknowns: 4 * scene.patches.len(),
-        detectors: scene.detectors.len(),
-        solver: solver.name().to_string(),
-        tol: a.tol,
-        iterations: sol.report.iterations,
-        residual: sol.report.residual,
-        assembly_seconds: sol.assembly_seconds,
-        solve_seconds: sol.report.seconds,
-        gather_seconds: sol.gather_seconds,
-        matrix_bytes: sol.matrix_bytes,
-        peak_memory_bytes: output::peak_memory_bytes(),
-        detector_sets: detector_set_stats(&scene, &sol.detectors),
-        method: Some("dense".to_string()),
-        hierarchical: None,
-        integration: Some(IntegrationRecord::new(&sol.integration, &opts.accuracy)),
-    };
+    let summary = SolveSummary::dense(&scene, &a.scene.set, &opts, &sol);
     set.write(
         "detectors.csv",
         &output::detectors_csv(&scene, &sol.detectors, None)?,
@@ -171,6 +152,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         "{}",
         output::detector_table(&scene, &sol.detectors, None, 24)
     );
+    super::print_frame(&scene);
     for (name, s) in &summary.detector_sets {
         println!(
             "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",
@@ -191,8 +173,14 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
 /// `--method hierarchical`: solves at ε and 4ε (for the error columns), writes the same
 /// three files; patches.csv has one row per scene patch (the area-weighted mean of the
 /// leaves over it), detectors.csv gains I_err, Q_err, U_err, V_err = |E(ε) − E(4ε)|.
-fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) -> Result<()> {
-    let scene = a.scene.load()?;
+fn run_hierarchical(
+    a: &SolveArgs,
+    frame: polarad::optics::frames::FrameConvention,
+    solver: SolverKind,
+    eps: f64,
+    quiet: bool,
+) -> Result<()> {
+    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()
@@ -215,41 +203,15 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
     let (sol, err, coarse) =
         hierarchy::solve_with_error(&scene, &opts, &h, &TerminalProgress::new(quiet))?;
     let total_seconds = t0.elapsed().as_secs_f64();
-    let summary = SolveSummary {
-        format_version: FORMAT_VERSION,
-        scene_fingerprint: scene_fingerprint(&scene),
-        scene: scene.source.display().to_string(),
-        overrides: a.scene.set.clone(),
-        mode: polarization,
-        surfaces: scene.surfaces.len(),
-        patches: scene.patches.len(),
-        unknowns: 4 * sol.stats.leaves,
-        detectors: scene.detectors.len(),
-        solver: solver.name().to_string(),
-        tol: a.tol,
-        iterations: sol.report.iterations,
-        residual: sol.report.residual,
-        assembly_seconds: sol.stats.link_seconds,
-        solve_seconds: sol.stats.solve_seconds,
-        gather_seconds: sol.gather_seconds,
-        matrix_bytes: sol.stats.memory_bytes,
-        peak_memory_bytes: output::peak_memory_bytes(),
-        detector_sets: detector_set_stats(&scene, &sol.detectors),
-        method: Some("hierarchical".to_string()),
-        hierarchical: Some(HierarchicalRecord {
-            eps,
-            elements: sol.stats.elements,
-            leaves: sol.stats.leaves,
-            links: sol.stats.links,
-            full_links: sol.stats.full_links,
-            cycles: sol.stats.cycles,
-            memory_bytes: sol.stats.memory_bytes,
-            coarse_eps: 4.0 * eps,
-            coarse_links: coarse.stats.links,
-            total_seconds,
-        }),
-        integration: None,
-    };
+    let summary = SolveSummary::hierarchical(
+        &scene,
+        &a.scene.set,
+        &opts,
+        eps,
+        &sol,
+        &coarse,
+        total_seconds,
+    );
     set.write(
         "detectors.csv",
         &output::detectors_csv_with_err(&scene, &sol.detectors, &err)?,
@@ -280,6 +242,7 @@ fn run_hierarchical(a: &SolveArgs, solver: SolverKind, eps: f64, quiet: bool) ->
         "{}",
         output::detector_table(&scene, &sol.detectors, None, 24)
     );
+    super::print_frame(&scene);
     for (name, s) in &summary.detector_sets {
         println!(
             "{name}: Emin {:.6} Eavg {:.6} Emax {:.6} uniformity {:.4}",

@@ -46,8 +46,8 @@ use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress, Silent};
 use crate::scene::Scene;
 use crate::transport::{
-    detector_block, detector_response, link, reflection_block, Direction, Polarization,
-    SurfacePoint,
+    detector_block, detector_link, detector_response, link, reflection_block, DetectorFrame,
+    Direction, Polarization, SurfacePoint,
 };
 use glam::DVec3;
 use rand::Rng;
@@ -66,7 +66,7 @@ pub const MAX_COLLISIONS: u64 = 1_000_000;
 
 /// A detector nearer to a luminaire than this many times the luminaire's diameter (from
 /// its centroid) has that luminaire's direct term estimated from the detector's side,
-/// by one cosine-distributed ray per walk (docs/model.md eq. 46), instead of by the
+/// by one cosine-distributed ray per walk (docs/model.md eq. 50), instead of by the
 /// walks' start points: the local estimate Φ·k(r_d, r_0) of a start point r_0 has a
 /// second moment ~ 1/h² at a distance h (a detector 1e-6 below a lamp of radius 0.05
 /// read 0.17 ± 0.002 instead of 127.3: issue 11, finding 10), while the ray's estimate is
@@ -292,6 +292,9 @@ struct Ctx<'a> {
     polarization: Polarization,
     patches_mode: bool,
     detectors: Vec<SurfacePoint<'a>>,
+    /// Each detector's frame (the scene's convention, docs/model.md eqs. 10, 47–48): every
+    /// local estimate, adjoint first factor and direct term is rotated into it.
+    frames: Vec<DetectorFrame>,
     /// For each node key (part p, or nparts + luminaire index): the detectors that may
     /// see some point of it, `seen[seen_at[key]..seen_at[key + 1]]`, each with a flag
     /// saying that no part ever hides the key from it (then Θ = 1 needs no ray).
@@ -483,6 +486,7 @@ impl<'a> Ctx<'a> {
             polarization: opts.polarization,
             patches_mode: opts.mode == Mode::Patches,
             detectors,
+            frames: scene.detectors.iter().map(|d| scene.frame_of(d)).collect(),
             seen,
             seen_at,
             per_key,
@@ -572,18 +576,43 @@ pub fn block_count(walks: u64) -> u64 {
     walks.div_ceil(BLOCK_WALKS)
 }
 
-/// Adds block tallies, in the order given, into one tally starting from zero: the one
-/// summation that both [`run`] and a merge of shards use, so that the same blocks in the
-/// same order give the same bits.
-pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
-    let mut total = Tally::new(detectors);
-    let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    for r in blocks {
-        total.merge(&r.tally)?;
-        collisions += r.collisions;
-        local_estimates += r.local_estimates;
+/// The running sum of block tallies, from zero, one block after another: the one
+/// summation that [`run`], a merge of shards ([`sum_blocks`]) and the command line's MPI
+/// reduction all make, so that the same blocks in the same order give the same bits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockSum {
+    pub tally: Tally,
+    pub collisions: u64,
+    pub local_estimates: u64,
+}
+
+impl BlockSum {
+    pub fn new(detectors: usize) -> Self {
+        BlockSum {
+            tally: Tally::new(detectors),
+            collisions: 0,
+            local_estimates: 0,
+        }
     }
-    Ok((total, collisions, local_estimates))
+
+    /// Adds the next block (the caller keeps the global block order).
+    pub fn add(&mut self, b: &BlockTally) -> Result<()> {
+        self.tally.merge(&b.tally)?;
+        self.collisions += b.collisions;
+        self.local_estimates += b.local_estimates;
+        Ok(())
+    }
+}
+
+/// Adds block tallies, in the order given, into one tally starting from zero (a
+/// [`BlockSum`]): the one summation that both [`run`] and a merge of shards use, so that
+/// the same blocks in the same order give the same bits.
+pub fn sum_blocks(detectors: usize, blocks: &[BlockTally]) -> Result<(Tally, u64, u64)> {
+    let mut sum = BlockSum::new(detectors);
+    for r in blocks {
+        sum.add(r)?;
+    }
+    Ok((sum.tally, sum.collisions, sum.local_estimates))
 }
 
 /// A walk node: where it is, what it lies on and its clear-table key.
@@ -618,7 +647,7 @@ impl<'a> Ctx<'a> {
             if self.near2 > 0.0 && det.position.distance_squared(src.position) < self.near2 {
                 continue; // the adjoint walks' share (combined estimator)
             }
-            if let Some(l) = link(det, src) {
+            if let Some(l) = detector_link(det, &self.frames[d as usize], src) {
                 if !clear
                     && !self
                         .geom
@@ -626,7 +655,7 @@ impl<'a> Ctx<'a> {
                 {
                     continue;
                 }
-                // The local estimate R(φ)·Q·k (eq. 32).
+                // The local estimate R(φ)·Q·k (eq. 32), in the detector's frame.
                 acc[d as usize] += detector_response(self.polarization, &l, q);
             }
         }
@@ -725,7 +754,7 @@ impl<'a> Ctx<'a> {
     }
 
     /// The direct term of a near (detector, luminaire) pair by one cosine-distributed
-    /// ray from the detector (eq. 46): R(φ(r_d, r_l))·(Φ/A)·s_e when the ray meets the
+    /// ray from the detector (eq. 50): R(φ(r_d, r_l))·(Φ/A)·s_e when the ray meets the
     /// luminaire's front at r_l and Θ(r_d, r_l) = 1, else 0. Since k dA = cos θ_d dω / π,
     /// this is unbiased for E_lum of eq. 23, and bounded by Φ/A.
     fn near_direct(&self, p: &NearPair, rng: &mut Pcg64, out: &mut Stokes) {
@@ -754,7 +783,9 @@ impl<'a> Ctx<'a> {
         {
             return;
         }
-        if let Some(lk) = link(det, &src) {
+        // In the detector's frame (meridian or a fixed axis, eq. 47), as every detector
+        // response is.
+        if let Some(lk) = detector_link(det, &self.frames[p.detector as usize], &src) {
             *out += detector_block(self.polarization, Direction::Forward, &lk) * p.exitance;
         }
     }
@@ -822,7 +853,7 @@ impl<'a> Ctx<'a> {
                 // A capped path of one detector has more vertices than the cap.
                 capped |= vertices > MAX_COLLISIONS;
             }
-            // The near detectors' direct terms, whatever the estimator (eq. 46).
+            // The near detectors' direct terms, whatever the estimator (eq. 50).
             for p in &self.near_pairs {
                 self.near_direct(p, &mut rng, &mut acc[p.detector as usize]);
             }
@@ -905,27 +936,84 @@ fn run_in_pool(
     t0: Instant,
 ) -> Result<(McResult, Vec<BlockTally>)> {
     let ctx = Ctx::new(scene, opts)?;
-    let nd = scene.detectors.len();
+    let mut acc = Accumulated::new(scene.detectors.len());
     let blocks = block_count(opts.walks);
-    let walks_of = |b: u64| {
-        if b + 1 == blocks {
-            opts.walks - b * BLOCK_WALKS
-        } else {
-            BLOCK_WALKS
+    let shard_walks: u64 = range.clone().map(|b| walks_of(opts.walks, blocks, b)).sum();
+    progress.begin("mc", shard_walks, "walks");
+    run_range(&ctx, opts, range, keep, progress, &mut acc, &|| false)?;
+    progress.end();
+    check_tally_finite(scene, &acc.sum.tally)?;
+    Ok((acc.result(t0), acc.kept))
+}
+
+/// No NaN or infinity may reach a result: the sums, their squares (the standard errors)
+/// and so the means.
+fn check_tally_finite(scene: &Scene, total: &Tally) -> Result<()> {
+    scene.check_finite(&total.sum, "detector", "the Monte Carlo tally")?;
+    scene.check_finite(
+        &total.sum_sq,
+        "detector",
+        "the Monte Carlo tally of squares",
+    )
+}
+
+/// Walks of block `b` of a run of `walks` walks in `blocks` blocks (the last may be short).
+fn walks_of(walks: u64, blocks: u64, b: u64) -> u64 {
+    if b + 1 == blocks {
+        walks - b * BLOCK_WALKS
+    } else {
+        BLOCK_WALKS
+    }
+}
+
+/// The tallies summed so far, in block order (a [`BlockSum`]), and, for a merge, the
+/// blocks themselves.
+struct Accumulated {
+    sum: BlockSum,
+    kept: Vec<BlockTally>,
+}
+
+impl Accumulated {
+    fn new(nd: usize) -> Self {
+        Accumulated {
+            sum: BlockSum::new(nd),
+            kept: Vec::new(),
         }
-    };
+    }
+
+    fn result(&self, t0: Instant) -> McResult {
+        McResult::from_tally(
+            self.sum.tally.clone(),
+            self.sum.collisions,
+            self.sum.local_estimates,
+            t0.elapsed().as_secs_f64(),
+        )
+    }
+}
+
+/// Runs blocks `range` a window at a time and adds them to `acc` in block order. Stops
+/// early, at a window boundary, when `stop()` says so (`Ok(false)`); `Ok(true)` when the
+/// whole range ran.
+fn run_range(
+    ctx: &Ctx,
+    opts: &McOptions,
+    range: std::ops::Range<u64>,
+    keep: bool,
+    progress: &dyn Progress,
+    acc: &mut Accumulated,
+    stop: &dyn Fn() -> bool,
+) -> Result<bool> {
+    let blocks = block_count(opts.walks);
     let threads = rayon::current_num_threads() as u64;
     // Blocks run a window at a time; the window only bounds memory (and paces progress
     // and cancellation): the tallies are summed in block order, whatever ran where.
     let window = (8 * threads).max(16);
-    let mut total = Tally::new(nd);
-    let (mut collisions, mut local_estimates) = (0u64, 0u64);
-    let mut kept = Vec::new();
     let mut next = range.start;
-    let shard_walks: u64 = range.clone().map(walks_of).sum();
-    progress.begin("mc", shard_walks, "walks");
     while next < range.end {
         check_cancelled(progress)?;
+        if next > range.start && stop() {
+            return Ok(false);
+        }
         let size = if next == range.start {
             threads.min(range.end - next)
         } else {
@@ -934,7 +1022,7 @@ fn run_in_pool(
         let results: Vec<BlockTally> = (next..next + size)
             .into_par_iter()
             .map(|b| {
-                let r = ctx.block(opts.seed, b, walks_of(b));
+                let r = ctx.block(opts.seed, b, walks_of(opts.walks, blocks, b));
                 progress.advance(r.tally.count);
                 r
             })
@@ -948,33 +1036,193 @@ fn run_in_pool(
         }
         // The same additions, in the same order, as sum_blocks over all blocks.
         for r in &results {
-            total.merge(&r.tally)?;
-            collisions += r.collisions;
-            local_estimates += r.local_estimates;
+            acc.sum.add(r)?;
         }
         if keep {
-            kept.extend(results);
+            acc.kept.extend(results);
         }
         next += size;
     }
-    progress.end();
-    // No NaN or infinity may reach a result: the sums, their squares (the standard
-    // errors) and so the means.
-    scene.check_finite(&total.sum, "detector", "the Monte Carlo tally")?;
-    scene.check_finite(
-        &total.sum_sq,
-        "detector",
-        "the Monte Carlo tally of squares",
-    )?;
-    Ok((
-        McResult::from_tally(
-            total,
-            collisions,
-            local_estimates,
-            t0.elapsed().as_secs_f64(),
-        ),
-        kept,
-    ))
+    Ok(true)
+}
+
+// ---------------------------------------------------------------------------------------
+// Sampling to a target standard error
+// ---------------------------------------------------------------------------------------
+
+/// A sampling budget: walk until every detector's relative standard error on I is at
+/// most `rel_se`, or `max_seconds` have passed, or `opts.walks` walks are done.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Target {
+    /// se(I)/|I| to reach at every detector (a detector with I = se = 0 counts as reached).
+    pub rel_se: Option<f64>,
+    /// Wall-clock limit: checked between windows of blocks.
+    pub max_seconds: Option<f64>,
+}
+
+impl Target {
+    /// Refuses a target outside (0, 1) and a time limit that is not positive.
+    pub fn check(&self) -> Result<()> {
+        if let Some(r) = self.rel_se {
+            if !(r.is_finite() && r > 0.0 && r < 1.0) {
+                return Err(Error::input(format!(
+                    "--target-se must lie in (0, 1) (a relative standard error on I), got {r}"
+                )));
+            }
+        }
+        if let Some(s) = self.max_seconds {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(Error::input(format!(
+                    "--max-seconds must be a positive number of seconds, got {s}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a budgeted run stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StoppedBy {
+    /// Every detector reached the target.
+    Target,
+    /// The time limit.
+    MaxSeconds,
+    /// The walk cap (`--walks`).
+    Walks,
+}
+
+/// What a budgeted run reached.
+#[derive(Clone, Debug)]
+pub struct TargetOutcome {
+    pub stopped_by: StoppedBy,
+    /// The largest se(I)/|I| over the detectors, and where.
+    pub worst_rel_se: f64,
+    pub worst_detector: usize,
+    /// Checkpoints evaluated (target runs only).
+    pub checkpoints: usize,
+}
+
+/// The largest se(I)/|I| over the detectors of `t` (0 for I = se = 0; infinite for
+/// I = 0 < se or fewer than two walks), and its detector.
+pub fn worst_rel_se(t: &Tally) -> (f64, usize) {
+    let (m, se) = (t.mean(), t.std_error());
+    let mut worst = (0.0f64, 0usize);
+    for (k, (e, s)) in m.iter().zip(&se).enumerate() {
+        let r = if s[0] == 0.0 {
+            0.0
+        } else if e[0] == 0.0 {
+            f64::INFINITY
+        } else {
+            s[0] / e[0].abs()
+        };
+        if r > worst.0 {
+            worst = (r, k);
+        }
+    }
+    worst
+}
+
+/// Blocks of the first target checkpoint (2 · 4096 walks; later ones grow at most 4×).
+pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
+
+/// Runs walks to `target` (see [`Target`]), `opts.walks` being the cap.
+///
+/// **Reproducible.** The run stops only at *checkpoints*: block counts that depend on
+/// the tallies alone, never on the thread count. The first is 2 blocks; at each one the
+/// walks a detector still needs are predicted from se ∝ 1/√N, N_next = 1.05 · N ·
+/// (worst/target)², clamped to [N + 1 block, 4 N] and rounded up to whole blocks. The
+/// result of a run stopped at N walks is therefore bit for bit the plain run of
+/// `--walks N` with the same seed (when N is below the cap; at the cap, the run of the
+/// cap), for any thread count. Only `max_seconds` depends on the machine: it stops at a
+/// window boundary once the time is out, and the recorded walks again reproduce the
+/// numbers with `--walks`.
+pub fn run_to_target(
+    scene: &Scene,
+    opts: &McOptions,
+    target: Target,
+    progress: &dyn Progress,
+) -> Result<(McResult, TargetOutcome)> {
+    scene.check_steady_state()?;
+    target.check()?;
+    if opts.walks == 0 {
+        return Err(Error::input(
+            "the number of Monte Carlo walks must be at least 1",
+        ));
+    }
+    let t0 = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::failure(format!("cannot start the worker threads: {e}")))?;
+    pool.install(|| {
+        let ctx = Ctx::new(scene, opts)?;
+        let mut acc = Accumulated::new(scene.detectors.len());
+        let total = block_count(opts.walks);
+        progress.begin("mc", opts.walks, "walks");
+        let out_of_time = || {
+            target
+                .max_seconds
+                .is_some_and(|s| t0.elapsed().as_secs_f64() >= s)
+        };
+        let mut done = 0u64;
+        let mut checkpoint = match target.rel_se {
+            Some(_) => FIRST_CHECKPOINT_BLOCKS.min(total),
+            None => total,
+        };
+        let mut checkpoints = 0;
+        let stopped_by = loop {
+            let whole = run_range(
+                &ctx,
+                opts,
+                done..checkpoint,
+                false,
+                progress,
+                &mut acc,
+                &out_of_time,
+            )?;
+            done = acc.sum.tally.count.div_ceil(BLOCK_WALKS);
+            if !whole {
+                break StoppedBy::MaxSeconds;
+            }
+            let (worst, _) = worst_rel_se(&acc.sum.tally);
+            if let Some(r) = target.rel_se {
+                checkpoints += 1;
+                if worst <= r {
+                    break StoppedBy::Target;
+                }
+            }
+            if done >= total {
+                break StoppedBy::Walks;
+            }
+            if out_of_time() {
+                break StoppedBy::MaxSeconds;
+            }
+            let r = target
+                .rel_se
+                .expect("only target runs have checkpoints before the cap");
+            let want = if worst.is_finite() {
+                (1.05 * done as f64 * (worst / r).powi(2)).ceil()
+            } else {
+                f64::INFINITY
+            };
+            let next = (want.min((4 * done) as f64) as u64).max(done + 1);
+            checkpoint = next.min(total);
+        };
+        progress.end();
+        check_tally_finite(scene, &acc.sum.tally)?;
+        let (worst_rel_se, worst_detector) = worst_rel_se(&acc.sum.tally);
+        Ok((
+            acc.result(t0),
+            TargetOutcome {
+                stopped_by,
+                worst_rel_se,
+                worst_detector,
+                checkpoints,
+            },
+        ))
+    })
 }
 
 #[cfg(test)]

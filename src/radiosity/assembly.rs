@@ -18,7 +18,7 @@ use crate::optics::material::Material;
 use crate::optics::stokes::Mueller;
 pub use crate::transport::Response;
 use crate::transport::{
-    intensity_transfer, kernel, link, transfer, Direction, Polarization, SurfacePoint,
+    intensity_transfer, kernel, transfer, Direction, Polarization, SurfacePoint,
 };
 use glam::DVec3;
 
@@ -68,6 +68,13 @@ pub struct Accuracy {
     /// Depth to which a source whose visibility is in doubt is always split before its
     /// cells are tested for shadow edges (so small shadows are not missed).
     pub min_shadow_depth: u32,
+    /// Before a source whose visibility is in doubt is integrated, Θ is probed on a
+    /// (2^p + 1) × (2^p + 1) grid of its points; if any is hidden, the source is split to
+    /// depth p (at least) before its cells are tested for shadow edges. A cell's own test
+    /// (its corners and Gauss points) misses a shadow that falls between them — a table
+    /// leg's, seen from the floor beside it — and then counts light the leg blocks; the
+    /// probe costs (2^p + 1)² rays and no kernel evaluations where nothing is hidden.
+    pub shadow_probe: u32,
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
     /// last one a region is split.
     pub thresholds: [f64; 4],
@@ -161,6 +168,7 @@ impl Default for Accuracy {
             outer_leaf_order: 8,
             max_shadow_depth: 9,
             min_shadow_depth: 0,
+            shadow_probe: 2,
             thresholds: [3.0, 1.5, 0.75, 0.4],
             // Measured (cells per point, per block): the paper room 537 / 66960 (the
             // touching pairs: 1024 receiver points), a floating box at 8 divisions
@@ -308,30 +316,64 @@ fn point_within(
 ) -> (Mueller, Cut) {
     let mut sum = Mueller::zeros();
     let max_depth = match response {
-        Response::Detector => detector_depth(recv, src, acc),
+        Response::Detector | Response::DetectorIn(_) => detector_depth(recv, src, acc),
         Response::Surface(_) => acc.max_inner_depth,
     };
     let mut budget = allowance.max(1);
     let mut cut = Cut::default();
-    inner(
-        recv,
-        response,
-        polarization,
-        src,
-        &src.region,
-        geometry,
-        check_visibility,
-        acc,
-        max_depth,
-        0,
-        &mut budget,
-        &mut cut,
-        &mut sum,
-    );
+    // Only the source's exposed part: Θ = 0 where a solid covers it (eq. 52).
+    for piece in geometry.exposed(src.on, &src.region).iter() {
+        let split = if !check_visibility {
+            0
+        } else if acc.shadow_probe > acc.min_shadow_depth
+            && probe_hides(recv, src, piece, geometry, acc.shadow_probe)
+        {
+            acc.shadow_probe
+        } else {
+            acc.min_shadow_depth
+        };
+        inner(
+            recv,
+            response,
+            polarization,
+            src,
+            piece,
+            geometry,
+            check_visibility,
+            acc,
+            max_depth,
+            split,
+            0,
+            &mut budget,
+            &mut cut,
+            &mut sum,
+        );
+    }
     let used = allowance.max(1) - budget;
     work.cells += used;
     work.max_block_cells = work.max_block_cells.max(used);
     (sum, cut)
+}
+
+/// Whether some point of a (2^p + 1)² grid over `region` is hidden from `recv` (see
+/// [`Accuracy::shadow_probe`]). Points behind either end (k = 0) are not tested.
+fn probe_hides(
+    recv: &SurfacePoint,
+    src: &Source,
+    region: &Region,
+    geometry: &Geometry,
+    p: u32,
+) -> bool {
+    let m = 1usize << p.min(8);
+    let step = 1.0 / m as f64;
+    (0..=m).any(|a| {
+        (0..=m).any(|b| {
+            let q = region.point(a as f64 * step, b as f64 * step);
+            let facing =
+                src.normal.dot(recv.position - q) > 0.0 && recv.normal.dot(q - recv.position) > 0.0;
+            facing && !geometry.visible(recv.position, recv.on, q, src.on)
+        })
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -345,6 +387,7 @@ fn inner(
     check_visibility: bool,
     acc: &Accuracy,
     max_depth: u32,
+    split: u32,
     depth: u32,
     budget: &mut u64,
     cut: &mut Cut,
@@ -359,14 +402,14 @@ fn inner(
     // every transport mode and every material integrates at the same points (a sweep's
     // basis then reproduces separate solves to rounding).
     let ratio = if region.too_wide()
-        || (check_visibility && depth < acc.min_shadow_depth)
-        || (depth < max_depth && holds_frame_pole(recv, src, region, c, d))
+        || depth < split
+        || (depth < max_depth && holds_frame_pole(recv, response, src, region, c, d))
     {
         0.0
     } else {
         gap(recv.position, c, d) / d
     };
-    let split = |budget: &mut u64, cut: &mut Cut, sum: &mut Mueller| {
+    let refine = |budget: &mut u64, cut: &mut Cut, sum: &mut Mueller| {
         for sub in region.split_adaptive() {
             inner(
                 recv,
@@ -378,6 +421,7 @@ fn inner(
                 check_visibility,
                 acc,
                 max_depth,
+                split,
                 depth + 1,
                 budget,
                 cut,
@@ -390,7 +434,7 @@ fn inner(
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
         None if depth >= max_depth => 6,
-        None if can_split => return split(budget, cut, sum),
+        None if can_split => return refine(budget, cut, sum),
         None => {
             forced = true;
             6
@@ -420,7 +464,7 @@ fn inner(
         }
         if hidden {
             if can_split {
-                return split(budget, cut, sum);
+                return refine(budget, cut, sum);
             }
             forced = true;
         } else {
@@ -450,7 +494,7 @@ fn inner(
         sum[(0, 0)] += acc00;
     } else {
         region.for_each_gauss(order, |p, w| {
-            let Some(l) = link(recv, &source_point(p)) else {
+            let Some(l) = response.link(recv, &source_point(p)) else {
                 return;
             };
             if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
@@ -470,8 +514,18 @@ fn inner(
 /// through 2π around it), or the foot of the receiver on the source plane (d ∥ N': the
 /// exit frame does). R(φ) is bounded there but not smooth, so Gauss rules cannot resolve
 /// it: such cells are split to the largest depth, which confines the error to cells of
-/// size 2^-depth.
-fn holds_frame_pole(recv: &SurfacePoint, src: &Source, region: &Region, c: DVec3, d: f64) -> bool {
+/// size 2^-depth. A detector with a fixed-axis frame (eq. 47) has a third pole, where
+/// its axis line meets the source plane (d ∥ a); its normal's pole is kept as well, so
+/// that the axis frame only adds cells to the meridian frame's (I, which no rotation
+/// touches, then moves only by the rules' error in the added cells).
+fn holds_frame_pole(
+    recv: &SurfacePoint,
+    response: Response,
+    src: &Source,
+    region: &Region,
+    c: DVec3,
+    d: f64,
+) -> bool {
     let o = region.anchor();
     let h = (recv.position - o).dot(src.normal);
     // Foot of the perpendicular from the receiver to the source plane.
@@ -480,15 +534,14 @@ fn holds_frame_pole(recv: &SurfacePoint, src: &Source, region: &Region, c: DVec3
     if near(foot) {
         return true;
     }
-    let denom = recv.normal.dot(src.normal);
-    if denom.abs() > 1e-12 {
-        // recv + t·N on the plane: (recv + t N − o)·N' = 0.
-        let t = -h / denom;
-        if near(recv.position + recv.normal * t) {
-            return true;
-        }
-    }
-    false
+    // recv + t·P on the plane: (recv + t P − o)·N' = 0, for P the normal and the
+    // frame's pole (the same vector unless a detector has a fixed axis).
+    let line_meets = |p: DVec3| {
+        let denom = p.dot(src.normal);
+        denom.abs() > 1e-12 && near(recv.position + p * (-h / denom))
+    };
+    let pole = response.frame_pole(recv);
+    line_meets(recv.normal) || (pole != recv.normal && line_meets(pole))
 }
 
 /// The receiving side of a patch integral.
@@ -545,8 +598,13 @@ pub fn region_from_source_counted(
     }
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
+    // Over the receiver's exposed part only (Θ = 0 where a solid covers it, eq. 52), but
+    // divided by its whole area A_i (eq. 24): a Gauss rule over the whole region would
+    // weigh the covered part by whichever of its points happen to fall there.
     let mut points = Vec::new();
-    outer(&recv.region, src_c, src_d, acc, 0, &mut points);
+    for piece in geometry.exposed(recv.on, &recv.region).iter() {
+        outer(piece, src_c, src_d, acc, 0, &mut points);
+    }
     let mut sum = Mueller::zeros();
     let mut left = acc.max_cells_per_block;
     let (mut exhausted, mut unresolved) = (false, 0.0);

@@ -172,6 +172,11 @@ fn assemble_dense(
         .enumerate()
         .map(|(j, cols)| {
             let mut work = Work::default();
+            // A cancelled run skips the remaining columns; the caller checks
+            // `progress.cancelled()` after the assembly and returns Error::Cancelled.
+            if progress.cancelled() {
+                return work;
+            }
             let pj = &scene.patches[j];
             let src = Source::patch(pj, &parts_on[j]);
             for (i, pi) in scene.patches.iter().enumerate() {
@@ -325,7 +330,7 @@ pub(crate) fn receiver_source_counted(
     b
 }
 
-/// The luminaires' direct term E_lum at a detector (eq. 23).
+/// The luminaires' direct term E_lum at a detector (eq. 23), in the detector's frame.
 pub(crate) fn detector_direct(
     scene: &Scene,
     d: &crate::scene::Detector,
@@ -361,7 +366,7 @@ pub(crate) fn detector_direct_counted(
         );
         let g = point_from_source_counted(
             &recv,
-            Response::Detector,
+            Response::DetectorIn(scene.frame_of(d)),
             polarization,
             &src,
             geom,
@@ -374,7 +379,8 @@ pub(crate) fn detector_direct_counted(
     e
 }
 
-/// E at every detector: E_lum(r_d) + Σ_j G_dj B_j.
+/// E at every detector: E_lum(r_d) + Σ_j G_dj B_j, in the detectors' frames
+/// ([`Scene::detector_frame`]).
 pub fn gather(
     scene: &Scene,
     radiosity: &[Stokes],
@@ -397,6 +403,10 @@ fn gather_with(
         .par_iter()
         .map(|d| {
             let mut work = Work::default();
+            if progress.cancelled() {
+                // discarded: the caller returns Error::Cancelled
+                return (Stokes::zeros(), work);
+            }
             let recv = SurfacePoint {
                 position: d.position,
                 normal: d.normal,
@@ -406,6 +416,9 @@ fn gather_with(
             let clear: Vec<bool> = (0..scene.parts.len())
                 .map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b))
                 .collect();
+            // Every contribution is rotated into the detector's frame before it is added
+            // (docs/model.md eqs. 26, 46).
+            let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct_counted(scene, d, polarization, acc, &mut work);
             for (j, p) in scene.patches.iter().enumerate() {
                 let b = radiosity[j];
@@ -416,7 +429,7 @@ fn gather_with(
                 let src = Source::patch(p, &on);
                 let g = point_from_source_counted(
                     &recv,
-                    Response::Detector,
+                    response,
                     polarization,
                     &src,
                     geom,
@@ -638,6 +651,7 @@ pub fn solve_system_with(
         progress,
     );
     progress.end();
+    check_cancelled(progress)?;
     scene.check_finite(&radiosity, "patch", "the solved radiosity")?;
     scene.check_finite(&detectors, "detector", "the solved irradiance")?;
     Ok(Solution {

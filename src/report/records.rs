@@ -5,6 +5,7 @@
 
 use crate::error::{Error, Result};
 use crate::mc::{Estimator, McResult, Tally};
+use crate::optics::frames::FrameConvention;
 use crate::optics::stokes::Stokes;
 use crate::optics::Polarization;
 use crate::scene::Scene;
@@ -84,10 +85,107 @@ pub struct SolveSummary {
     /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hierarchical: Option<HierarchicalRecord>,
+    /// The detectors' Stokes frame: "meridian" or "axis:X,Y,Z" (`--frame`; docs/model.md
+    /// eq. 10). Summaries written before the option existed read as "meridian".
+    #[serde(default = "meridian_frame")]
+    pub frame: String,
     /// The adaptive integrals' work and refinement budget (absent in summaries written
     /// before the budget existed, and for `--method hierarchical`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub integration: Option<IntegrationRecord>,
+}
+
+impl SolveSummary {
+    /// The fields every method fills the same way; the method-specific ones (unknowns,
+    /// timings, memory, method, hierarchy) are set by [`SolveSummary::dense`] and
+    /// [`SolveSummary::hierarchical`], the one place each is built (the command line and
+    /// the Python binding both call them).
+    fn common(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        report: &crate::radiosity::solvers::SolveReport,
+        detectors: &[Stokes],
+    ) -> Self {
+        SolveSummary {
+            format_version: FORMAT_VERSION,
+            scene_fingerprint: scene_fingerprint(scene),
+            scene: scene.source.display().to_string(),
+            overrides: overrides.to_vec(),
+            mode: opts.polarization,
+            surfaces: scene.surfaces.len(),
+            patches: scene.patches.len(),
+            unknowns: 4 * scene.patches.len(),
+            detectors: scene.detectors.len(),
+            solver: opts.solver.name().to_string(),
+            tol: opts.tol,
+            iterations: report.iterations,
+            residual: report.residual,
+            assembly_seconds: 0.0,
+            solve_seconds: report.seconds,
+            gather_seconds: 0.0,
+            matrix_bytes: 0,
+            peak_memory_bytes: crate::report::output::peak_memory_bytes(),
+            detector_sets: detector_set_stats(scene, detectors),
+            method: None,
+            hierarchical: None,
+            frame: scene.detector_frame().name(),
+            integration: None,
+        }
+    }
+
+    /// The record of a dense solve of `scene` with `opts`.
+    pub fn dense(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        sol: &crate::radiosity::Solution,
+    ) -> Self {
+        SolveSummary {
+            assembly_seconds: sol.assembly_seconds,
+            gather_seconds: sol.gather_seconds,
+            matrix_bytes: sol.matrix_bytes,
+            method: Some("dense".to_string()),
+            integration: Some(IntegrationRecord::new(&sol.integration, &opts.accuracy)),
+            ..Self::common(scene, overrides, opts, &sol.report, &sol.detectors)
+        }
+    }
+
+    /// The record of a hierarchical solve at `eps` (`fine`) with its error-column solve
+    /// at 4·eps (`coarse`), both taking `total_seconds`. There `unknowns` is 4 × the
+    /// leaves, `assembly_seconds` the linking time and `matrix_bytes` the links' memory.
+    pub fn hierarchical(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        eps: f64,
+        fine: &crate::radiosity::hierarchy::HierSolution,
+        coarse: &crate::radiosity::hierarchy::HierSolution,
+        total_seconds: f64,
+    ) -> Self {
+        let st = &fine.stats;
+        SolveSummary {
+            unknowns: 4 * st.leaves,
+            assembly_seconds: st.link_seconds,
+            solve_seconds: st.solve_seconds,
+            gather_seconds: fine.gather_seconds,
+            matrix_bytes: st.memory_bytes,
+            method: Some("hierarchical".to_string()),
+            hierarchical: Some(HierarchicalRecord {
+                eps,
+                elements: st.elements,
+                leaves: st.leaves,
+                links: st.links,
+                full_links: st.full_links,
+                cycles: st.cycles,
+                memory_bytes: st.memory_bytes,
+                coarse_eps: (4.0 * eps).min(0.5),
+                coarse_links: coarse.stats.links,
+                total_seconds,
+            }),
+            ..Self::common(scene, overrides, opts, &fine.report, &fine.detectors)
+        }
+    }
 }
 
 /// What summary.json records of the adaptive integrals of a dense solve.
@@ -223,6 +321,32 @@ pub struct McSummary {
     /// Set by `polarad merge`: what was merged and how.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merge: Option<MergeInfo>,
+    /// The detectors' Stokes frame: "meridian" or "axis:X,Y,Z" (`--frame`; docs/model.md
+    /// eq. 10). Part of `fingerprint` when it is an axis. Summaries written before the
+    /// option existed read as "meridian".
+    #[serde(default = "meridian_frame")]
+    pub frame: String,
+    /// Set by `polarad mc --target-se/--max-seconds`: the budget and where it stopped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<TargetRecord>,
+    /// The MPI ranks that ran the blocks (`mpirun -n K polarad mc`, a build with the
+    /// cargo feature `mpi`); absent for one process. The tallies do not depend on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpi_ranks: Option<usize>,
+}
+
+/// The budget of a `--target-se`/`--max-seconds` run and what it reached.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetRecord {
+    /// `--target-se`: se(I)/|I| asked of every detector.
+    pub rel_se: Option<f64>,
+    pub max_seconds: Option<f64>,
+    /// `--walks` (the cap), if given.
+    pub max_walks: Option<u64>,
+    pub stopped_by: crate::mc::StoppedBy,
+    pub worst_rel_se: f64,
+    pub worst_detector: usize,
+    pub checkpoints: usize,
 }
 
 /// Blocks `start..end` of a run of `total` blocks (of [`crate::mc::BLOCK_WALKS`] walks).
@@ -264,7 +388,8 @@ impl McSummary {
         })
     }
 
-    /// The record of a run of `mode` and `transport` on `scene`.
+    /// The record of a run of `mode` and `transport` on `scene` (in the scene's detector
+    /// frame).
     pub fn new(
         scene: &Scene,
         overrides: &[String],
@@ -276,9 +401,16 @@ impl McSummary {
     ) -> Self {
         let scene_fp = scene_fingerprint(scene);
         let per_s = |x: u64| x as f64 / r.seconds.max(1e-12);
+        let frame = scene.detector_frame().name();
+        let mut parts = vec![scene_fp.as_str(), mode, estimator.name(), transport.name()];
+        // Meridian runs keep the fingerprint they had before frames were an option, so
+        // that their shards still merge.
+        if scene.detector_frame() != FrameConvention::Meridian {
+            parts.push(&frame);
+        }
         McSummary {
             format_version: FORMAT_VERSION,
-            fingerprint: fingerprint(&[&scene_fp, mode, estimator.name(), transport.name()]),
+            fingerprint: fingerprint(&parts),
             scene_fingerprint: scene_fp,
             scene: scene.source.display().to_string(),
             overrides: overrides.to_vec(),
@@ -296,6 +428,9 @@ impl McSummary {
             tallies: TallyRecord::from_tally(&r.tally),
             blocks: None,
             merge: None,
+            target: None,
+            frame,
+            mpi_ranks: None,
         }
     }
 }
@@ -360,6 +495,10 @@ impl BlockRecord {
             capped: false,
         })
     }
+}
+
+fn meridian_frame() -> String {
+    FrameConvention::Meridian.name()
 }
 
 fn forward_estimator() -> String {

@@ -14,7 +14,7 @@ use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
 use crate::geom::region::Region;
 use crate::optics::stokes::Stokes;
-use crate::progress::{check_cancelled, Progress, Silent};
+use crate::progress::{check_cancelled, CancelOnly, Progress};
 use crate::radiosity::assembly::{point_from_source, Accuracy, Receiver, Source};
 use crate::radiosity::solvers::{self, SolveReport};
 use crate::radiosity::{detector_direct, luminaire_clear, memory_limit, receiver_source, Options};
@@ -91,6 +91,9 @@ pub struct HierSolution {
     /// Per scene patch: the area-weighted mean of the leaves over it.
     pub patch_radiosity: Vec<Stokes>,
     pub detectors: Vec<Stokes>,
+    /// The right-hand side b of the last cycle's system (4 per leaf: the leaves' source
+    /// terms B_e + B_lum), for `polarad export --method hierarchical`.
+    pub rhs: Vec<f64>,
     pub report: SolveReport,
     pub stats: HierStats,
     pub gather_seconds: f64,
@@ -239,7 +242,7 @@ pub fn solve(
     }
     let mut all_links: Vec<Link> = Vec::new();
     let mut stats = HierStats::default();
-    let mut last: Option<(HierarchicalOperator, SolveReport)> = None;
+    let mut last: Option<(HierarchicalOperator, Vec<f64>, SolveReport)> = None;
     for cycle in 0..h.max_cycles {
         let t0 = Instant::now();
         if cycle > 0 {
@@ -312,9 +315,9 @@ pub fn solve(
         b_node = op.hierarchy.pull(&op.leaves, &x);
         all_links = op.links.clone();
         hier = op.hierarchy.clone();
-        last = Some((op, report));
+        last = Some((op, b, report));
     }
-    let (op, report) = last.expect("at least one cycle");
+    let (op, rhs, report) = last.expect("at least one cycle");
     let leaf_radiosity = op.leaf_values(&report.x);
     stats.elements = op.hierarchy.len();
     stats.leaves = op.leaves.len();
@@ -330,6 +333,7 @@ pub fn solve(
     progress.begin("gather", scene.detectors.len() as u64, "detectors");
     let detectors = gather(scene, &op, &leaf_radiosity, opts, progress);
     progress.end();
+    check_cancelled(progress)?;
     let gather_seconds = t1.elapsed().as_secs_f64();
     let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
     scene.check_finite(&patch_radiosity, "patch", "the solved radiosity")?;
@@ -339,6 +343,7 @@ pub fn solve(
         leaf_radiosity,
         patch_radiosity,
         detectors,
+        rhs,
         report,
         stats,
         gather_seconds,
@@ -360,6 +365,9 @@ fn gather(
         .detectors
         .par_iter()
         .map(|d| {
+            if progress.cancelled() {
+                return Stokes::zeros(); // discarded: solve returns Error::Cancelled
+            }
             let recv = SurfacePoint {
                 position: d.position,
                 normal: d.normal,
@@ -369,6 +377,7 @@ fn gather(
             let clear: Vec<bool> = (0..scene.parts.len())
                 .map(|p| geom.point_part_clear(d.position, d.normal, &d.on_parts, p))
                 .collect();
+            let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
             for (k, &el) in op.leaves.iter().enumerate() {
                 let part = hier.elements[el].part;
@@ -384,7 +393,7 @@ fn gather(
                 };
                 let g = point_from_source(
                     &recv,
-                    Response::Detector,
+                    response,
                     opts.polarization,
                     &src,
                     geom,
@@ -446,7 +455,7 @@ pub fn solve_with_error(
             eps: (4.0 * h.eps).min(0.5),
             ..*h
         },
-        &Silent,
+        &CancelOnly(progress),
     )?;
     let err = fine
         .detectors
