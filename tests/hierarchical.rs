@@ -333,3 +333,53 @@ fn cli_writes_the_three_files_and_refuses_bad_values() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The detector gather over a cut of the element trees (docs/model.md eq. 53) against the
+/// gather from every leaf, on the same solve (the links do not depend on the gather):
+/// every component within the bound it reports (the bound is rigorous for the
+/// mean-radiosity substitution; 1e-12·I allows for the different summation order), and
+/// with fewer element transfers than there are (detector, leaf) pairs.
+#[test]
+fn a_cut_gather_stays_within_its_bound() {
+    let s = paper(&["materials.wall.fresnel_fraction=0.6"]);
+    let h = |gather_factor: f64| {
+        hierarchy::solve(
+            &s,
+            &opts(),
+            &HierOptions {
+                eps: 1e-4,
+                gather_factor,
+                ..Default::default()
+            },
+            &Silent,
+        )
+        .unwrap()
+    };
+    let leaf = h(0.0);
+    let cut = h(1.0);
+    assert_eq!(leaf.operator.leaves, cut.operator.leaves);
+    assert!(leaf.gather_bound.iter().all(|&b| b == 0.0));
+    let mut worst = 0.0f64;
+    for k in 0..s.detectors.len() {
+        let (x, y, b) = (cut.detectors[k], leaf.detectors[k], cut.gather_bound[k]);
+        for c in 0..4 {
+            let d = (x[c] - y[c]).abs();
+            assert!(
+                d <= b + 1e-12 * y[0],
+                "detector {k}, component {c}: cut {} vs leaves {} (bound {b:e})",
+                x[c],
+                y[c]
+            );
+        }
+        worst = worst.max((x[0] - y[0]).abs() / y[0]);
+    }
+    println!(
+        "transfers: cut {} vs leaves {}; largest |ΔI|/I {worst:.2e}; largest bound/I {:.2e}",
+        cut.gather_transfers,
+        leaf.gather_transfers,
+        (0..s.detectors.len())
+            .map(|k| cut.gather_bound[k] / leaf.detectors[k][0])
+            .fold(0.0, f64::max)
+    );
+    assert!(cut.gather_transfers < leaf.gather_transfers);
+}

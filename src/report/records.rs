@@ -182,6 +182,8 @@ impl SolveSummary {
                 coarse_eps: (4.0 * eps).min(0.5),
                 coarse_links: coarse.stats.links,
                 total_seconds,
+                gather_transfers: fine.gather_transfers,
+                gather_factor: fine.gather_factor,
             }),
             ..Self::common(scene, overrides, opts, &fine.report, &fine.detectors)
         }
@@ -236,6 +238,13 @@ pub struct HierarchicalRecord {
     pub coarse_links: usize,
     /// Both solves and gathers.
     pub total_seconds: f64,
+    /// The fine solve's detector gather (docs/model.md eq. 53): element transfers
+    /// evaluated over all detectors, and the gather factor f (0: every leaf). Absent in
+    /// summaries written before the gather used a cut.
+    #[serde(default)]
+    pub gather_transfers: u64,
+    #[serde(default)]
+    pub gather_factor: f64,
 }
 
 /// One detector's raw Monte Carlo sums.

@@ -40,6 +40,11 @@ pub struct HierOptions {
     /// link's error is bounded by the oracle, not by the rule). The luminaire source
     /// terms and the detector gather keep [`Options::accuracy`].
     pub link_accuracy: Accuracy,
+    /// The detector gather's tolerance, in units of ε · Φ / A (A the scene's area): a
+    /// detector gathers from a whole element, its radiosity taken as the element's mean,
+    /// while the element's radiosity spread times its estimated kernel is below it
+    /// (docs/model.md eq. 53). 0 gathers from every leaf.
+    pub gather_factor: f64,
 }
 
 impl HierOptions {
@@ -65,6 +70,7 @@ impl Default for HierOptions {
             min_depth: 3,
             max_cycles: 4,
             link_accuracy: HierOptions::default_link_accuracy(),
+            gather_factor: 1.0,
         }
     }
 }
@@ -97,6 +103,13 @@ pub struct HierSolution {
     pub report: SolveReport,
     pub stats: HierStats,
     pub gather_seconds: f64,
+    /// Per detector, the bound of eq. 53 on what gathering from whole elements (instead
+    /// of their leaves) changed in each Stokes component; 0 for a leaf gather.
+    pub gather_bound: Vec<f64>,
+    /// Element–detector transfers evaluated by the gather, over all detectors.
+    pub gather_transfers: u64,
+    /// [`HierOptions::gather_factor`] of this solve.
+    pub gather_factor: f64,
 }
 
 fn check_eps(eps: f64) -> Result<()> {
@@ -331,7 +344,9 @@ pub fn solve(
 
     let t1 = Instant::now();
     progress.begin("gather", scene.detectors.len() as u64, "detectors");
-    let detectors = gather(scene, &op, &leaf_radiosity, opts, progress);
+    let gather_tol = h.gather_factor * h.eps * total_flux / scene.total_area();
+    let (detectors, gather_bound, gather_transfers) =
+        gather(scene, &op, &leaf_radiosity, opts, gather_tol, progress);
     progress.end();
     check_cancelled(progress)?;
     let gather_seconds = t1.elapsed().as_secs_f64();
@@ -347,26 +362,49 @@ pub fn solve(
         report,
         stats,
         gather_seconds,
+        gather_bound,
+        gather_transfers,
+        gather_factor: h.gather_factor,
     })
 }
 
-/// E at every detector: E_lum + Σ over leaves of G_d,leaf B_leaf (eq. 26 with the leaves
-/// as source regions).
+/// E at every detector (docs/model.md eq. 53): E_lum + Σ G_d,e B_e over a cut of the
+/// element trees. Each part's tree is walked from its root; an element e whose leaves'
+/// radiosities lie within Δ_e (L1 norm over I, Q, U, V) of its mean B_e, and whose
+/// kernel estimate Ĝ_e = A_e / (π max(|r_d − c_e|, diam_e)²) gives Δ_e · Ĝ_e ≤ `tol`, is
+/// gathered whole with B_e (its leaves share its part's exit frames, so B_e is a plain
+/// Stokes vector); otherwise its children are visited, down to the leaves. Returns E,
+/// the bound Σ Δ_e (G_d,e)₀₀ of what the cut changed in each component (|(G ΔB)_i| ≤
+/// G₀₀ ‖ΔB‖₁, since |G_ij| ≤ G₀₀ for a detector response), and the number of transfers.
 fn gather(
     scene: &Scene,
     op: &HierarchicalOperator,
     b: &[Stokes],
     opts: &Options,
+    tol: f64,
     progress: &dyn Progress,
-) -> Vec<Stokes> {
+) -> (Vec<Stokes>, Vec<f64>, u64) {
     let geom = &scene.geometry;
     let hier = &op.hierarchy;
-    scene
+    let b_node = hier.pull(&op.leaves, b);
+    // Δ_e ≥ max over the leaves l under e of ‖B_l − B_e‖₁, bottom-up (children follow
+    // their parent in index order).
+    let l1 = |s: Stokes| s.iter().map(|x| x.abs()).sum::<f64>();
+    let mut spread = vec![0.0f64; hier.len()];
+    for e in (0..hier.len()).rev() {
+        if let Some(c) = hier.elements[e].children {
+            spread[e] = c
+                .iter()
+                .map(|&ci| spread[ci] + l1(b_node[ci] - b_node[e]))
+                .fold(0.0, f64::max);
+        }
+    }
+    let per: Vec<(Stokes, f64, u64)> = scene
         .detectors
         .par_iter()
         .map(|d| {
             if progress.cancelled() {
-                return Stokes::zeros(); // discarded: solve returns Error::Cancelled
+                return (Stokes::zeros(), 0.0, 0); // discarded: solve returns Error::Cancelled
             }
             let recv = SurfacePoint {
                 position: d.position,
@@ -379,14 +417,30 @@ fn gather(
                 .collect();
             let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
-            for (k, &el) in op.leaves.iter().enumerate() {
-                let part = hier.elements[el].part;
-                if b[k] == Stokes::zeros() || d.on_parts.contains(&part) {
+            let (mut bound, mut transfers) = (0.0, 0u64);
+            // Depth first, children in order: the same cut and the same sum order for
+            // any thread count.
+            let mut stack: Vec<usize> = hier.roots.iter().rev().copied().collect();
+            while let Some(el) = stack.pop() {
+                let element = &hier.elements[el];
+                let part = element.part;
+                if d.on_parts.contains(&part)
+                    || (b_node[el] == Stokes::zeros() && spread[el] == 0.0)
+                {
                     continue;
+                }
+                if let Some(c) = element.children {
+                    let r = element.region.centroid().distance(d.position);
+                    let dist = r.max(element.region.diameter());
+                    let g_est = element.area / (std::f64::consts::PI * dist * dist);
+                    if spread[el] * g_est > tol {
+                        stack.extend(c.iter().rev());
+                        continue;
+                    }
                 }
                 let on = [part];
                 let src = Source {
-                    region: hier.elements[el].region,
+                    region: element.region,
                     normal: hier.normal(el),
                     tangent: hier.tangent(el),
                     on: &on,
@@ -400,12 +454,17 @@ fn gather(
                     !clear[part],
                     &opts.accuracy,
                 );
-                e += g * b[k];
+                transfers += 1;
+                bound += spread[el] * g[(0, 0)].abs();
+                e += g * b_node[el];
             }
             progress.advance(1);
-            e
+            (e, bound, transfers)
         })
-        .collect()
+        .collect();
+    let transfers = per.iter().map(|x| x.2).sum();
+    let bound = per.iter().map(|x| x.1).collect();
+    (per.into_iter().map(|x| x.0).collect(), bound, transfers)
 }
 
 /// Per scene patch, the mean of the leaves over it, by 4 × 4 midpoint samples of the
@@ -457,11 +516,14 @@ pub fn solve_with_error(
         },
         &CancelOnly(progress),
     )?;
+    // The cut of the fine gather (eq. 53) is added: it is not in E(ε) − E(4ε) when both
+    // gathers cut alike.
     let err = fine
         .detectors
         .iter()
         .zip(&coarse.detectors)
-        .map(|(a, b)| (a - b).abs() * ERR_FACTOR)
+        .zip(&fine.gather_bound)
+        .map(|((a, b), g)| (a - b).abs() * ERR_FACTOR + Stokes::repeat(*g))
         .collect();
     Ok((fine, err, coarse))
 }
