@@ -210,11 +210,7 @@ fn decide(
         }
     }
     let g_mean = g_sum / 25.0;
-    let vis = visibility(ctx, h, r, s);
-    let partial = vis > 0.0 && vis < 1.0;
     let scale = er.area * b_node[s][0].abs();
-    // Kernel variation (RenderPark's |ρ ΔK B|), plus the whole transfer where the
-    // visibility is partial.
     // The variation of the source's radiosity over its children: a coarse link hands the
     // receiver the source's mean only.
     let db = match es.children {
@@ -224,12 +220,24 @@ fn decide(
             .fold(0.0, f64::max),
         None => 0.0,
     };
-    let err =
-        scale * ((g_max - g_min) + if partial { g_mean } else { 0.0 }) + er.area * g_mean * db;
+    // Kernel variation (RenderPark's |ρ ΔK B|) and source variation; the whole transfer is
+    // added below where the visibility is partial.
+    let err_smooth = scale * (g_max - g_min) + er.area * g_mean * db;
     let can_r = er.depth < h.max_depth;
     let can_s = es.depth < h.max_depth;
-    if err <= threshold || (!can_r && !can_s) {
-        return Decision::Link { visibility: vis };
+    // The visibility term only adds to the error, so a pair already over the threshold
+    // without it is split without casting its 16 rays (the same decision either way).
+    let split_anyway = err_smooth > threshold && (can_r || can_s);
+    if !split_anyway {
+        let vis = visibility(ctx, h, r, s);
+        let partial = vis > 0.0 && vis < 1.0;
+        // As err_smooth with the partial term inside the product: never below err_smooth
+        // (rounding is monotonic), the formula the links were always decided by.
+        let err =
+            scale * ((g_max - g_min) + if partial { g_mean } else { 0.0 }) + er.area * g_mean * db;
+        if err <= threshold || (!can_r && !can_s) {
+            return Decision::Link { visibility: vis };
+        }
     }
     if can_r && (er.area >= es.area || !can_s) {
         Decision::SplitRecv
@@ -315,7 +323,10 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
     pairs
         .par_iter()
         .filter_map(|&(r, s, visibility)| {
-            let block = block(ctx, h, r, s);
+            if visibility == 0.0 {
+                return None; // Θ = 0 at all 16 ray pairs: no transfer (see `block`)
+            }
+            let block = block(ctx, h, r, s, visibility);
             let zero = match block {
                 Block::Intensity(k) => k == 0.0,
                 Block::Full(m) => m.iter().all(|x| *x == 0.0),
@@ -330,8 +341,13 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
         .collect()
 }
 
-/// K_rs of eq. 24 between two elements, by the dense assembly's integral.
-pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> Block {
+/// K_rs of eq. 24 between two elements, by the dense assembly's integral. Visibility is
+/// tested inside the integral (shadow-edge refinement) only for a partially visible link
+/// (0 < `visibility` < 1 from the 16 rays of [`visibility`]); a link whose 16 rays all
+/// pass is integrated as unoccluded, and one whose rays are all blocked carries nothing
+/// (`make_links` drops it). The oracle counts a partial link's whole transfer as its
+/// error, so penumbrae are refined by splitting elements, not by the integral.
+pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) -> Block {
     let (er, es) = (&h.elements[r], &h.elements[s]);
     let (ron, son) = ([er.part], [es.part]);
     let material = ctx.material_of(h, r);
@@ -348,7 +364,7 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> Block {
         tangent: h.tangent(s),
         on: &son,
     };
-    let check = !ctx.geometry().parts_clear(er.part, es.part);
+    let check = visibility < 1.0 && !ctx.geometry().parts_clear(er.part, es.part);
     let k = region_from_source(
         &recv,
         ctx.polarization,
