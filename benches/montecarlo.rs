@@ -1,17 +1,28 @@
 //! Monte Carlo throughput on the seed paper's room (scenes/paper_room.toml):
 //! walks/s with all 411 detectors and with the 11-point floor line only, on one and two
 //! threads. Collisions/s and local estimates/s of one longer run are printed first.
+//!
+//! `adjoint_paths`: the adjoint estimator on the floor line (one path per detector per
+//! walk) at a = 0 and a = 0.6, paths/s and vertices/s on one and two threads (printed
+//! first from one longer run, wall clock and per CPU second; criterion then times walks).
+//! `visible`: the cost of one visibility test `Geometry::visible` in
+//! scenes/furniture_room.toml (16 parts, BVH traversal), between fixed random points on
+//! the floor, walls, furniture and the ceiling panel.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use polarad::mc::{self, McOptions, Mode};
+use polarad::mc::{self, Estimator, McOptions, Mode};
 use polarad::scene::Scene;
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;
 
 fn paper_room(floor_line_only: bool) -> Scene {
+    paper_room_with(floor_line_only, &[])
+}
+
+fn paper_room_with(floor_line_only: bool, overrides: &[String]) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml");
-    let mut s = Scene::load(&path, &[]).expect("scenes/paper_room.toml");
+    let mut s = Scene::load(&path, overrides).expect("scenes/paper_room.toml");
     if floor_line_only {
         let keep = s.detector_sets[0].range.end;
         s.detectors.truncate(keep);
@@ -75,5 +86,87 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// Adjoint paths per second on the floor line (11 detectors: one path each per walk).
+fn adjoint_paths(c: &mut Criterion) {
+    for a in ["0", "0.6"] {
+        let scene = paper_room_with(true, &[format!("materials.wall.fresnel_fraction={a}")]);
+        let nd = scene.detectors.len() as u64;
+        let adjoint = |walks, threads| McOptions {
+            estimator: Estimator::Adjoint,
+            ..opts(walks, threads)
+        };
+        for threads in [1, 2] {
+            let walks = 200_000;
+            let c0 = cpu_seconds();
+            let r = mc::run(&scene, &adjoint(walks, threads)).unwrap();
+            let cpu = c0
+                .zip(cpu_seconds())
+                .map(|(a, b)| b - a)
+                .unwrap_or(f64::NAN);
+            let paths = (r.walks * nd) as f64;
+            eprintln!(
+                "adjoint_paths a = {a}, {threads} thread(s): {:.3e} paths/s, {:.3e} vertices/s \
+                 ({:.2} vertices per path; wall clock); per CPU second: {:.3e} paths, {:.3e} vertices",
+                paths / r.seconds,
+                r.collisions as f64 / r.seconds,
+                r.collisions as f64 / paths,
+                paths / cpu,
+                r.collisions as f64 / cpu
+            );
+        }
+        let mut g = c.benchmark_group(format!("adjoint_paths a={a}"));
+        g.sample_size(10).measurement_time(Duration::from_secs(5));
+        let walks = 20_000;
+        g.throughput(Throughput::Elements(walks * nd));
+        for threads in [1, 2] {
+            g.bench_function(format!("{threads} thread(s)"), |b| {
+                b.iter(|| black_box(mc::run(&scene, &adjoint(walks, threads)).unwrap()))
+            });
+        }
+        g.finish();
+    }
+}
+
+/// The cost of one `Geometry::visible` in the furniture room: segments between points
+/// drawn (fixed seed) on random parts and on the ceiling panel.
+fn visible(c: &mut Criterion) {
+    use rand::{RngExt, SeedableRng};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/furniture_room.toml");
+    let scene = Scene::load(&path, &[]).expect("scenes/furniture_room.toml");
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    let np = scene.parts.len();
+    let lum = &scene.luminaires[0];
+    let pairs: Vec<_> = (0..4096)
+        .map(|_| {
+            let p = rng.random_range(0..np);
+            let a = scene.parts[p].region.point(rng.random(), rng.random());
+            let b = lum.region.point(rng.random(), rng.random());
+            (a, p, b)
+        })
+        .collect();
+    let on: Vec<[usize; 1]> = (0..np).map(|p| [p]).collect();
+    let geom = &scene.geometry;
+    let seen = pairs
+        .iter()
+        .filter(|(a, p, b)| geom.visible(*a, &on[*p], *b, &lum.on_parts))
+        .count();
+    eprintln!(
+        "visible: furniture room, {np} parts, {} segments part point → ceiling panel, {seen} unblocked",
+        pairs.len()
+    );
+    let mut g = c.benchmark_group("visible furniture_room");
+    g.sample_size(20).measurement_time(Duration::from_secs(3));
+    g.throughput(Throughput::Elements(pairs.len() as u64));
+    g.bench_function("part point to panel", |b| {
+        b.iter(|| {
+            pairs
+                .iter()
+                .filter(|(a, p, b)| geom.visible(*a, &on[*p], *b, &lum.on_parts))
+                .count()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, adjoint_paths, visible);
 criterion_main!(benches);
