@@ -39,10 +39,10 @@
 //! corner included. δ = [`COMBINED_SPLIT`] × the scene's size.
 
 use super::{luminaire_point_clear, scene_scale, uniform, Ctx, MAX_COLLISIONS, ROULETTE};
-use crate::optics::stokes::{Mueller, Stokes};
+use crate::optics::stokes::{Mueller, Rotator, Stokes};
 use crate::transport::{
-    detector_block, detector_link, detector_response, link, reflection_block, transfer, Direction,
-    Response,
+    detector_block, detector_link, detector_response, intensity_transfer, kernel, link,
+    reflection_block, transfer, Direction, Link, Response, SurfacePoint,
 };
 use rand_pcg::Pcg64;
 
@@ -83,11 +83,16 @@ impl Estimator {
 /// (the largest coordinate or extent; 1 for the unit room).
 pub const COMBINED_SPLIT: f64 = 0.1;
 
+/// Unpolarized light of unit intensity.
+const E0: Stokes = Stokes::new(1.0, 0.0, 0.0, 0.0);
+
 /// A luminaire as the adjoint walks see it.
 struct Lum {
     index: usize,
     /// (Φ / A_l) s_e · A_l = Φ s_e (unpolarized Φ in scalar transport).
     emission: Stokes,
+    /// Q = U = V = 0: its links need no frame rotation (R(φ)·e0 = e0).
+    unpolarized: bool,
 }
 
 /// What the adjoint walks need, precomputed once.
@@ -99,6 +104,12 @@ pub(super) struct Setup {
     det_lum_clear: Vec<bool>,
     /// B_e of each part (its material's exitance; unpolarized in scalar transport).
     emission: Vec<Stokes>,
+    /// Per part: only the intensity leaves it whatever arrives (ρ = ρ11·E11: a
+    /// depolarizing material, or scalar transport), so frames are irrelevant there.
+    intensity_only: Vec<bool>,
+    /// Per part: `intensity_only` and B_e unpolarized, so the importance P_1 of a path
+    /// whose first hit lies on it only ever acts on unpolarized light.
+    plain_arrival: Vec<bool>,
 }
 
 impl Setup {
@@ -110,13 +121,17 @@ impl Setup {
             .iter()
             .enumerate()
             .filter(|(_, l)| l.flux > 0.0)
-            .map(|(index, l)| Lum {
-                index,
-                emission: if scalar {
+            .map(|(index, l)| {
+                let emission = if scalar {
                     Stokes::new(l.flux, 0.0, 0.0, 0.0)
                 } else {
                     l.stokes * (l.flux / l.stokes[0])
-                },
+                };
+                Lum {
+                    index,
+                    emission,
+                    unpolarized: emission.fixed_rows::<3>(1).iter().all(|&c| c == 0.0),
+                }
             })
             .collect();
         let eps = 1e-9 * scene_scale(scene);
@@ -133,7 +148,7 @@ impl Setup {
                 det_lum_clear.push(luminaire_point_clear(scene, lum.index, d, eps));
             }
         }
-        let emission = ctx
+        let emission: Vec<Stokes> = ctx
             .part_material
             .iter()
             .map(|&m| {
@@ -149,13 +164,90 @@ impl Setup {
                 }
             })
             .collect();
+        let intensity_only: Vec<bool> = ctx
+            .part_material
+            .iter()
+            .map(|&m| Response::Surface(&scene.materials[m]).intensity_only(ctx.polarization))
+            .collect();
+        let plain_arrival = intensity_only
+            .iter()
+            .zip(&emission)
+            .map(|(&i, e)| i && e.fixed_rows::<3>(1).iter().all(|&c| c == 0.0))
+            .collect();
         Setup {
             lums,
             part_lum_clear,
             det_lum_clear,
             emission,
+            intensity_only,
+            plain_arrival,
         }
     }
+}
+
+/// The importance P of a path (eq. 39), in the cheapest exact form.
+///
+/// `Full` keeps Pᵀ (as `transport`'s adjoint blocks produce it). Once the path has left
+/// a depolarizing surface (ρ = ρ11·E11, eq. 16 with a = 0, or any surface in scalar
+/// transport) P is rank one: P_{n+1} = P_n·ρ11 E11·R(φ) = ρ11 (P_n e0) e0ᵀ, since
+/// e0ᵀ·R(φ) = e0ᵀ (eq. 6). It is then kept as P = u·vᵀ, u = P_n e0 fixed for the rest of
+/// the path and v updated by v ← (ρR)ᵀ v: a matrix–vector product per vertex instead of
+/// a matrix product, and none at all (v stays ∝ e0) while the surfaces stay
+/// depolarizing. Both forms are the same matrix; only the arithmetic differs.
+#[derive(Clone, Copy)]
+enum Importance {
+    Full(Mueller),
+    RankOne { u: Stokes, v: Stokes },
+}
+
+impl Importance {
+    /// P·s.
+    #[inline]
+    fn apply(&self, s: &Stokes) -> Stokes {
+        match self {
+            Importance::Full(pt) => pt.tr_mul(s),
+            Importance::RankOne { u, v } => u * v.dot(s),
+        }
+    }
+
+    /// P·e0: what P makes of unpolarized light of unit intensity.
+    #[inline]
+    fn column0(&self) -> Stokes {
+        match self {
+            Importance::Full(pt) => pt.row(0).transpose(),
+            Importance::RankOne { u, v } => u * v[0],
+        }
+    }
+
+    /// P_00, the roulette's norm.
+    #[inline]
+    fn p00(&self) -> f64 {
+        match self {
+            Importance::Full(pt) => pt[(0, 0)],
+            Importance::RankOne { u, v } => u[0] * v[0],
+        }
+    }
+
+    #[inline]
+    fn divide(&mut self, f: f64) {
+        match self {
+            Importance::Full(pt) => *pt /= f,
+            Importance::RankOne { v, .. } => *v /= f,
+        }
+    }
+}
+
+/// A link r' → r that carries only the kernel and the incidence cosine: exact wherever
+/// the light it transfers is unpolarized, since R(φ)·e0 = e0 (eq. 6), or where the
+/// receiving end keeps only the intensity (ρ11·E11·R(φ) = ρ11·E11). None when k = 0, as
+/// [`link`] (the same sign tests, `transport::kernel`).
+#[inline]
+fn intensity_link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
+    kernel(recv, src).map(|(k, cos)| Link {
+        kernel: k,
+        cos_incidence: cos,
+        rotation: Rotator::IDENTITY,
+    })
 }
 
 impl Ctx<'_> {
@@ -194,7 +286,12 @@ impl Ctx<'_> {
                 continue; // the forward walks' share
             }
             connections += 1;
-            if let Some(lk) = detector_link(det, frame, &src) {
+            let lk = if lum.unpolarized {
+                intensity_link(det, &src)
+            } else {
+                detector_link(det, frame, &src)
+            };
+            if let Some(lk) = lk {
                 if setup.det_lum_clear[d * nl + j]
                     || self.geom.visible(det.position, det.on, position, src.on)
                 {
@@ -210,11 +307,20 @@ impl Ctx<'_> {
         if near_only && det.position.distance_squared(vertex.position) >= self.near2 {
             return (vertices, connections); // the forward walks' share
         }
-        let Some(lk) = detector_link(det, frame, &vertex) else {
-            return (vertices, connections); // the back of a surface
+        // Where r_1's surface keeps only the intensity and emits unpolarized light, P_1
+        // only ever acts on unpolarized vectors, and R(φ)·e0 = e0: P_1 ≡ e0·e0ᵀ there.
+        let mut p = if setup.plain_arrival[first_part] {
+            if kernel(det, &vertex).is_none() {
+                return (vertices, connections); // the back of a surface
+            }
+            Importance::RankOne { u: E0, v: E0 }
+        } else {
+            let Some(lk) = detector_link(det, frame, &vertex) else {
+                return (vertices, connections); // the back of a surface
+            };
+            // Pᵀ_1 = (R k)ᵀ / k: transport's adjoint detector block without its kernel.
+            Importance::Full(detector_block(pol, Direction::Adjoint, &lk))
         };
-        // Pᵀ_1 = (R k)ᵀ / k: transport's adjoint detector block without its kernel.
-        let mut pt: Mueller = detector_block(pol, Direction::Adjoint, &lk);
         let mut vpart = first_part;
         loop {
             vertices += 1;
@@ -223,24 +329,37 @@ impl Ctx<'_> {
             }
             self.relocate(&mut vertex, vpart, rng);
             let material = &scene.materials[self.part_material[vpart]];
+            let surface = Response::Surface(material);
+            let plain = setup.intensity_only[vpart];
             // Emission on arrival (eq. 41).
             let e = &setup.emission[vpart];
             if e[0] > 0.0 {
-                *out += pt.tr_mul(e);
+                *out += p.apply(e);
             }
             // Next-event estimates of the luminaires (eq. 40).
             for (j, lum) in setup.lums.iter().enumerate() {
                 let src = self.luminaire_point(lum.index, rng);
                 let position = src.position;
                 connections += 1;
-                if let Some(lk) = link(&vertex, &src) {
+                let lk = if plain || lum.unpolarized {
+                    intensity_link(&vertex, &src)
+                } else {
+                    link(&vertex, &src)
+                };
+                if let Some(lk) = lk {
                     if setup.part_lum_clear[vpart * nl + j]
                         || self
                             .geom
                             .visible(vertex.position, vertex.on, position, src.on)
                     {
-                        let t = transfer(Response::Surface(material), pol, Direction::Forward, &lk);
-                        *out += pt.tr_mul(&(t * lum.emission));
+                        if plain {
+                            // ρ R k s_e = ρ11 k s_e.I e0.
+                            let w = intensity_transfer(surface, lk.cos_incidence, lk.kernel);
+                            *out += p.column0() * (w * lum.emission[0]);
+                        } else {
+                            let t = transfer(surface, pol, Direction::Forward, &lk);
+                            *out += p.apply(&(t * lum.emission));
+                        }
                     }
                 }
             }
@@ -249,18 +368,40 @@ impl Ctx<'_> {
                 break; // escaped
             };
             // Light travels r_{n+1} → r_n: the link into the current vertex.
-            let Some(lk) = link(&vertex, &next) else {
-                break; // r_n lies behind r_{n+1}'s surface: k = 0
-            };
-            pt = reflection_block(material, pol, Direction::Adjoint, &lk) * pt;
+            if plain {
+                // P_{n+1} = P_n ρ11 E11 R = ρ11 (P_n e0) e0ᵀ.
+                let Some((_, cos)) = kernel(&vertex, &next) else {
+                    break; // r_n lies behind r_{n+1}'s surface: k = 0
+                };
+                let w = intensity_transfer(surface, cos, 1.0);
+                p = match p {
+                    Importance::Full(pt) => Importance::RankOne {
+                        u: pt.row(0).transpose(),
+                        v: E0 * w,
+                    },
+                    Importance::RankOne { u, v } => Importance::RankOne {
+                        u,
+                        v: E0 * (w * v[0]),
+                    },
+                };
+            } else {
+                let Some(lk) = link(&vertex, &next) else {
+                    break; // r_n lies behind r_{n+1}'s surface: k = 0
+                };
+                let block = reflection_block(material, pol, Direction::Adjoint, &lk);
+                match &mut p {
+                    Importance::Full(pt) => *pt = block * *pt,
+                    Importance::RankOne { v, .. } => *v = block * *v,
+                }
+            }
             // Russian roulette on P_00 (P_00 = 1 at the start).
-            let p00 = pt[(0, 0)];
+            let p00 = p.p00();
             if p00 < ROULETTE {
                 let survive = p00 / ROULETTE;
                 if survive.is_nan() || survive <= 0.0 || uniform(rng) >= survive {
                     break;
                 }
-                pt /= survive;
+                p.divide(survive);
             }
             vertex = next;
             vpart = next_part;
