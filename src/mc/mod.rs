@@ -737,11 +737,34 @@ impl<'a> Ctx<'a> {
     }
 
     /// A uniform point of luminaire `i` as the source end of a link (it lies on the
-    /// parts it is set in, which never shadow it).
+    /// parts it is set in, which never shadow it). A full disk is sampled by rejection
+    /// from its bounding square (uniform by area, as `Region::point`, without the
+    /// trigonometry of the polar map: the adjoint paths draw one per vertex).
     pub(crate) fn luminaire_point(&self, i: usize, rng: &mut Pcg64) -> SurfacePoint<'_> {
         let l = &self.scene.luminaires[i];
+        let position = match l.region {
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } if r0 == 0.0 && th0 == 0.0 && th1 == std::f64::consts::TAU => {
+                let (x, y) = loop {
+                    let x = 2.0 * uniform(rng) - 1.0;
+                    let y = 2.0 * uniform(rng) - 1.0;
+                    if x * x + y * y < 1.0 {
+                        break (x, y);
+                    }
+                };
+                center + (u * x + v * y) * r1
+            }
+            _ => l.region.point(uniform(rng), uniform(rng)),
+        };
         SurfacePoint {
-            position: l.region.point(uniform(rng), uniform(rng)),
+            position,
             normal: l.normal,
             tangent: l.tangent,
             on: &l.on_parts,
