@@ -1,4 +1,5 @@
-//! Adjoint (detector-side) walks, and the combined estimator (MODEL.md §8, eqs. 36–42).
+//! Adjoint (detector-side) walks, and the combined estimator (MODEL.md §8, eqs. 36–42,
+//! 53–54).
 //!
 //! A path starts at the detector r_d, goes in a cosine-distributed direction about n_d to
 //! the first hit r_1 (area density exactly k(r_d, r_1), so no pdf appears) and carries the
@@ -15,19 +16,38 @@
 //! nor block, so no continuation ray ever reaches one and nothing is counted twice.
 //! Russian roulette acts on P_00 (P is a product of Mueller matrices of physical
 //! operations and rotations, so |P_ij| ≤ P_00, and P_00 = 1 at the start): below
-//! [`super::ROULETTE`] the path survives with probability P_00 / ROULETTE and is divided
-//! by it. In patch mode every vertex is moved to a uniform point of its patch before it
-//! estimates and continues (eq. 35); the link that updates P uses the true hit point.
+//! [`ADJOINT_ROULETTE`] the path survives with probability P_00 / ADJOINT_ROULETTE and is
+//! divided by it (eq. 54; unbiased for any threshold). In patch mode every vertex is
+//! moved to a uniform point of its patch before it estimates and continues (eq. 35); the
+//! link that updates P uses the true hit point.
+//!
+//! **Stratified first segments** (eq. 53). Each walk draws, per detector, one direction
+//! in each of [`FIRST_STRATA`] strata of equal cosine measure (2 rings × 2 half-disks of
+//! Malley's unit disk); every one gets its first vertex's terms (B_e on arrival and the
+//! luminaire estimates) at weight 1/K, and the path continues from one of them, chosen
+//! uniformly, at weight 1. Unbiased: a point uniform in a stratum of measure 1/K has
+//! expectation K ∫_stratum, so the K first-vertex terms average to the whole first-vertex
+//! integral; the continuation from a uniformly chosen stratum's point is, over the choice,
+//! the same average. The walks stay independent and identically distributed (the
+//! strata are the same in every walk), so `_se` from the spread of walk scores is valid.
+//! Measured on the paper room's floor line, this and the lower roulette threshold cut
+//! the time to a given standard error about 2.2× at a = 0 and 1.6× at a = 0.6.
+//!
+//! **Exact shortcuts** (same numbers up to rounding). Once a path has left a
+//! depolarizing surface (or always, in scalar transport) P is rank one, kept as u·vᵀ
+//! (`Importance`); links whose light is unpolarized (an unpolarized luminaire, or a
+//! depolarizing receiver) skip the frame rotation, which is the identity on e0 (eq. 6).
 //!
 //! Frames: P's rows come out in the detector's own frames (meridian or a fixed axis),
 //! because the first factor is the very `detector_link(detector, frame, r_1)` rotation
 //! that the forward local estimate uses.
 //!
-//! **What a walk is.** For [`Estimator::Adjoint`] one walk is one path from *every*
-//! detector (the walk's score x_w has one independent path per detector), so N walks cost
-//! about N × detectors paths, and `_se` comes from the spread over the N paths of each
-//! detector. For [`Estimator::Combined`] one walk is one forward walk plus one adjoint
-//! path per detector, their scores summed.
+//! **What a walk is.** For [`Estimator::Adjoint`] one walk is one path start from *every*
+//! detector (the walk's score x_w has one independent estimate per detector: its direct
+//! term, [`FIRST_STRATA`] first segments and one continued path), so N walks cost about
+//! N × detectors × (K rays + one path), and `_se` comes from the spread over the N walks
+//! of each detector. For [`Estimator::Combined`] one walk is one forward walk plus that
+//! per detector, their scores summed.
 //!
 //! **Combined** (eq. 42): the integral of eq. 22 (and E_lum, eq. 23) is split by the
 //! distance of the first point r' (surface point or luminaire point) from the detector.
@@ -38,12 +58,13 @@
 //! bounded weights, so the variance is finite for every detector, on a wall or in a
 //! corner included. δ = [`COMBINED_SPLIT`] × the scene's size.
 
-use super::{luminaire_point_clear, scene_scale, uniform, Ctx, MAX_COLLISIONS, ROULETTE};
+use super::{luminaire_point_clear, scene_scale, uniform, Ctx, MAX_COLLISIONS};
 use crate::optics::stokes::{Mueller, Rotator, Stokes};
 use crate::transport::{
     detector_block, detector_link, detector_response, intensity_transfer, kernel, link,
     reflection_block, transfer, Direction, Link, Response, SurfacePoint,
 };
+use glam::DVec3;
 use rand_pcg::Pcg64;
 
 /// Which walks estimate the detectors.
@@ -110,6 +131,50 @@ pub(super) struct Setup {
     /// Per part: `intensity_only` and B_e unpolarized, so the importance P_1 of a path
     /// whose first hit lies on it only ever acts on unpolarized light.
     plain_arrival: Vec<bool>,
+}
+
+/// Rings of equal area (in r²) of the first direction's strata (eq. 53).
+pub const FIRST_RINGS: usize = 2;
+
+/// First-direction strata per adjoint path start: [`FIRST_RINGS`] rings × 2 half-disks.
+pub const FIRST_STRATA: usize = 2 * FIRST_RINGS;
+
+/// Russian roulette threshold on P_00 for adjoint paths (eq. 54): below it a path
+/// survives with probability P_00 / ADJOINT_ROULETTE and is divided by it. Lower than
+/// the forward walks' [`super::ROULETTE`]: measured on the paper room (a = 0, ρ_d = 0.5), 0.5
+/// spent over half the variance on the roulette of the third and later vertices, and
+/// 0.1 took the least time to a given standard error (0.05 and 0.02 no better).
+pub const ADJOINT_ROULETTE: f64 = 0.1;
+
+/// A cosine-distributed direction (x, y, z) about (t, n × t, n) that lies in stratum
+/// `ring` × `half` of Malley's unit disk (eq. 53): r² = x² + y² uniform in
+/// [ring, ring + 1) / FIRST_RINGS, the angle uniform in [π·half, π·(half + 1)). A
+/// uniform disk point has r² uniform on [0, 1) independent of its angle, so the
+/// remapped r² and the folded angle are uniform in the stratum.
+#[inline]
+fn stratum_direction(rng: &mut Pcg64, ring: usize, half: usize) -> (f64, f64, f64) {
+    let (x, y, q) = unit_disk_point(rng);
+    let (x, y) = if half == 0 {
+        (x, y.abs())
+    } else {
+        (-x, -y.abs())
+    };
+    let r2 = (ring as f64 + q) / FIRST_RINGS as f64;
+    let f = (r2 / q).sqrt();
+    (x * f, y * f, (1.0 - r2).max(0.0).sqrt())
+}
+
+/// A uniform point (x, y) of the unit disk with q = x² + y² > 0, by rejection.
+#[inline]
+fn unit_disk_point(rng: &mut Pcg64) -> (f64, f64, f64) {
+    loop {
+        let x = 2.0 * uniform(rng) - 1.0;
+        let y = 2.0 * uniform(rng) - 1.0;
+        let q = x * x + y * y;
+        if q < 1.0 && q > 0.0 {
+            return (x, y, q);
+        }
+    }
 }
 
 impl Setup {
@@ -251,23 +316,25 @@ fn intensity_link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
 }
 
 impl Ctx<'_> {
-    /// One adjoint path from every detector, each path's score added into `acc[d]`.
-    /// Returns (surface vertices, luminaire connections made).
-    pub(super) fn adjoint_paths(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64) {
-        let (mut vertices, mut connections) = (0u64, 0u64);
+    /// One adjoint path start from every detector, each one's score added into
+    /// `acc[d]`. Returns (surface vertices, luminaire connections made, whether a path
+    /// reached [`MAX_COLLISIONS`]).
+    pub(super) fn adjoint_paths(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64, bool) {
+        let (mut vertices, mut connections, mut capped) = (0u64, 0u64, false);
         for (d, a) in acc.iter_mut().enumerate() {
-            let (v, c) = self.adjoint_path(d, rng, a);
+            let (v, c, k) = self.adjoint_path(d, rng, a);
             vertices += v;
             connections += c;
+            capped |= k;
         }
-        (vertices, connections)
+        (vertices, connections, capped)
     }
 
-    /// One adjoint path from detector `d` (docs/model.md eqs. 39–41); in the combined
-    /// estimator only its part nearer than δ to the detector (eq. 42).
-    fn adjoint_path(&self, d: usize, rng: &mut Pcg64, out: &mut Stokes) -> (u64, u64) {
+    /// The adjoint estimate of one walk at detector `d` (docs/model.md eqs. 39–41, 53):
+    /// its direct term and [`FIRST_STRATA`] first segments; in the combined estimator
+    /// only the part nearer than δ to the detector (eq. 42).
+    fn adjoint_path(&self, d: usize, rng: &mut Pcg64, out: &mut Stokes) -> (u64, u64, bool) {
         let setup = self.adjoint.as_ref().expect("adjoint set-up");
-        let scene = self.scene;
         let pol = self.polarization;
         let nl = setup.lums.len();
         let det = &self.detectors[d];
@@ -301,7 +368,51 @@ impl Ctx<'_> {
         }
 
         // The first segment: cosine about n_d, density k(r_d, r_1); P_1 = R(φ(r_d, r_1)).
-        let Some((mut vertex, first_part)) = self.next_vertex(det, rng) else {
+        // K = rings × sectors directions, one in each stratum (eq. 53), each the start of
+        // its own path; the walk's score is their mean.
+        // The first segments (eq. 53): one cosine direction in each of the K strata, the
+        // first vertex's terms of each weighted 1/K, the rest of the path continued from
+        // one of them, chosen uniformly, at weight 1.
+        let weight = 1.0 / FIRST_STRATA as f64;
+        let chosen = ((uniform(rng) * FIRST_STRATA as f64) as usize).min(FIRST_STRATA - 1);
+        let b = det.normal.cross(det.tangent);
+        let mut capped = false;
+        for k in 0..FIRST_STRATA {
+            let (x, y, z) = stratum_direction(rng, k / 2, k % 2);
+            let dir = det.tangent * x + b * y + det.normal * z;
+            let (mut first, mut rest) = (Stokes::zeros(), Stokes::zeros());
+            let (v, c) = self.adjoint_tail(d, dir, k == chosen, rng, &mut first, &mut rest);
+            *out += first * weight + rest;
+            vertices += v;
+            connections += c;
+            capped |= v > MAX_COLLISIONS;
+        }
+        (vertices, connections, capped)
+    }
+
+    /// The path from detector `d` whose first segment leaves in direction `dir` (cosine
+    /// distributed in its stratum): the terms of its first vertex go into `first`;
+    /// with `go_on` it continues and the later vertices' terms go into `rest`. Returns
+    /// (vertices, luminaire connections).
+    fn adjoint_tail(
+        &self,
+        d: usize,
+        dir: DVec3,
+        go_on: bool,
+        rng: &mut Pcg64,
+        first: &mut Stokes,
+        rest: &mut Stokes,
+    ) -> (u64, u64) {
+        let mut out: &mut Stokes = first;
+        let setup = self.adjoint.as_ref().expect("adjoint set-up");
+        let scene = self.scene;
+        let pol = self.polarization;
+        let nl = setup.lums.len();
+        let det = &self.detectors[d];
+        let frame = &self.frames[d];
+        let near_only = self.near2 > 0.0;
+        let (mut vertices, mut connections) = (0u64, 0u64);
+        let Some((mut vertex, first_part)) = self.trace(det, dir) else {
             return (vertices, connections);
         };
         if near_only && det.position.distance_squared(vertex.position) >= self.near2 {
@@ -363,6 +474,10 @@ impl Ctx<'_> {
                     }
                 }
             }
+            if !go_on {
+                break;
+            }
+            out = &mut *rest;
             // Continue by the cosine: r_{n+1} with density k(r_n, r_{n+1}).
             let Some((next, next_part)) = self.next_vertex(&vertex, rng) else {
                 break; // escaped
@@ -396,8 +511,8 @@ impl Ctx<'_> {
             }
             // Russian roulette on P_00 (P_00 = 1 at the start).
             let p00 = p.p00();
-            if p00 < ROULETTE {
-                let survive = p00 / ROULETTE;
+            if p00 < ADJOINT_ROULETTE {
+                let survive = p00 / ADJOINT_ROULETTE;
                 if survive.is_nan() || survive <= 0.0 || uniform(rng) >= survive {
                     break;
                 }

@@ -711,6 +711,17 @@ impl<'a> Ctx<'a> {
         rng: &mut Pcg64,
     ) -> Option<(SurfacePoint<'_>, usize)> {
         let dir = cosine_direction(from.normal, from.tangent, rng);
+        self.trace(from, dir)
+    }
+
+    /// The vertex where the ray from `from` in direction `dir` (unit) first meets a
+    /// part, put back onto that part's plane (see [`Ctx::next_vertex`]).
+    #[inline]
+    pub(crate) fn trace(
+        &self,
+        from: &SurfacePoint,
+        dir: DVec3,
+    ) -> Option<(SurfacePoint<'_>, usize)> {
         let hit = self.geom.closest_hit(from.position, dir, from.on)?;
         let part = &self.scene.parts[hit.part];
         let point = hit.point - part.normal * part.region.plane_distance(hit.point);
@@ -870,11 +881,10 @@ impl<'a> Ctx<'a> {
                 capped |= nodes > MAX_COLLISIONS;
             }
             if self.adjoint.is_some() {
-                let (vertices, e) = self.adjoint_paths(&mut rng, &mut acc);
+                let (vertices, e, c) = self.adjoint_paths(&mut rng, &mut acc);
                 collisions += vertices;
                 estimates += e;
-                // A capped path of one detector has more vertices than the cap.
-                capped |= vertices > MAX_COLLISIONS;
+                capped |= c;
             }
             // The near detectors' direct terms, whatever the estimator (eq. 50).
             for p in &self.near_pairs {
