@@ -2,9 +2,11 @@
 //! walks/s with all 411 detectors and with the 11-point floor line only, on one and two
 //! threads. Collisions/s and local estimates/s of one longer run are printed first.
 //!
-//! `adjoint_paths`: the adjoint estimator on the floor line (one path per detector per
-//! walk) at a = 0 and a = 0.6, paths/s and vertices/s on one and two threads (printed
-//! first from one longer run, wall clock and per CPU second; criterion then times walks).
+//! `adjoint_paths`: the adjoint estimator on the floor line at a = 0 and a = 0.6, on one
+//! and two threads: detector-walks/s (one per detector per walk: its direct term, the
+//! stratified first segments of eq. 53 and one continued path) and surface vertices/s
+//! (printed first from one longer run, wall clock and per CPU second; criterion then
+//! times detector-walks).
 //! `visible`: the cost of one visibility test `Geometry::visible` in
 //! scenes/furniture_room.toml (16 parts, BVH traversal), between fixed random points on
 //! the floor, walls, furniture and the ceiling panel.
@@ -86,7 +88,7 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-/// Adjoint paths per second on the floor line (11 detectors: one path each per walk).
+/// Adjoint detector-walks per second on the floor line (11 detectors, one each per walk).
 fn adjoint_paths(c: &mut Criterion) {
     for a in ["0", "0.6"] {
         let scene = paper_room_with(true, &[format!("materials.wall.fresnel_fraction={a}")]);
@@ -96,7 +98,7 @@ fn adjoint_paths(c: &mut Criterion) {
             ..opts(walks, threads)
         };
         for threads in [1, 2] {
-            let walks = 200_000;
+            let walks = 100_000;
             let c0 = cpu_seconds();
             let r = mc::run(&scene, &adjoint(walks, threads)).unwrap();
             let cpu = c0
@@ -105,8 +107,8 @@ fn adjoint_paths(c: &mut Criterion) {
                 .unwrap_or(f64::NAN);
             let paths = (r.walks * nd) as f64;
             eprintln!(
-                "adjoint_paths a = {a}, {threads} thread(s): {:.3e} paths/s, {:.3e} vertices/s \
-                 ({:.2} vertices per path; wall clock); per CPU second: {:.3e} paths, {:.3e} vertices",
+                "adjoint_paths a = {a}, {threads} thread(s): {:.3e} detector-walks/s, {:.3e} vertices/s \
+                 ({:.2} vertices per detector-walk; wall clock); per CPU second: {:.3e} detector-walks, {:.3e} vertices",
                 paths / r.seconds,
                 r.collisions as f64 / r.seconds,
                 r.collisions as f64 / paths,
@@ -116,7 +118,7 @@ fn adjoint_paths(c: &mut Criterion) {
         }
         let mut g = c.benchmark_group(format!("adjoint_paths a={a}"));
         g.sample_size(10).measurement_time(Duration::from_secs(5));
-        let walks = 20_000;
+        let walks = 10_000;
         g.throughput(Throughput::Elements(walks * nd));
         for threads in [1, 2] {
             g.bench_function(format!("{threads} thread(s)"), |b| {
