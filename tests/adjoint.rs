@@ -4,14 +4,17 @@
 //!
 //! Tolerances. Forward and adjoint (or combined) runs are independent unbiased estimates
 //! of the same E, each the mean of N i.i.d. walk scores of finite variance (the adjoint
-//! weights are bounded: P_00 ≤ 1/ROULETTE, the rotation of the first segment has norm 1;
+//! weights are bounded: P_00 ≤ 1, since roulette survivors are scaled up only to the
+//! threshold (docs/model.md eq. 54), the rotation of the first segment has norm 1 and the
+//! stratified first segments of eq. 53 are a mean of four such terms plus one path;
 //! the forward ones are bounded for these detectors, none nearer than 5 cm to a surface
 //! that is not coplanar with it). By the central limit theorem their difference is normal
 //! with standard deviation sqrt(se_a² + se_b²), and |diff| ≤ 4·sqrt(se_a² + se_b²) fails
 //! with two-sided probability 6·10⁻⁵ per component. Against the deterministic solution
 //! the tolerance is that of tests/montecarlo.rs: 4·se + 1e-4·|E_det.I| (the second term for
 //! the quadrature error of the deterministic integrals). Seeds are fixed, so outcomes
-//! are reproducible.
+//! are reproducible. The adjoint runs take half the walks they took before eqs. 53–54:
+//! a walk now has 4–5× less variance, so their standard errors are still smaller.
 
 use polarad::mc::{self, Estimator, McOptions, McResult, Mode};
 use polarad::optics::stokes::Stokes;
@@ -181,7 +184,7 @@ fn adjoint_and_combined_are_bit_identical_for_one_and_two_threads() {
 fn forward_and_adjoint_agree_on_the_paper_room_fresnel_0_6() {
     let s = paper_room(&["materials.wall.fresnel_fraction=0.6"]);
     let f = run(&s, Estimator::Forward, 1_000_000, 1, Mode::Continuous, None);
-    let a = run(&s, Estimator::Adjoint, 60_000, 2, Mode::Continuous, None);
+    let a = run(&s, Estimator::Adjoint, 30_000, 2, Mode::Continuous, None);
     let c = run(&s, Estimator::Combined, 100_000, 3, Mode::Continuous, None);
     check_agree("paper room a=0.6, forward vs adjoint", &f, &a);
     check_agree("paper room a=0.6, forward vs combined", &f, &c);
@@ -199,7 +202,7 @@ fn forward_and_adjoint_agree_with_conductor_walls_and_a_polarized_lamp() {
         &common::CONDUCTOR_POLARIZED,
     );
     let f = run(&s, Estimator::Forward, 1_500_000, 4, Mode::Continuous, None);
-    let a = run(&s, Estimator::Adjoint, 150_000, 5, Mode::Continuous, None);
+    let a = run(&s, Estimator::Adjoint, 75_000, 5, Mode::Continuous, None);
     let c = run(&s, Estimator::Combined, 150_000, 6, Mode::Continuous, None);
     check_agree("conductor, polarized lamp: forward vs adjoint", &f, &a);
     check_agree("conductor, polarized lamp: forward vs combined", &f, &c);
@@ -220,7 +223,7 @@ fn forward_and_adjoint_agree_with_conductor_walls_and_a_polarized_lamp() {
 #[test]
 fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
     let s = scene(&ROOM, &common::CONDUCTOR_POLARIZED);
-    let a = run(&s, Estimator::Adjoint, 150_000, 9, Mode::Patches, None);
+    let a = run(&s, Estimator::Adjoint, 75_000, 9, Mode::Patches, None);
     let det = check_deterministic("conductor, polarized lamp: adjoint", &s, &a);
     let c = run(&s, Estimator::Combined, 150_000, 10, Mode::Patches, None);
     check_deterministic("conductor, polarized lamp: combined", &s, &c);
@@ -244,7 +247,7 @@ fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
             "materials.wall.exitance_stokes=[1.0, 0.0, 0.5, 0.0]",
         ],
     );
-    let a = run(&s, Estimator::Adjoint, 100_000, 12, Mode::Patches, None);
+    let a = run(&s, Estimator::Adjoint, 50_000, 12, Mode::Patches, None);
     check_deterministic("emitting polarized walls: adjoint", &s, &a);
 }
 
@@ -254,7 +257,7 @@ fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
 ///
 /// Tolerance: the sample standard deviation ŝ of N i.i.d. scores of finite fourth
 /// moment has relative standard deviation about sqrt((κ − 1)/(4N)), κ the kurtosis. The
-/// adjoint score is bounded (P_00 ≤ 1/ROULETTE per path segment and the lamp and bounce
+/// adjoint score is bounded (P_00 ≤ 1 on every path, eq. 54, and the lamp and bounce
 /// terms are bounded kernels times bounded matrices), so κ is moderate: even κ = 100 gives
 /// 5.6% at N = 8000 and 1.4% at 16N, and ±30% on the ratio is over five combined standard
 /// deviations. With an infinite variance (the forward estimator here) ŝ√N keeps growing

@@ -367,12 +367,10 @@ impl Ctx<'_> {
             }
         }
 
-        // The first segment: cosine about n_d, density k(r_d, r_1); P_1 = R(φ(r_d, r_1)).
-        // K = rings × sectors directions, one in each stratum (eq. 53), each the start of
-        // its own path; the walk's score is their mean.
-        // The first segments (eq. 53): one cosine direction in each of the K strata, the
-        // first vertex's terms of each weighted 1/K, the rest of the path continued from
-        // one of them, chosen uniformly, at weight 1.
+        // The first segments (eq. 53): one cosine direction about n_d in each of the K
+        // strata (density k(r_d, r_1) within it, P_1 = R(φ(r_d, r_1))), the first
+        // vertex's terms of each weighted 1/K, the rest of the path continued from one of
+        // them, chosen uniformly, at weight 1.
         let weight = 1.0 / FIRST_STRATA as f64;
         let chosen = ((uniform(rng) * FIRST_STRATA as f64) as usize).min(FIRST_STRATA - 1);
         let b = det.normal.cross(det.tangent);
