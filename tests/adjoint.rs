@@ -13,8 +13,10 @@
 //! with two-sided probability 6·10⁻⁵ per component. Against the deterministic solution
 //! the tolerance is that of tests/montecarlo.rs: 4·se + 1e-4·|E_det.I| (the second term for
 //! the quadrature error of the deterministic integrals). Seeds are fixed, so outcomes
-//! are reproducible. The adjoint runs take half the walks they took before eqs. 53–54:
-//! a walk now has 4–5× less variance, so their standard errors are still smaller.
+//! are reproducible. Most adjoint runs take half the walks they took before eqs. 53–54:
+//! a walk now has 4–5× less variance, so their standard errors are still smaller (the
+//! conductor test keeps its 150 000: with 75 000, U was detected at exactly the 3
+//! detectors it asks for).
 
 use polarad::mc::{self, Estimator, McOptions, McResult, Mode};
 use polarad::optics::stokes::Stokes;
@@ -202,7 +204,7 @@ fn forward_and_adjoint_agree_with_conductor_walls_and_a_polarized_lamp() {
         &common::CONDUCTOR_POLARIZED,
     );
     let f = run(&s, Estimator::Forward, 1_500_000, 4, Mode::Continuous, None);
-    let a = run(&s, Estimator::Adjoint, 75_000, 5, Mode::Continuous, None);
+    let a = run(&s, Estimator::Adjoint, 150_000, 5, Mode::Continuous, None);
     let c = run(&s, Estimator::Combined, 150_000, 6, Mode::Continuous, None);
     check_agree("conductor, polarized lamp: forward vs adjoint", &f, &a);
     check_agree("conductor, polarized lamp: forward vs combined", &f, &c);

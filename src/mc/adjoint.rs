@@ -522,3 +522,59 @@ impl Ctx<'_> {
         (vertices, connections)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each stratum of eq. 53 gets unit directions with r² = x² + y² in its ring, y on its
+    /// half's side, and the ring's mean cosine: with r² uniform on [i/2, (i+1)/2),
+    /// E[z] = 2 ∫ sqrt(1 − u) du = (4/3)((1 − i/2)^1.5 − (1/2 − i/2)^1.5), i.e. 0.861929
+    /// and 0.471405; pooled, the cosine distribution's 2/3. Tolerance: z has standard
+    /// deviation below 0.25 in a ring, so 40 000 draws give a standard error below
+    /// 1.3e-3; 6e-3 is over 4.5 of them. Mean x is 0 by symmetry: E[x²] = E[r²]/2 ≤ 1/2,
+    /// standard error below 3.6e-3, and 1.6e-2 is 4.5 of them.
+    #[test]
+    fn stratum_directions_are_cosine_distributed_within_their_strata() {
+        let mut rng = super::super::block_rng(11, 3);
+        let n = 40_000;
+        let mut pooled = 0.0;
+        for k in 0..FIRST_STRATA {
+            let (ring, half) = (k / 2, k % 2);
+            let (mut sz, mut sx) = (0.0, 0.0);
+            for _ in 0..n {
+                let (x, y, z) = stratum_direction(&mut rng, ring, half);
+                let r2 = x * x + y * y;
+                assert!((r2 + z * z - 1.0).abs() < 1e-12, "not a unit vector");
+                let lo = ring as f64 / FIRST_RINGS as f64;
+                assert!(
+                    r2 >= lo - 1e-12 && r2 < lo + 0.5 + 1e-12,
+                    "r² {r2} outside ring {ring}"
+                );
+                assert!(
+                    if half == 0 { y >= 0.0 } else { y <= 0.0 },
+                    "y {y} in half {half}"
+                );
+                sz += z;
+                sx += x;
+            }
+            let want = 4.0 / 3.0
+                * ((1.0 - lo_of(ring)).powf(1.5) - (0.5 - lo_of(ring)).max(0.0).powf(1.5));
+            let (mz, mx) = (sz / n as f64, sx / n as f64);
+            assert!(
+                (mz - want).abs() < 6e-3,
+                "stratum {k}: mean z {mz}, want {want}"
+            );
+            assert!(mx.abs() < 1.6e-2, "stratum {k}: mean x {mx}");
+            pooled += mz / FIRST_STRATA as f64;
+        }
+        assert!(
+            (pooled - 2.0 / 3.0).abs() < 6e-3,
+            "pooled mean cosine {pooled}"
+        );
+    }
+
+    fn lo_of(ring: usize) -> f64 {
+        ring as f64 / FIRST_RINGS as f64
+    }
+}
