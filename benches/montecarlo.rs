@@ -4,7 +4,7 @@
 //!
 //! `adjoint_paths`: the adjoint estimator on the floor line at a = 0 and a = 0.6, on one
 //! and two threads: detector-walks/s (one per detector per walk: its direct term, the
-//! stratified first segments of eq. 53 and one continued path) and surface vertices/s
+//! stratified first segments of eq. 54 and one continued path) and surface vertices/s
 //! (printed first from one longer run, wall clock and per CPU second; criterion then
 //! times detector-walks).
 //! `visible`: the cost of one visibility test `Geometry::visible` in

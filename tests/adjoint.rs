@@ -5,15 +5,15 @@
 //! Tolerances. Forward and adjoint (or combined) runs are independent unbiased estimates
 //! of the same E, each the mean of N i.i.d. walk scores of finite variance (the adjoint
 //! weights are bounded: P_00 ≤ 1, since roulette survivors are scaled up only to the
-//! threshold (docs/model.md eq. 54), the rotation of the first segment has norm 1 and the
-//! stratified first segments of eq. 53 are a mean of four such terms plus one path;
+//! threshold (docs/model.md eq. 55), the rotation of the first segment has norm 1 and the
+//! stratified first segments of eq. 54 are a mean of four such terms plus one path;
 //! the forward ones are bounded for these detectors, none nearer than 5 cm to a surface
 //! that is not coplanar with it). By the central limit theorem their difference is normal
 //! with standard deviation sqrt(se_a² + se_b²), and |diff| ≤ 4·sqrt(se_a² + se_b²) fails
 //! with two-sided probability 6·10⁻⁵ per component. Against the deterministic solution
 //! the tolerance is that of tests/montecarlo.rs: 4·se + 1e-4·|E_det.I| (the second term for
 //! the quadrature error of the deterministic integrals). Seeds are fixed, so outcomes
-//! are reproducible. Most adjoint runs take half the walks they took before eqs. 53–54:
+//! are reproducible. Most adjoint runs take half the walks they took before eqs. 54–55:
 //! a walk now has 4–5× less variance, so their standard errors are still smaller (the
 //! conductor test keeps its 150 000: with 75 000, U was detected at exactly the 3
 //! detectors it asks for).
@@ -259,7 +259,7 @@ fn adjoint_and_combined_patch_mode_match_the_deterministic_solution() {
 ///
 /// Tolerance: the sample standard deviation ŝ of N i.i.d. scores of finite fourth
 /// moment has relative standard deviation about sqrt((κ − 1)/(4N)), κ the kurtosis. The
-/// adjoint score is bounded (P_00 ≤ 1 on every path, eq. 54, and the lamp and bounce
+/// adjoint score is bounded (P_00 ≤ 1 on every path, eq. 55, and the lamp and bounce
 /// terms are bounded kernels times bounded matrices), so κ is moderate: even κ = 100 gives
 /// 5.6% at N = 8000 and 1.4% at 16N, and ±30% on the ratio is over five combined standard
 /// deviations. With an infinite variance (the forward estimator here) ŝ√N keeps growing

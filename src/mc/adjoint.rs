@@ -1,5 +1,5 @@
 //! Adjoint (detector-side) walks, and the combined estimator (MODEL.md §8, eqs. 36–42,
-//! 53–54).
+//! 54–55).
 //!
 //! A path starts at the detector r_d, goes in a cosine-distributed direction about n_d to
 //! the first hit r_1 (area density exactly k(r_d, r_1), so no pdf appears) and carries the
@@ -17,11 +17,11 @@
 //! Russian roulette acts on P_00 (P is a product of Mueller matrices of physical
 //! operations and rotations, so |P_ij| ≤ P_00, and P_00 = 1 at the start): below
 //! [`ADJOINT_ROULETTE`] the path survives with probability P_00 / ADJOINT_ROULETTE and is
-//! divided by it (eq. 54; unbiased for any threshold). In patch mode every vertex is
+//! divided by it (eq. 55; unbiased for any threshold). In patch mode every vertex is
 //! moved to a uniform point of its patch before it estimates and continues (eq. 35); the
 //! link that updates P uses the true hit point.
 //!
-//! **Stratified first segments** (eq. 53). Each walk draws, per detector, one direction
+//! **Stratified first segments** (eq. 54). Each walk draws, per detector, one direction
 //! in each of [`FIRST_STRATA`] strata of equal cosine measure (2 rings × 2 half-disks of
 //! Malley's unit disk); every one gets its first vertex's terms (B_e on arrival and the
 //! luminaire estimates) at weight 1/K, and the path continues from one of them, chosen
@@ -133,13 +133,13 @@ pub(super) struct Setup {
     plain_arrival: Vec<bool>,
 }
 
-/// Rings of equal area (in r²) of the first direction's strata (eq. 53).
+/// Rings of equal area (in r²) of the first direction's strata (eq. 54).
 pub const FIRST_RINGS: usize = 2;
 
 /// First-direction strata per adjoint path start: [`FIRST_RINGS`] rings × 2 half-disks.
 pub const FIRST_STRATA: usize = 2 * FIRST_RINGS;
 
-/// Russian roulette threshold on P_00 for adjoint paths (eq. 54): below it a path
+/// Russian roulette threshold on P_00 for adjoint paths (eq. 55): below it a path
 /// survives with probability P_00 / ADJOINT_ROULETTE and is divided by it. Lower than
 /// the forward walks' [`super::ROULETTE`]: measured on the paper room (a = 0, ρ_d = 0.5), 0.5
 /// spent over half the variance on the roulette of the third and later vertices, and
@@ -147,7 +147,7 @@ pub const FIRST_STRATA: usize = 2 * FIRST_RINGS;
 pub const ADJOINT_ROULETTE: f64 = 0.1;
 
 /// A cosine-distributed direction (x, y, z) about (t, n × t, n) that lies in stratum
-/// `ring` × `half` of Malley's unit disk (eq. 53): r² = x² + y² uniform in
+/// `ring` × `half` of Malley's unit disk (eq. 54): r² = x² + y² uniform in
 /// [ring, ring + 1) / FIRST_RINGS, the angle uniform in [π·half, π·(half + 1)). A
 /// uniform disk point has r² uniform on [0, 1) independent of its angle, so the
 /// remapped r² and the folded angle are uniform in the stratum.
@@ -330,7 +330,7 @@ impl Ctx<'_> {
         (vertices, connections, capped)
     }
 
-    /// The adjoint estimate of one walk at detector `d` (docs/model.md eqs. 39–41, 53):
+    /// The adjoint estimate of one walk at detector `d` (docs/model.md eqs. 39–41, 54):
     /// its direct term and [`FIRST_STRATA`] first segments; in the combined estimator
     /// only the part nearer than δ to the detector (eq. 42).
     fn adjoint_path(&self, d: usize, rng: &mut Pcg64, out: &mut Stokes) -> (u64, u64, bool) {
@@ -367,7 +367,7 @@ impl Ctx<'_> {
             }
         }
 
-        // The first segments (eq. 53): one cosine direction about n_d in each of the K
+        // The first segments (eq. 54): one cosine direction about n_d in each of the K
         // strata (density k(r_d, r_1) within it, P_1 = R(φ(r_d, r_1))), the first
         // vertex's terms of each weighted 1/K, the rest of the path continued from one of
         // them, chosen uniformly, at weight 1.
@@ -527,7 +527,7 @@ impl Ctx<'_> {
 mod tests {
     use super::*;
 
-    /// Each stratum of eq. 53 gets unit directions with r² = x² + y² in its ring, y on its
+    /// Each stratum of eq. 54 gets unit directions with r² = x² + y² in its ring, y on its
     /// half's side, and the ring's mean cosine: with r² uniform on [i/2, (i+1)/2),
     /// E[z] = 2 ∫ sqrt(1 − u) du = (4/3)((1 − i/2)^1.5 − (1/2 − i/2)^1.5), i.e. 0.861929
     /// and 0.471405; pooled, the cosine distribution's 2/3. Tolerance: z has standard
