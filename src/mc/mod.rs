@@ -711,6 +711,17 @@ impl<'a> Ctx<'a> {
         rng: &mut Pcg64,
     ) -> Option<(SurfacePoint<'_>, usize)> {
         let dir = cosine_direction(from.normal, from.tangent, rng);
+        self.trace(from, dir)
+    }
+
+    /// The vertex where the ray from `from` in direction `dir` (unit) first meets a
+    /// part, put back onto that part's plane (see [`Ctx::next_vertex`]).
+    #[inline]
+    pub(crate) fn trace(
+        &self,
+        from: &SurfacePoint,
+        dir: DVec3,
+    ) -> Option<(SurfacePoint<'_>, usize)> {
         let hit = self.geom.closest_hit(from.position, dir, from.on)?;
         let part = &self.scene.parts[hit.part];
         let point = hit.point - part.normal * part.region.plane_distance(hit.point);
@@ -737,11 +748,34 @@ impl<'a> Ctx<'a> {
     }
 
     /// A uniform point of luminaire `i` as the source end of a link (it lies on the
-    /// parts it is set in, which never shadow it).
+    /// parts it is set in, which never shadow it). A full disk is sampled by rejection
+    /// from its bounding square (uniform by area, as `Region::point`, without the
+    /// trigonometry of the polar map: the adjoint paths draw one per vertex).
     pub(crate) fn luminaire_point(&self, i: usize, rng: &mut Pcg64) -> SurfacePoint<'_> {
         let l = &self.scene.luminaires[i];
+        let position = match l.region {
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } if r0 == 0.0 && th0 == 0.0 && th1 == std::f64::consts::TAU => {
+                let (x, y) = loop {
+                    let x = 2.0 * uniform(rng) - 1.0;
+                    let y = 2.0 * uniform(rng) - 1.0;
+                    if x * x + y * y < 1.0 {
+                        break (x, y);
+                    }
+                };
+                center + (u * x + v * y) * r1
+            }
+            _ => l.region.point(uniform(rng), uniform(rng)),
+        };
         SurfacePoint {
-            position: l.region.point(uniform(rng), uniform(rng)),
+            position,
             normal: l.normal,
             tangent: l.tangent,
             on: &l.on_parts,
@@ -847,11 +881,10 @@ impl<'a> Ctx<'a> {
                 capped |= nodes > MAX_COLLISIONS;
             }
             if self.adjoint.is_some() {
-                let (vertices, e) = self.adjoint_paths(&mut rng, &mut acc);
+                let (vertices, e, c) = self.adjoint_paths(&mut rng, &mut acc);
                 collisions += vertices;
                 estimates += e;
-                // A capped path of one detector has more vertices than the cap.
-                capped |= vertices > MAX_COLLISIONS;
+                capped |= c;
             }
             // The near detectors' direct terms, whatever the estimator (eq. 50).
             for p in &self.near_pairs {
