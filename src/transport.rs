@@ -129,10 +129,17 @@ fn ends(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Ends> {
 }
 
 impl Ends {
-    /// k without Θ (eq. 20).
-    #[inline]
-    fn kernel(&self) -> f64 {
-        self.cos_src * self.cos_recv * FRAC_1_PI / (self.r2 * self.r2)
+    /// k without Θ (eq. 20), the incidence cosine at r and |d|. One division (1/|d|², in
+    /// parallel with the square root) serves both k and the cosine.
+    #[inline(always)]
+    fn kernel_cos_len(&self) -> (f64, f64, f64) {
+        let inv_r2 = 1.0 / self.r2;
+        let len = self.r2.sqrt();
+        (
+            self.cos_src * self.cos_recv * FRAC_1_PI * (inv_r2 * inv_r2),
+            self.cos_recv * len * inv_r2,
+            len,
+        )
     }
 }
 
@@ -141,7 +148,8 @@ impl Ends {
 #[inline]
 pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
     let e = ends(recv, src)?;
-    Some((e.kernel(), e.cos_recv / e.r2.sqrt()))
+    let (k, cos_i, _) = e.kernel_cos_len();
+    Some((k, cos_i))
 }
 
 /// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
@@ -169,13 +177,13 @@ pub fn detector_link(
 
 /// [`link`] with the receiving end's frame given by (`pole`, `tangent`) in place of its
 /// (normal, tangent).
-#[inline]
+#[inline(always)]
 fn link_into(recv: &SurfacePoint, pole: DVec3, tangent: DVec3, src: &SurfacePoint) -> Option<Link> {
     let e = ends(recv, src)?;
-    let len = e.r2.sqrt();
+    let (kernel, cos_incidence, len) = e.kernel_cos_len();
     Some(Link {
-        kernel: e.kernel(),
-        cos_incidence: e.cos_recv / len,
+        kernel,
+        cos_incidence,
         // Exit frame at r' → incidence frame at r (eq. 8), or a detector's frame (eq. 47).
         rotation: meridian_rotation_with(src.normal, src.tangent, pole, tangent, e.d, e.r2, len),
     })
@@ -191,15 +199,44 @@ pub fn reflection_block(
     direction: Direction,
     link: &Link,
 ) -> Mueller {
-    let m = material.reflection(link.cos_incidence, polarization);
     let block = match polarization {
-        Polarization::Scalar => m,
-        Polarization::Polarized => link.rotation.right_multiply(&m),
+        Polarization::Scalar => material.reflection(link.cos_incidence, polarization),
+        Polarization::Polarized => reflection_rotated(material, link),
     };
     match direction {
         Direction::Forward => block,
         Direction::Adjoint => block.transpose(),
     }
+}
+
+/// ρ(θi)·R(φ) written out (eqs. 14, 16 and 7): with the Fresnel entries (A, B, C, S),
+/// w_F = a, w_L = (1 − a)ρ_d and R(φ) = (cos 2φ, sin 2φ) = (c, s),
+///
+///   [[w_F A + w_L, w_F B c, w_F B s, 0],
+///    [w_F B,       w_F A c, w_F A s, 0],
+///    [0,          −w_F C s, w_F C c, −w_F S],
+///    [0,          −w_F S s, w_F S c,  w_F C]],
+///
+/// the same numbers as `rotation.right_multiply(&material.reflection_matrix(cos θi))`
+/// without the zero products.
+#[inline]
+fn reflection_rotated(material: &Material, link: &Link) -> Mueller {
+    let (w_f, w_l) = material.mix_weights();
+    if w_f == 0.0 {
+        // ρ_d·E11·R(φ) = ρ_d·E11.
+        let mut m = Mueller::zeros();
+        m[(0, 0)] = w_l;
+        return m;
+    }
+    let e = material.fresnel_entries(link.cos_incidence);
+    let (a, b, c, s) = (e.a * w_f, e.b * w_f, e.c * w_f, e.s * w_f);
+    let (rc, rs) = (link.rotation.cos2, link.rotation.sin2);
+    Mueller::new(
+        a + w_l, b * rc, b * rs, 0.0, //
+        b, a * rc, a * rs, 0.0, //
+        0.0, -c * rs, c * rc, -s, //
+        0.0, -s * rs, s * rc, c,
+    )
 }
 
 /// The intensity part of a transfer into `response` along a link of kernel `k` and

@@ -86,16 +86,18 @@ pub fn meridian_rotation_with(
         return fallback();
     }
     // c ∝ s1·s2 and s ∝ (s1 × s2)·d̂, both from the cross products (eq. 8 without its
-    // cancellation); c² + s² = |c1|²|c2|² > 0 here.
-    let c = c1.dot(c2);
-    let s = c1.cross(c2).dot(d) / len;
+    // cancellation); c² + s² = |c1|²|c2|² > 0 here. Both are scaled by |d| (c·|d| and
+    // (c1 × c2)·d), which cancels in the ratios, so that one division serves both.
+    let c = c1.dot(c2) * len;
+    let s = c1.cross(c2).dot(d);
     let n = c * c + s * s;
     if !(n > 0.0 && n.is_finite()) {
         return fallback();
     }
+    let inv = 1.0 / n;
     Rotator {
-        cos2: (c * c - s * s) / n,
-        sin2: 2.0 * c * s / n,
+        cos2: (c * c - s * s) * inv,
+        sin2: 2.0 * c * s * inv,
     }
 }
 

@@ -5,9 +5,31 @@
 //! result is the Stokes radiosity contribution in the exit meridian frame of whatever
 //! direction the light leaves in.
 
-use crate::optics::fresnel;
+use crate::optics::fresnel::{self, FresnelEntries, FresnelTable};
 use crate::optics::stokes::{Mueller, Stokes};
 use crate::optics::Polarization;
+use std::sync::{Arc, OnceLock};
+
+/// The [`FresnelTable`] of a material, built on first use (eq. 53). Derived data: it
+/// compares equal whatever it holds, and a table whose (n, k) is no longer the
+/// material's (the fields were changed after it was built) is not used.
+#[derive(Clone, Default)]
+pub struct FresnelCache(OnceLock<Arc<FresnelTable>>);
+
+impl PartialEq for FresnelCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for FresnelCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0.get() {
+            Some(t) => write!(f, "FresnelCache({} pieces)", t.pieces().0),
+            None => write!(f, "FresnelCache(not built)"),
+        }
+    }
+}
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
@@ -21,6 +43,8 @@ pub struct Material {
     pub ior_k: f64,
     /// Own Lambertian Stokes exitance B_e (flux per area, in the exit frames); zero if none.
     pub exitance: Stokes,
+    /// The tabulated Fresnel entries of (ior_n, ior_k) (eq. 53); `Default::default()`.
+    pub fresnel: FresnelCache,
 }
 
 impl Material {
@@ -32,6 +56,37 @@ impl Material {
             ior_n,
             ior_k,
             exitance: Stokes::zeros(),
+            fresnel: FresnelCache::default(),
+        }
+    }
+
+    /// The Fresnel table of this material's η, built on first use.
+    pub fn fresnel_table(&self) -> &FresnelTable {
+        self.fresnel
+            .0
+            .get_or_init(|| Arc::new(FresnelTable::new(self.ior_n, self.ior_k)))
+    }
+
+    /// The Fresnel entries (A, B, C, S) at cos θi = `cos_i`: from the table (eq. 53,
+    /// within 1e-9 of eq. 14), or exactly if the table was built for another η.
+    #[inline]
+    pub fn fresnel_entries(&self, cos_i: f64) -> FresnelEntries {
+        let t = self.fresnel_table();
+        if t.ior() == (self.ior_n, self.ior_k.abs()) {
+            t.entries(cos_i)
+        } else {
+            fresnel::entries(cos_i, self.ior_n, self.ior_k)
+        }
+    }
+
+    /// The unpolarized Fresnel reflectance A(θi), as [`Material::fresnel_entries`].
+    #[inline]
+    pub fn fresnel_reflectance(&self, cos_i: f64) -> f64 {
+        let t = self.fresnel_table();
+        if t.ior() == (self.ior_n, self.ior_k.abs()) {
+            t.reflectance(cos_i)
+        } else {
+            fresnel::reflectance(cos_i, self.ior_n, self.ior_k)
         }
     }
 
@@ -48,7 +103,7 @@ impl Material {
     pub fn reflection_matrix(&self, cos_i: f64) -> Mueller {
         let (w_f, w_l) = self.mix_weights();
         let mut m = if w_f > 0.0 {
-            fresnel::mueller(cos_i, self.ior_n, self.ior_k) * w_f
+            self.fresnel_entries(cos_i).matrix() * w_f
         } else {
             Mueller::zeros()
         };
@@ -60,7 +115,7 @@ impl Material {
     pub fn reflectance_scalar(&self, cos_i: f64) -> f64 {
         let (w_f, w_l) = self.mix_weights();
         let f = if w_f > 0.0 {
-            fresnel::reflectance(cos_i, self.ior_n, self.ior_k)
+            self.fresnel_reflectance(cos_i)
         } else {
             0.0
         };
