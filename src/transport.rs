@@ -220,6 +220,7 @@ pub fn reflection_block(
 /// the same numbers as `rotation.right_multiply(&material.reflection_matrix(cos θi))`
 /// without the zero products.
 #[inline]
+#[rustfmt::skip]
 fn reflection_rotated(material: &Material, link: &Link) -> Mueller {
     let (w_f, w_l) = material.mix_weights();
     if w_f == 0.0 {

@@ -30,7 +30,9 @@ const INDICES: [(f64, f64); 12] = [
 /// about the Brewster cosine 1/sqrt(1 + n²) and about the branch point sqrt(1 − n²),
 /// and the breakpoints k·2^-14 themselves with their neighbours.
 fn samples(n: f64) -> Vec<f64> {
-    let mut c: Vec<f64> = (1..=200_000).map(|i| i as f64 / 200_000.0 - 1.3e-7).collect();
+    let mut c: Vec<f64> = (1..=200_000)
+        .map(|i| i as f64 / 200_000.0 - 1.3e-7)
+        .collect();
     c.extend((0..=1500).map(|i| 10f64.powf(-15.0 * i as f64 / 1500.0)));
     for centre in [1.0 / (1.0 + n * n).sqrt(), (1.0 - n * n).max(0.0).sqrt()] {
         c.extend((-2000..=2000).map(|i| centre * (1.0 + i as f64 * 1e-4)));
@@ -82,9 +84,19 @@ fn table_matches_the_exact_entries_to_1e_9() {
 /// The common materials need no exact fallback: the table is what is evaluated.
 #[test]
 fn common_materials_are_wholly_tabulated() {
-    for (n, k) in [(1.5, 0.0), (1.33, 0.0), (1e3, 0.0), (0.2, 3.5), (0.05, 4.0), (2.5, 0.5)] {
+    for (n, k) in [
+        (1.5, 0.0),
+        (1.33, 0.0),
+        (1e3, 0.0),
+        (0.2, 3.5),
+        (0.05, 4.0),
+        (2.5, 0.5),
+    ] {
         let (pieces, exact) = FresnelTable::new(n, k).pieces();
-        assert_eq!(exact, 0, "n = {n}, k = {k}: {exact} of {pieces} pieces exact");
+        assert_eq!(
+            exact, 0,
+            "n = {n}, k = {k}: {exact} of {pieces} pieces exact"
+        );
         assert!(pieces <= 200, "n = {n}, k = {k}: {pieces} pieces");
     }
 }
@@ -173,7 +185,11 @@ fn reflection_block_is_the_rotated_material_matrix() {
                 .right_multiply(&m.reflection_matrix(l.cos_incidence));
             for dir in [Direction::Forward, Direction::Adjoint] {
                 let got = reflection_block(&m, Polarization::Polarized, dir, &l);
-                let want = if dir == Direction::Forward { want } else { want.transpose() };
+                let want = if dir == Direction::Forward {
+                    want
+                } else {
+                    want.transpose()
+                };
                 assert!((got - want).abs().max() <= 1e-15, "{} at t = {t}", m.name);
             }
             // A polarizing material mixes Q and U, so the comparison can fail.

@@ -321,7 +321,11 @@ impl Piece {
             for l in 0..4 {
                 // A NaN (which `entries` never gives on (0, 1]) must not pass.
                 let d = (v[l] - want[l]).abs();
-                err = if d.is_nan() { f64::INFINITY } else { err.max(d) };
+                err = if d.is_nan() {
+                    f64::INFINITY
+                } else {
+                    err.max(d)
+                };
             }
         }
         (piece, err)
