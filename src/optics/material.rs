@@ -31,7 +31,7 @@ impl std::fmt::Debug for FresnelCache {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct Material {
     pub name: String,
     /// Lambertian reflectance ρ_d ∈ [0, 1].
@@ -45,6 +45,22 @@ pub struct Material {
     pub exitance: Stokes,
     /// The tabulated Fresnel entries of (ior_n, ior_k) (eq. 53); `Default::default()`.
     pub fresnel: FresnelCache,
+}
+
+/// The derived format without the table: scene fingerprints (`report::records`) hash
+/// this, and must not depend on whether a table has been built yet, nor differ from those
+/// of runs made before the table existed.
+impl std::fmt::Debug for Material {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Material")
+            .field("name", &self.name)
+            .field("lambert", &self.lambert)
+            .field("fresnel_fraction", &self.fresnel_fraction)
+            .field("ior_n", &self.ior_n)
+            .field("ior_k", &self.ior_k)
+            .field("exitance", &self.exitance)
+            .finish()
+    }
 }
 
 impl Material {
