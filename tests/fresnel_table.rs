@@ -45,18 +45,35 @@ fn samples(n: f64) -> Vec<f64> {
     c
 }
 
-/// max over the samples and the four entries of |table − exact|.
+/// The larger of two errors, NaN if either is (f64::max would drop a NaN).
+fn worse(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
+/// max over the samples and the four entries of |table − exact| (NaN if any is NaN), and
+/// where it is largest.
 fn max_error(t: &FresnelTable, n: f64, k: f64) -> (f64, f64) {
     let mut worst = (0.0, 0.0);
     for c in samples(n) {
         let (x, y) = (t.entries(c), fresnel::entries(c, n, k));
-        let e = [x.a - y.a, x.b - y.b, x.c - y.c, x.s - y.s]
-            .iter()
-            .fold(0.0f64, |m, d| m.max(d.abs()));
-        let r = (t.reflectance(c) - y.a).abs();
-        let e = e.max(r);
-        if !(e <= worst.0) {
+        let e = [
+            x.a - y.a,
+            x.b - y.b,
+            x.c - y.c,
+            x.s - y.s,
+            t.reflectance(c) - y.a,
+        ]
+        .iter()
+        .fold(0.0f64, |m, d| worse(m, d.abs()));
+        if e.is_nan() || e > worst.0 {
             worst = (e, c);
+            if e.is_nan() {
+                break;
+            }
         }
     }
     worst

@@ -203,11 +203,11 @@ impl FresnelTable {
         &self.pieces[self.index[cell] as usize]
     }
 
-    /// (A, B, C, S) at cos θi = `cos_i`, as [`entries`] (to 1e-9; identity at grazing
-    /// incidence, NaN for NaN).
+    /// (A, B, C, S) at cos θi = `cos_i`, as [`entries`] (to 1e-9; at cos θi ≤ 0 or NaN,
+    /// [`entries`] itself).
     #[inline]
     pub fn entries(&self, cos_i: f64) -> FresnelEntries {
-        if !(cos_i > 0.0) {
+        if cos_i.is_nan() || cos_i <= 0.0 {
             return entries(cos_i, self.n, self.k);
         }
         let c = cos_i.min(1.0);
@@ -233,7 +233,7 @@ impl FresnelTable {
     /// A = (Rs + Rp)/2 alone (the unpolarized reflectance), as [`reflectance`].
     #[inline]
     pub fn reflectance(&self, cos_i: f64) -> f64 {
-        if !(cos_i > 0.0) {
+        if cos_i.is_nan() || cos_i <= 0.0 {
             return reflectance(cos_i, self.n, self.k);
         }
         let c = cos_i.min(1.0);
@@ -272,8 +272,8 @@ impl Piece {
                 }
             }
         }
-        for l in 0..4 {
-            cheb[0][l] *= 0.5;
+        for a in cheb[0].iter_mut() {
+            *a *= 0.5;
         }
         // Monomial coefficients: T_0 = 1, T_1 = x, T_{m+1} = 2x T_m − T_{m−1}.
         let mut t_prev = [0.0; M];
