@@ -157,7 +157,7 @@ fn material_matrix_mixes_fresnel_and_lambert() {
     for &c in &[1.0, 0.5, 0.1] {
         let want =
             fresnel::mueller(c, 1.5, 0.0) * 0.3 + polarad::optics::stokes::e11() * (0.7 * 0.5);
-        // The material reads its Fresnel entries from its table (docs/model.md eq. 53),
+        // The material reads its Fresnel entries from its table (docs/model.md eq. 56),
         // within 1e-9 of eq. 14: times a = 0.3, 3e-10.
         assert_relative_eq!(m.reflection_matrix(c), want, epsilon = 3e-10);
         assert_relative_eq!(m.reflectance_scalar(c), want[(0, 0)], epsilon = 3e-10);
@@ -198,7 +198,7 @@ proptest! {
         let m = Material::new("p", rho, a, n, k);
         let out = m.reflection_matrix(cos) * Rotator::from_angle(phi).apply(&s);
         // Rounding of a few operations on O(1) numbers: 1e-12 relative; plus the Fresnel
-        // table (docs/model.md eq. 53): each entry within 1e-9 of eq. 14, and each output
+        // table (docs/model.md eq. 56): each entry within 1e-9 of eq. 14, and each output
         // component takes two entries times components ≤ I, so 2e-9·I on I and on each of
         // Q, U, V (≤ 2e-9·sqrt(3)·I on their norm): 6e-9 relative in all.
         let tol = 1e-12 + 6e-9;

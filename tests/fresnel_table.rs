@@ -1,4 +1,4 @@
-//! The tabulated Fresnel entries (docs/model.md eq. 53) against the exact formula
+//! The tabulated Fresnel entries (docs/model.md eq. 56) against the exact formula
 //! (eq. 14): within 1e-9 everywhere on (0, 1], for dielectrics, conductors and extreme
 //! indices, and the check can fail (a coarse table is caught).
 
@@ -79,7 +79,7 @@ fn max_error(t: &FresnelTable, n: f64, k: f64) -> (f64, f64) {
     worst
 }
 
-/// The table promises 1e-9 (eq. 53): each piece is accepted at 1e-10 on 33 check points,
+/// The table promises 1e-9 (eq. 56): each piece is accepted at 1e-10 on 33 check points,
 /// and between them the error of a degree-7 interpolant that met 1e-10 at a spacing of
 /// width/32 is of the same order (it is a smooth function of the same degree); the
 /// rounding of the evaluation is ~1e-15.

@@ -84,7 +84,7 @@ pub const TABLE_DEGREE: usize = 7;
 /// Largest refinement level of [`FresnelTable`]: pieces are at least 2^-14 wide in cos θi.
 pub const TABLE_MAX_LEVEL: u32 = 14;
 /// The a-posteriori error every piece of [`FresnelTable`] must meet at its check points
-/// (10× below the 1e-9 the table promises between them; docs/model.md eq. 53).
+/// (10× below the 1e-9 the table promises between them; docs/model.md eq. 56).
 pub const TABLE_TOLERANCE: f64 = 1e-10;
 
 /// One polynomial piece on [lo, lo + width] in cos θi: the four entries (A, B, C, S) as
@@ -100,7 +100,7 @@ struct Piece {
 }
 
 /// The Fresnel entries (A, B, C, S) of one index of refraction η = n + ik, tabulated in
-/// cos θi ∈ (0, 1] (docs/model.md eq. 53): piecewise Chebyshev interpolants of degree
+/// cos θi ∈ (0, 1] (docs/model.md eq. 56): piecewise Chebyshev interpolants of degree
 /// [`TABLE_DEGREE`] on dyadic intervals, each interval halved until the interpolant
 /// matches [`entries`] to [`TABLE_TOLERANCE`] at 4(degree + 1) + 1 evenly spaced check
 /// points (endpoints included). The functions are analytic on [0, 1] except at a branch

@@ -10,7 +10,7 @@ use crate::optics::stokes::{Mueller, Stokes};
 use crate::optics::Polarization;
 use std::sync::{Arc, OnceLock};
 
-/// The [`FresnelTable`] of a material, built on first use (eq. 53). Derived data: it
+/// The [`FresnelTable`] of a material, built on first use (eq. 56). Derived data: it
 /// compares equal whatever it holds, and a table whose (n, k) is no longer the
 /// material's (the fields were changed after it was built) is not used.
 #[derive(Clone, Default)]
@@ -43,7 +43,7 @@ pub struct Material {
     pub ior_k: f64,
     /// Own Lambertian Stokes exitance B_e (flux per area, in the exit frames); zero if none.
     pub exitance: Stokes,
-    /// The tabulated Fresnel entries of (ior_n, ior_k) (eq. 53); `Default::default()`.
+    /// The tabulated Fresnel entries of (ior_n, ior_k) (eq. 56); `Default::default()`.
     pub fresnel: FresnelCache,
 }
 
@@ -83,7 +83,7 @@ impl Material {
             .get_or_init(|| Arc::new(FresnelTable::new(self.ior_n, self.ior_k)))
     }
 
-    /// The Fresnel entries (A, B, C, S) at cos θi = `cos_i`: from the table (eq. 53,
+    /// The Fresnel entries (A, B, C, S) at cos θi = `cos_i`: from the table (eq. 56,
     /// within 1e-9 of eq. 14), or exactly if the table was built for another η.
     #[inline]
     pub fn fresnel_entries(&self, cos_i: f64) -> FresnelEntries {
