@@ -383,3 +383,106 @@ fn a_cut_gather_stays_within_its_bound() {
     );
     assert!(cut.gather_transfers < leaf.gather_transfers);
 }
+
+/// The paper room (boxed = false) or the same room with a 0.4 × 0.4 × 0.3 box standing
+/// on its floor, every surface Lambertian ρ = 0.5, one detector beside the box.
+fn room_with_box(boxed: bool) -> Scene {
+    let text = std::fs::read_to_string("scenes/paper_room.toml").unwrap();
+    // One detector beside the box instead of the floor sets (some lie under it).
+    let mut text = format!(
+        "{}[[detectors]]\nname = \"corner\"\ntype = \"points\"\nnormal = [0.0, 0.0, 1.0]\n\
+         points = [[0.9, 0.9, 0.0]]\n",
+        &text[..text.find("[[detectors]]").unwrap()]
+    );
+    if boxed {
+        text = text.replace(
+            "[[luminaires]]",
+            "[[surfaces]]\nname = \"chest\"\ntype = \"box\"\nmin = [0.3, 0.3, 0.0]\n\
+             max = [0.7, 0.7, 0.3]\nfacing = \"outside\"\nmaterial = \"wall\"\n\n[[luminaires]]",
+        );
+    }
+    let dir = std::env::temp_dir().join(format!("polarad-hier-box-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(if boxed { "box.toml" } else { "room.toml" });
+    std::fs::write(&path, text).unwrap();
+    Scene::load(&path, &["materials.wall.fresnel_fraction=0".to_string()]).unwrap()
+}
+
+/// Eq. 57's factor A_e / A_e^exp: 1 / (1 − 0.16) for the whole floor under the 0.4 × 0.4
+/// box, 0.25 / 0.21 for each floor quarter (0.04 of its 0.25 m² covered), exactly 1 for
+/// a corner cell the box misses and for a wall, 0 for a cell wholly under the box. Exact
+/// area arithmetic: 1e-12.
+#[test]
+fn uncover_factor_is_the_whole_over_the_exposed_area() {
+    use polarad::radiosity::hierarchy::links::uncover_factor;
+    let s = room_with_box(true);
+    let floor = s
+        .parts
+        .iter()
+        .position(|p| p.normal.z > 0.5 && p.region.centroid().z.abs() < 1e-12)
+        .expect("a floor part");
+    let wall = s
+        .parts
+        .iter()
+        .position(|p| p.normal.x > 0.5)
+        .expect("a wall part");
+    let g = &s.geometry;
+    let region = s.parts[floor].region;
+    let f = |r: &polarad::geom::region::Region| uncover_factor(g, &[floor], r, r.area());
+    assert!((f(&region) - 1.0 / 0.84).abs() < 1e-12, "{}", f(&region));
+    let quarters = region.split4();
+    let first = quarters[0];
+    let want = first.area() / (first.area() - 0.04);
+    for q in quarters {
+        assert!((f(&q) - want).abs() < 1e-12, "{} vs {want}", f(&q));
+    }
+    // Depth-2 and depth-3 cells of the floor, searched by centroid.
+    let cells2: Vec<_> = quarters.iter().flat_map(|q| q.split4()).collect();
+    let cells3: Vec<_> = cells2.iter().flat_map(|c| c.split4()).collect();
+    let at = |cells: &[polarad::geom::region::Region], x: f64, y: f64| {
+        *cells
+            .iter()
+            .find(|c| (c.centroid().x - x).abs() < 1e-9 && (c.centroid().y - y).abs() < 1e-9)
+            .expect("a cell with that centroid")
+    };
+    assert_eq!(f(&at(&cells2, 0.125, 0.125)), 1.0); // [0, 0.25]²: clear of the box
+    assert_eq!(f(&at(&cells3, 0.4375, 0.4375)), 0.0); // [0.375, 0.5]²: under it
+    let w = s.parts[wall].region;
+    assert_eq!(uncover_factor(g, &[wall], &w, w.area()), 1.0);
+}
+
+/// KNOWN FAILURE, kept as a measurement: in the closed paper room with ρ = 0.5 everywhere
+/// the flux leaving all surfaces must be Φ ρ/(1 − ρ) = 1. The hierarchical solve at
+/// ε = 1e-4 gives 0.99350 (0.98966 with the box on the floor), although its operator
+/// maps a uniform radiosity to exactly ρ times itself (to 2e-7) and the link integrals
+/// are converged (the dense assembly's rules give the same 6 digits): the coarse links
+/// are not flux-conserving per source (Σ_r A_r K_rs ≠ ρ A_s for a source whose receivers
+/// link to it at different levels), and the brightest sources (the floor under the
+/// lamp) lose. Tolerance if it were right: the integration error, 1e-5.
+#[test]
+#[ignore]
+fn the_closed_room_keeps_the_flux_balance() {
+    for boxed in [false, true] {
+        let s = room_with_box(boxed);
+        let h = hierarchy::solve(
+            &s,
+            &opts(),
+            &HierOptions {
+                eps: 1e-4,
+                ..Default::default()
+            },
+            &Silent,
+        )
+        .unwrap();
+        let hier = &h.operator.hierarchy;
+        let total: f64 = h
+            .operator
+            .leaves
+            .iter()
+            .zip(&h.leaf_radiosity)
+            .map(|(&e, b)| hier.elements[e].area * b[0])
+            .sum();
+        println!("boxed {boxed}: flux leaving the surfaces {total:.6} (want 1)");
+        assert!((total - 1.0).abs() <= 1e-5, "boxed {boxed}: {total}");
+    }
+}

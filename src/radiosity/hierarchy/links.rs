@@ -36,6 +36,7 @@
 
 use super::elements::Hierarchy;
 use crate::geom::bvh::Geometry;
+use crate::geom::region::Region;
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Stokes};
 use crate::radiosity::assembly::{region_from_source, Accuracy, Receiver, Source};
@@ -365,6 +366,12 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) 
         on: &son,
     };
     let check = visibility < 1.0 && !ctx.geometry().parts_clear(er.part, es.part);
+    // A source partly covered by a solid radiates its mean radiosity (which counts the
+    // covered part as 0, eq. 44) from its exposed part only: eq. 57's factor A_s/A_s^exp.
+    let uncover = uncover_factor(ctx.geometry(), &son, &es.region, es.area);
+    if uncover == 0.0 {
+        return Block::Intensity(0.0); // all covered: dropped by `make_links`
+    }
     let k = region_from_source(
         &recv,
         ctx.polarization,
@@ -372,10 +379,28 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) 
         ctx.geometry(),
         check,
         ctx.accuracy,
-    );
+    ) * uncover;
     if Response::Surface(material).intensity_only(ctx.polarization) {
         Block::Intensity(k[(0, 0)])
     } else {
         Block::Full(k)
+    }
+}
+
+/// A_e / A_e^exp (docs/model.md eq. 57): the whole area of an element over the area of its
+/// exposed part (the pieces `Geometry::exposed` leaves where solids stand on it); exactly 1
+/// for an uncovered element, 0 for an element covered whole.
+pub fn uncover_factor(geometry: &Geometry, on: &[usize], region: &Region, area: f64) -> f64 {
+    let pieces = geometry.exposed(on, region);
+    if let [only] = pieces.as_ref() {
+        if only == region {
+            return 1.0;
+        }
+    }
+    let exposed: f64 = pieces.iter().map(Region::area).sum();
+    if exposed > 0.0 {
+        area / exposed
+    } else {
+        0.0
     }
 }

@@ -445,6 +445,11 @@ fn gather(
                     tangent: hier.tangent(el),
                     on: &on,
                 };
+                // The element's mean radiosity leaves its exposed part only (eq. 57).
+                let uncover = links::uncover_factor(geom, &on, &element.region, element.area);
+                if uncover == 0.0 {
+                    continue;
+                }
                 let g = point_from_source(
                     &recv,
                     response,
@@ -453,7 +458,7 @@ fn gather(
                     geom,
                     !clear[part],
                     &opts.accuracy,
-                );
+                ) * uncover;
                 transfers += 1;
                 bound += spread[el] * g[(0, 0)].abs();
                 e += g * b_node[el];
