@@ -10,7 +10,7 @@
 //!
 //! A detector takes R(φ)·k, with no reflection matrix (eq. 22), R(φ) rotating into the
 //! detector's own frame ([`DetectorFrame`]: its incidence meridian frame, or the frame
-//! of a fixed axis, eqs. 10 and 46): [`detector_link`] forms that rotation, once, for
+//! of a fixed axis, eqs. 10 and 47–48): [`detector_link`] forms that rotation, once, for
 //! every solver and estimator (the gather, the forward local estimates, the adjoint
 //! paths' first factor and direct term). Θ (visibility) is the
 //! caller's business through [`crate::geom::bvh::Geometry::visible`], so that a solver may
@@ -201,43 +201,12 @@ pub fn reflection_block(
 ) -> Mueller {
     let block = match polarization {
         Polarization::Scalar => material.reflection(link.cos_incidence, polarization),
-        Polarization::Polarized => reflection_rotated(material, link),
+        Polarization::Polarized => material.reflection_rotated(link.cos_incidence, &link.rotation),
     };
     match direction {
         Direction::Forward => block,
         Direction::Adjoint => block.transpose(),
     }
-}
-
-/// ρ(θi)·R(φ) written out (eqs. 14, 16 and 7): with the Fresnel entries (A, B, C, S),
-/// w_F = a, w_L = (1 − a)ρ_d and R(φ) = (cos 2φ, sin 2φ) = (c, s),
-///
-///   [[w_F A + w_L, w_F B c, w_F B s, 0],
-///    [w_F B,       w_F A c, w_F A s, 0],
-///    [0,          −w_F C s, w_F C c, −w_F S],
-///    [0,          −w_F S s, w_F S c,  w_F C]],
-///
-/// the same numbers as `rotation.right_multiply(&material.reflection_matrix(cos θi))`
-/// without the zero products.
-#[inline]
-#[rustfmt::skip]
-fn reflection_rotated(material: &Material, link: &Link) -> Mueller {
-    let (w_f, w_l) = material.mix_weights();
-    if w_f == 0.0 {
-        // ρ_d·E11·R(φ) = ρ_d·E11.
-        let mut m = Mueller::zeros();
-        m[(0, 0)] = w_l;
-        return m;
-    }
-    let e = material.fresnel_entries(link.cos_incidence);
-    let (a, b, c, s) = (e.a * w_f, e.b * w_f, e.c * w_f, e.s * w_f);
-    let (rc, rs) = (link.rotation.cos2, link.rotation.sin2);
-    Mueller::new(
-        a + w_l, b * rc, b * rs, 0.0, //
-        b, a * rc, a * rs, 0.0, //
-        0.0, -c * rs, c * rc, -s, //
-        0.0, -s * rs, s * rc, c,
-    )
 }
 
 /// The intensity part of a transfer into `response` along a link of kernel `k` and

@@ -6,7 +6,7 @@
 //! direction the light leaves in.
 
 use crate::optics::fresnel::{self, FresnelEntries, FresnelTable};
-use crate::optics::stokes::{Mueller, Stokes};
+use crate::optics::stokes::{Mueller, Rotator, Stokes};
 use crate::optics::Polarization;
 use std::sync::{Arc, OnceLock};
 
@@ -83,26 +83,30 @@ impl Material {
             .get_or_init(|| Arc::new(FresnelTable::new(self.ior_n, self.ior_k)))
     }
 
+    /// The table, if it is still this material's (the fields may have been changed
+    /// after it was built; then the exact formula is used).
+    #[inline]
+    fn current_table(&self) -> Option<&FresnelTable> {
+        let t = self.fresnel_table();
+        (t.ior() == (self.ior_n, self.ior_k.abs())).then_some(t)
+    }
+
     /// The Fresnel entries (A, B, C, S) at cos θi = `cos_i`: from the table (eq. 56,
     /// within 1e-9 of eq. 14), or exactly if the table was built for another η.
     #[inline]
     pub fn fresnel_entries(&self, cos_i: f64) -> FresnelEntries {
-        let t = self.fresnel_table();
-        if t.ior() == (self.ior_n, self.ior_k.abs()) {
-            t.entries(cos_i)
-        } else {
-            fresnel::entries(cos_i, self.ior_n, self.ior_k)
+        match self.current_table() {
+            Some(t) => t.entries(cos_i),
+            None => fresnel::entries(cos_i, self.ior_n, self.ior_k),
         }
     }
 
     /// The unpolarized Fresnel reflectance A(θi), as [`Material::fresnel_entries`].
     #[inline]
     pub fn fresnel_reflectance(&self, cos_i: f64) -> f64 {
-        let t = self.fresnel_table();
-        if t.ior() == (self.ior_n, self.ior_k.abs()) {
-            t.reflectance(cos_i)
-        } else {
-            fresnel::reflectance(cos_i, self.ior_n, self.ior_k)
+        match self.current_table() {
+            Some(t) => t.reflectance(cos_i),
+            None => fresnel::reflectance(cos_i, self.ior_n, self.ior_k),
         }
     }
 
@@ -115,16 +119,42 @@ impl Material {
         (a, (1.0 - a) * self.lambert)
     }
 
-    /// The reflection matrix ρ(θi) at cos θi = `cos_i` (eq. 16).
+    /// The reflection matrix ρ(θi) at cos θi = `cos_i` (eq. 16): [`Material::reflection_rotated`]
+    /// with no rotation.
     pub fn reflection_matrix(&self, cos_i: f64) -> Mueller {
+        self.reflection_rotated(cos_i, &Rotator::IDENTITY)
+    }
+
+    /// ρ(θi)·R(φ) written out (eqs. 14, 16 and 7), the one place the Fresnel and
+    /// Lambertian parts are mixed into a matrix: with the Fresnel entries (A, B, C, S),
+    /// w_F = a, w_L = (1 − a)ρ_d and R(φ) = (cos 2φ, sin 2φ) = (c, s),
+    ///
+    ///   [[w_F A + w_L, w_F B c, w_F B s, 0],
+    ///    [w_F B,       w_F A c, w_F A s, 0],
+    ///    [0,          −w_F C s, w_F C c, −w_F S],
+    ///    [0,          −w_F S s, w_F S c,  w_F C]],
+    ///
+    /// the numbers of `rotation.right_multiply(&(w_F M_F + w_L E11))` without the zero
+    /// products.
+    #[inline]
+    #[rustfmt::skip]
+    pub fn reflection_rotated(&self, cos_i: f64, rotation: &Rotator) -> Mueller {
         let (w_f, w_l) = self.mix_weights();
-        let mut m = if w_f > 0.0 {
-            self.fresnel_entries(cos_i).matrix() * w_f
-        } else {
-            Mueller::zeros()
-        };
-        m[(0, 0)] += w_l;
-        m
+        if w_f <= 0.0 {
+            // ρ_d·E11·R(φ) = ρ_d·E11.
+            let mut m = Mueller::zeros();
+            m[(0, 0)] = w_l;
+            return m;
+        }
+        let e = self.fresnel_entries(cos_i);
+        let (a, b, c, s) = (e.a * w_f, e.b * w_f, e.c * w_f, e.s * w_f);
+        let (rc, rs) = (rotation.cos2, rotation.sin2);
+        Mueller::new(
+            a + w_l, b * rc, b * rs, 0.0, //
+            b, a * rc, a * rs, 0.0, //
+            0.0, -c * rs, c * rc, -s, //
+            0.0, -s * rs, s * rc, c,
+        )
     }
 
     /// The polarization-blind variant: ρ11 = a·A(θi) + (1 − a)·ρ_d (eq. 17).
