@@ -58,7 +58,7 @@
 //! bounded weights, so the variance is finite for every detector, on a wall or in a
 //! corner included. δ = [`COMBINED_SPLIT`] × the scene's size.
 
-use super::{luminaire_point_clear, scene_scale, uniform, Ctx, MAX_COLLISIONS};
+use super::{luminaire_point_clear, scene_scale, uniform, unit_disk_point, Ctx, MAX_COLLISIONS};
 use crate::optics::stokes::{Mueller, Rotator, Stokes};
 use crate::transport::{
     detector_block, detector_link, detector_response, intensity_transfer, kernel, link,
@@ -106,6 +106,11 @@ pub const COMBINED_SPLIT: f64 = 0.1;
 
 /// Unpolarized light of unit intensity.
 const E0: Stokes = Stokes::new(1.0, 0.0, 0.0, 0.0);
+
+/// Q = U = V = 0 exactly.
+fn is_unpolarized(s: &Stokes) -> bool {
+    s.fixed_rows::<3>(1).iter().all(|&c| c == 0.0)
+}
 
 /// A luminaire as the adjoint walks see it.
 struct Lum {
@@ -164,19 +169,6 @@ fn stratum_direction(rng: &mut Pcg64, ring: usize, half: usize) -> (f64, f64, f6
     (x * f, y * f, (1.0 - r2).max(0.0).sqrt())
 }
 
-/// A uniform point (x, y) of the unit disk with q = x² + y² > 0, by rejection.
-#[inline]
-fn unit_disk_point(rng: &mut Pcg64) -> (f64, f64, f64) {
-    loop {
-        let x = 2.0 * uniform(rng) - 1.0;
-        let y = 2.0 * uniform(rng) - 1.0;
-        let q = x * x + y * y;
-        if q < 1.0 && q > 0.0 {
-            return (x, y, q);
-        }
-    }
-}
-
 impl Setup {
     pub(super) fn new(ctx: &Ctx) -> Setup {
         let scene = ctx.scene;
@@ -195,7 +187,7 @@ impl Setup {
                 Lum {
                     index,
                     emission,
-                    unpolarized: emission.fixed_rows::<3>(1).iter().all(|&c| c == 0.0),
+                    unpolarized: is_unpolarized(&emission),
                 }
             })
             .collect();
@@ -237,7 +229,7 @@ impl Setup {
         let plain_arrival = intensity_only
             .iter()
             .zip(&emission)
-            .map(|(&i, e)| i && e.fixed_rows::<3>(1).iter().all(|&c| c == 0.0))
+            .map(|(&i, e)| i && is_unpolarized(e))
             .collect();
         Setup {
             lums,

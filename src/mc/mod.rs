@@ -459,15 +459,15 @@ impl<'a> Ctx<'a> {
             }
             let (c, reach) = (l.region.centroid(), NEAR_FIELD * l.region.diameter());
             let anchor = l.region.anchor();
+            let state = if opts.polarization.is_scalar() {
+                unpolarized
+            } else {
+                l.stokes / l.stokes[0]
+            };
             for (d, det) in scene.detectors.iter().enumerate() {
                 if (det.position - c).length() < reach
                     && (det.position - anchor).dot(l.normal) > 0.0
                 {
-                    let state = if opts.polarization.is_scalar() {
-                        unpolarized
-                    } else {
-                        l.stokes / l.stokes[0]
-                    };
                     near_pairs.push(NearPair {
                         detector: d as u32,
                         luminaire: li as u32,
@@ -541,19 +541,28 @@ fn block_rng(seed: u64, b: u64) -> Pcg64 {
     )
 }
 
+/// A uniform point (x, y) of the open unit disk and q = x² + y² > 0, by rejection from
+/// the square [−1, 1)² (no trigonometry): the one disk sampler of the walks (cosine
+/// directions, full-disk luminaire points, the adjoint's stratified first directions).
+/// q = 0, excluded so that callers may divide by it, has probability 2^-106.
+#[inline]
+pub(crate) fn unit_disk_point(rng: &mut Pcg64) -> (f64, f64, f64) {
+    loop {
+        let x = 2.0 * uniform(rng) - 1.0;
+        let y = 2.0 * uniform(rng) - 1.0;
+        let q = x * x + y * y;
+        if q < 1.0 && q > 0.0 {
+            return (x, y, q);
+        }
+    }
+}
+
 /// A cosine-distributed unit direction about `n` (t a unit tangent ⊥ n): a point uniform
 /// on the unit disk of the tangent plane (by rejection, no trigonometry) lifted onto the
 /// hemisphere (Malley's method).
 #[inline]
 fn cosine_direction(n: DVec3, t: DVec3, rng: &mut Pcg64) -> DVec3 {
-    let (x, y, r2) = loop {
-        let x = 2.0 * uniform(rng) - 1.0;
-        let y = 2.0 * uniform(rng) - 1.0;
-        let r2 = x * x + y * y;
-        if r2 < 1.0 {
-            break (x, y, r2);
-        }
-    };
+    let (x, y, r2) = unit_disk_point(rng);
     let b = n.cross(t);
     t * x + b * y + n * (1.0 - r2).sqrt()
 }
@@ -763,13 +772,7 @@ impl<'a> Ctx<'a> {
                 th0,
                 th1,
             } if r0 == 0.0 && th0 == 0.0 && th1 == std::f64::consts::TAU => {
-                let (x, y) = loop {
-                    let x = 2.0 * uniform(rng) - 1.0;
-                    let y = 2.0 * uniform(rng) - 1.0;
-                    if x * x + y * y < 1.0 {
-                        break (x, y);
-                    }
-                };
+                let (x, y, _) = unit_disk_point(rng);
                 center + (u * x + v * y) * r1
             }
             _ => l.region.point(uniform(rng), uniform(rng)),
