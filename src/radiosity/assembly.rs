@@ -283,6 +283,7 @@ pub fn point_from_source_counted(
         response,
         polarization,
         src,
+        &geometry.exposed(src.on, &src.region),
         geometry,
         check_visibility,
         acc,
@@ -301,13 +302,16 @@ struct Cut {
     unresolved: f64,
 }
 
-/// The integral over the source with at most `allowance` cells (cells added to `work`).
+/// The integral over the source with at most `allowance` cells (cells added to `work`),
+/// over `exposed`, the source's exposed pieces (`Geometry::exposed`: Θ = 0 where a solid
+/// covers it, eq. 52), found once by the caller for all its receiver points.
 #[allow(clippy::too_many_arguments)]
 fn point_within(
     recv: &SurfacePoint,
     response: Response,
     polarization: Polarization,
     src: &Source,
+    exposed: &[Region],
     geometry: &Geometry,
     check_visibility: bool,
     acc: &Accuracy,
@@ -321,8 +325,7 @@ fn point_within(
     };
     let mut budget = allowance.max(1);
     let mut cut = Cut::default();
-    // Only the source's exposed part: Θ = 0 where a solid covers it (eq. 52).
-    for piece in geometry.exposed(src.on, &src.region).iter() {
+    for piece in exposed {
         let split = if !check_visibility {
             0
         } else if acc.shadow_probe > acc.min_shadow_depth
@@ -605,6 +608,7 @@ pub fn region_from_source_counted(
     for piece in geometry.exposed(recv.on, &recv.region).iter() {
         outer(piece, src_c, src_d, acc, 0, &mut points);
     }
+    let src_exposed = geometry.exposed(src.on, &src.region);
     let mut sum = Mueller::zeros();
     let mut left = acc.max_cells_per_block;
     let (mut exhausted, mut unresolved) = (false, 0.0);
@@ -624,6 +628,7 @@ pub fn region_from_source_counted(
             Response::Surface(recv.material),
             polarization,
             src,
+            &src_exposed,
             geometry,
             check_visibility,
             acc,

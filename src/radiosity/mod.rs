@@ -417,7 +417,7 @@ fn gather_with(
                 .map(|b| geom.point_part_clear(d.position, d.normal, &d.on_parts, b))
                 .collect();
             // Every contribution is rotated into the detector's frame before it is added
-            // (docs/model.md eqs. 26, 46).
+            // (docs/model.md eqs. 26, 47).
             let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct_counted(scene, d, polarization, acc, &mut work);
             for (j, p) in scene.patches.iter().enumerate() {
