@@ -74,12 +74,15 @@ fn main() {
         )
         .expect("target run");
         let (need, worst) = (r.walks, o.worst_rel_se);
+        // Adjoint target runs stop each detector's paths at the target: its own count.
+        let per_detector: u64 = r.tally.counts.iter().sum::<u64>() / r.tally.counts.len() as u64;
         println!(
-            "| {} | {:.3} | {:.3} | {:.2e} | {:.2} s (worst relative se {:.2e}) |",
+            "| {} | {:.3} | {:.3} | {:.2e} (mean per detector {:.2e}) | {:.2} s (worst relative se {:.2e}) |",
             estimator.name(),
             p.std_error[edge][0] * sq,
             p.std_error[centre][0] * sq,
             need as f64,
+            per_detector as f64,
             r.seconds,
             worst
         );

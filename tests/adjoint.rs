@@ -310,9 +310,11 @@ points = [[0.0, 0.5, 0.001]]
 }
 
 /// `--target-se`: the run stops at a checkpoint where every detector's se(I)/I is at
-/// most the target (checked on the returned tallies, not trusted from the outcome), its
-/// numbers are bit for bit the plain run of the walks it reports, for one and two
-/// threads alike, and a walk cap below the target's need stops it at the cap.
+/// most the target (checked on the returned tallies, not trusted from the outcome), for
+/// one and two threads alike, and a walk cap below the target's need stops it at the
+/// cap. Forward: its numbers are bit for bit the plain run of the walks it reports.
+/// Adjoint: each detector's paths stop at its own prediction (`Tally::counts` differ),
+/// and the means agree with the plain run of as many walks within the standard errors.
 #[test]
 fn target_se_runs_are_reproducible_and_reach_the_target() {
     use polarad::mc::{StoppedBy, Target};
@@ -355,10 +357,39 @@ fn target_se_runs_are_reproducible_and_reach_the_target() {
         assert_eq!(worst, oa.worst_rel_se);
         assert_eq!(a.walks % mc::BLOCK_WALKS, 0);
         let plain = run(&s, estimator, a.walks, 5, Mode::Continuous, Some(2));
-        assert_eq!(
-            plain.tally, a.tally,
-            "{estimator:?}: not the plain run of its walks"
-        );
+        if estimator == Estimator::Forward {
+            assert_eq!(
+                plain.tally, a.tally,
+                "{estimator:?}: not the plain run of its walks"
+            );
+        } else {
+            let (lo, hi) = (
+                *a.tally.counts.iter().min().unwrap(),
+                *a.tally.counts.iter().max().unwrap(),
+            );
+            println!("adjoint: walks per detector {lo}..{hi} of {}", a.walks);
+            assert!(
+                lo < hi,
+                "no detector was spared walks: {:?}",
+                a.tally.counts
+            );
+            assert_eq!(hi, a.walks);
+            // Both are unbiased estimates of the same E (they share the first blocks, so
+            // their difference has at most the variance of independent runs): 5 se of
+            // the difference in every component.
+            for d in 0..s.detectors.len() {
+                for c in 0..4 {
+                    let se = a.std_error[d][c].hypot(plain.std_error[d][c]);
+                    let diff = (a.irradiance[d][c] - plain.irradiance[d][c]).abs();
+                    assert!(
+                        diff <= 5.0 * se + 1e-15,
+                        "detector {d} component {c}: {} vs {} (se {se})",
+                        a.irradiance[d][c],
+                        plain.irradiance[d][c]
+                    );
+                }
+            }
+        }
         // A cap below what the target needs: stops at the cap, the plain run of the cap.
         let cap = a.walks / 2 + 17;
         let capped = McOptions {
@@ -368,10 +399,13 @@ fn target_se_runs_are_reproducible_and_reach_the_target() {
         let (c, oc) = mc::run_to_target(&s, &capped, target, &polarad::progress::Silent).unwrap();
         assert_eq!(oc.stopped_by, StoppedBy::Walks);
         assert!(oc.worst_rel_se > r);
-        assert_eq!(
-            c.tally,
-            run(&s, estimator, cap, 5, Mode::Continuous, Some(1)).tally
-        );
+        assert_eq!(c.walks, cap);
+        if estimator == Estimator::Forward {
+            assert_eq!(
+                c.tally,
+                run(&s, estimator, cap, 5, Mode::Continuous, Some(1)).tally
+            );
+        }
     }
     // Bad budgets are refused.
     for bad in [0.0, 1.0, f64::NAN] {

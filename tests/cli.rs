@@ -343,3 +343,76 @@ fn mc_target_se_reports_and_reproduces() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// An adjoint `--target-se` run that needs several checkpoints gives each detector the
+/// paths it needs: stdout says so (and not that `--walks N` reproduces it), summary.json
+/// carries the per-detector walk counts, which read back (a merge with a run of another
+/// seed adds them: counts + that run's walks), and the merge does not claim to be
+/// bit-identical to a single run.
+#[test]
+fn mc_adjoint_target_gives_each_detector_its_walks() {
+    let dir = std::env::temp_dir().join(format!("polarad-cli-alloc-{}", std::process::id()));
+    let (a, b, m) = (dir.join("a"), dir.join("b"), dir.join("m"));
+    // The floor line and one grid point: 12 detectors.
+    let base = [
+        "mc",
+        "scenes/paper_room.toml",
+        "--set",
+        "detectors.1.counts=[1,1]",
+        "--estimator",
+        "adjoint",
+        "-q",
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--target-se", "3e-4", "--out", a.to_str().unwrap()]);
+    let o = polarad(&args);
+    assert_exit(&o, 0, "mc --target-se (adjoint)");
+    let text = stdout(&o);
+    assert!(
+        text.contains("each detector got the adjoint paths it needed"),
+        "{text}"
+    );
+    assert!(!text.contains("`--walks"), "{text}");
+    let read = |d: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let sa = read(&a);
+    let walks = sa["walks"].as_u64().unwrap();
+    let counts: Vec<u64> = sa["tallies"]["per_detector"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["count"].as_u64().unwrap_or(walks))
+        .collect();
+    assert!(counts.iter().any(|&n| n < walks), "{counts:?}");
+    assert!(sa["target"]["worst_rel_se"].as_f64().unwrap() <= 3e-4);
+    let mut args = base.to_vec();
+    args.extend([
+        "--walks",
+        "5000",
+        "--seed",
+        "2",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert_exit(&polarad(&args), 0, "mc --walks 5000 --seed 2");
+    let o = polarad(&[
+        "merge",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    assert_exit(&o, 0, "merge");
+    let sm = read(&m);
+    assert_eq!(sm["merge"]["identical_to_single_run"], false);
+    let merged: Vec<u64> = sm["tallies"]["per_detector"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["count"].as_u64().unwrap_or(walks + 5000))
+        .collect();
+    let want: Vec<u64> = counts.iter().map(|n| n + 5000).collect();
+    assert_eq!(merged, want);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -301,14 +301,28 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
             StoppedBy::MaxSeconds => "--max-seconds ran out",
             StoppedBy::Walks => "--walks reached",
         };
+        let again = if r.tally.uniform() {
+            format!(
+                "`--walks {}` with --seed {} gives these numbers again",
+                r.walks, a.seed
+            )
+        } else {
+            let (lo, hi) = (
+                r.tally.counts.iter().min().copied().unwrap_or(0),
+                r.tally.counts.iter().max().copied().unwrap_or(0),
+            );
+            format!(
+                "each detector got the adjoint paths it needed ({lo} to {hi} walks, per detector in summary.json tallies); the same --target-se, --seed and --estimator give these numbers again"
+            )
+        };
         println!(
-            "stopped after {} walks: {why}; largest se(I)/I = {:.3e} at detector {}{}; `--walks {}` with --seed {} gives these numbers again",
+            "stopped after {} walks: {why}; largest se(I)/I = {:.3e} at detector {}{}; {again}",
             r.walks,
             o.worst_rel_se,
             o.worst_detector,
-            a.target_se.map(|t| format!(" (target {t:e})")).unwrap_or_default(),
-            r.walks,
-            a.seed
+            a.target_se
+                .map(|t| format!(" (target {t:e})"))
+                .unwrap_or_default(),
         );
     }
     if a.blocks.is_some() {

@@ -181,6 +181,11 @@ pub fn run(a: &MergeArgs) -> Result<()> {
     let mut missing_blocks = Vec::new();
     let mut ordered: Vec<BlockTally> = Vec::new();
     let mut exact_seed = None;
+    // An adjoint --target-se run gave its detectors different walk counts: no run of
+    // --walks N is bit-identical to it.
+    let allocated = inputs
+        .iter()
+        .any(|i| i.chunks.iter().any(|c| !c.tally.uniform()));
     for (&seed, group) in &by_seed {
         let g0 = group[0];
         for g in &group[1..] {
@@ -225,7 +230,7 @@ pub fn run(a: &MergeArgs) -> Result<()> {
         let mut chunks: Vec<&BlockTally> = group.iter().flat_map(|g| &g.chunks).collect();
         chunks.sort_by_key(|c| c.index);
         let whole = group.len() == 1 || group.iter().all(|g| g.per_block);
-        if missing.is_empty() && whole && by_seed.len() == 1 {
+        if missing.is_empty() && whole && by_seed.len() == 1 && !allocated {
             exact_seed = Some((seed, g0.range.run_walks, total));
         }
         ordered.extend(chunks.into_iter().cloned());
@@ -266,6 +271,8 @@ pub fn run(a: &MergeArgs) -> Result<()> {
     let seeds: Vec<u64> = by_seed.keys().copied().collect();
     let note = if let Some((seed, walks, total)) = exact_seed {
         format!("seed {seed}, blocks 0..{total} complete: bit for bit the single run `polarad mc --seed {seed} --walks {walks}`")
+    } else if allocated {
+        "an adjoint --target-se run is among the inputs (its detectors have walk counts of their own, see summary.json tallies): an unbiased estimate, bit-identical to no run of --walks N".to_string()
     } else if seeds.len() > 1 {
         format!(
             "seeds {seeds:?} merged as independent samples: there is no single run to be bit-identical to"

@@ -178,6 +178,8 @@ fn unpack(
         index: head[0],
         tally: Tally {
             count: head[1],
+            // MPI runs have fixed walks (no --target-se): every walk scores every detector.
+            counts: vec![head[1]; nd],
             sum: (0..nd).map(four).collect(),
             sum_sq: (nd..2 * nd).map(four).collect(),
         },

@@ -308,12 +308,20 @@ fn intensity_link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
 }
 
 impl Ctx<'_> {
-    /// One adjoint path start from every detector, each one's score added into
-    /// `acc[d]`. Returns (surface vertices, luminaire connections made, whether a path
-    /// reached [`MAX_COLLISIONS`]).
-    pub(super) fn adjoint_paths(&self, rng: &mut Pcg64, acc: &mut [Stokes]) -> (u64, u64, bool) {
+    /// One adjoint path start from every detector (of those `active`, if given), each
+    /// one's score added into `acc[d]`. Returns (surface vertices, luminaire connections
+    /// made, whether a path reached [`MAX_COLLISIONS`]).
+    pub(super) fn adjoint_paths(
+        &self,
+        rng: &mut Pcg64,
+        acc: &mut [Stokes],
+        active: Option<&[bool]>,
+    ) -> (u64, u64, bool) {
         let (mut vertices, mut connections, mut capped) = (0u64, 0u64, false);
         for (d, a) in acc.iter_mut().enumerate() {
+            if active.is_some_and(|on| !on[d]) {
+                continue;
+            }
             let (v, c, k) = self.adjoint_path(d, rng, a);
             vertices += v;
             connections += c;

@@ -120,6 +120,10 @@ impl Default for McOptions {
 pub struct Tally {
     /// Number of walks.
     pub count: u64,
+    /// Walks that scored each detector: `count`, except in a `--target-se` run of the
+    /// adjoint estimator, which stops the paths of a detector once it has reached the
+    /// target (see [`run_to_target`]); its mean and standard error use its own count.
+    pub counts: Vec<u64>,
     /// Σ_w x_w per detector (x_w: one walk's score, weights starting at Φ_total · s_e).
     pub sum: Vec<Stokes>,
     /// Σ_w x_w² per detector, component by component.
@@ -130,6 +134,7 @@ impl Tally {
     pub fn new(detectors: usize) -> Self {
         Tally {
             count: 0,
+            counts: vec![0; detectors],
             sum: vec![Stokes::zeros(); detectors],
             sum_sq: vec![Stokes::zeros(); detectors],
         }
@@ -146,6 +151,9 @@ impl Tally {
             )));
         }
         self.count += other.count;
+        for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
         for (a, b) in self.sum.iter_mut().zip(&other.sum) {
             *a += b;
         }
@@ -157,21 +165,30 @@ impl Tally {
 
     /// The mean Stokes irradiance per detector.
     pub fn mean(&self) -> Vec<Stokes> {
-        let n = self.count.max(1) as f64;
-        self.sum.iter().map(|s| s / n).collect()
+        self.sum
+            .iter()
+            .zip(&self.counts)
+            .map(|(s, &n)| s / n.max(1) as f64)
+            .collect()
+    }
+
+    /// Whether every detector was scored by every walk (`counts` all equal `count`).
+    pub fn uniform(&self) -> bool {
+        self.counts.iter().all(|&n| n == self.count)
     }
 
     /// The standard error of the mean, per component: sqrt(s² / N) with the unbiased
     /// sample variance s² of the per-walk scores (infinite below two walks).
     pub fn std_error(&self) -> Vec<Stokes> {
-        let n = self.count as f64;
         self.sum
             .iter()
             .zip(&self.sum_sq)
-            .map(|(s, s2)| {
-                if self.count < 2 {
+            .zip(&self.counts)
+            .map(|((s, s2), &count)| {
+                if count < 2 {
                     return Stokes::repeat(f64::INFINITY);
                 }
+                let n = count as f64;
                 Stokes::from_fn(|c, _| {
                     let m = s[c] / n;
                     let var = ((s2[c] - s[c] * m) / (n - 1.0)).max(0.0);
@@ -869,10 +886,15 @@ impl<'a> Ctx<'a> {
     /// Runs `n` walks of block `b`. A walk is one forward walk ([`Estimator::Forward`]),
     /// one adjoint path per detector ([`Estimator::Adjoint`]), or both, summed
     /// ([`Estimator::Combined`]): its score x_w is what the tally takes.
-    fn block(&self, seed: u64, b: u64, n: u64) -> BlockTally {
+    ///
+    /// `active`, only for [`Estimator::Adjoint`]: the detectors whose paths this block
+    /// runs (the others get no walks from it, and their counts stay 0); `None`: all.
+    fn block(&self, seed: u64, b: u64, n: u64, active: Option<&[bool]>) -> BlockTally {
         let nd = self.detectors.len();
         let mut rng = block_rng(seed, b);
         let mut tally = Tally::new(nd);
+        debug_assert!(active.is_none() || self.estimator == Estimator::Adjoint);
+        let on = |d: usize| active.is_none_or(|a| a[d]);
         let mut acc = vec![Stokes::zeros(); nd];
         let (mut collisions, mut estimates) = (0u64, 0u64);
         let mut capped = false;
@@ -884,16 +906,18 @@ impl<'a> Ctx<'a> {
                 capped |= nodes > MAX_COLLISIONS;
             }
             if self.adjoint.is_some() {
-                let (vertices, e, c) = self.adjoint_paths(&mut rng, &mut acc);
+                let (vertices, e, c) = self.adjoint_paths(&mut rng, &mut acc, active);
                 collisions += vertices;
                 estimates += e;
                 capped |= c;
             }
             // The near detectors' direct terms, whatever the estimator (eq. 50).
             for p in &self.near_pairs {
-                self.near_direct(p, &mut rng, &mut acc[p.detector as usize]);
+                if on(p.detector as usize) {
+                    self.near_direct(p, &mut rng, &mut acc[p.detector as usize]);
+                    estimates += 1;
+                }
             }
-            estimates += self.near_pairs.len() as u64;
             for ((a, s), s2) in acc
                 .iter_mut()
                 .zip(tally.sum.iter_mut())
@@ -905,6 +929,9 @@ impl<'a> Ctx<'a> {
             }
         }
         tally.count = n;
+        for (d, c) in tally.counts.iter_mut().enumerate() {
+            *c = if on(d) { n } else { 0 };
+        }
         BlockTally {
             index: b,
             tally,
@@ -976,7 +1003,7 @@ fn run_in_pool(
     let blocks = block_count(opts.walks);
     let shard_walks: u64 = range.clone().map(|b| walks_of(opts.walks, blocks, b)).sum();
     progress.begin("mc", shard_walks, "walks");
-    run_range(&ctx, opts, range, keep, progress, &mut acc, &|| false)?;
+    run_range(&ctx, opts, range, keep, progress, &mut acc, &|| false, None)?;
     progress.end();
     check_tally_finite(scene, &acc.sum.tally)?;
     Ok((acc.result(t0), acc.kept))
@@ -1029,7 +1056,9 @@ impl Accumulated {
 
 /// Runs blocks `range` a window at a time and adds them to `acc` in block order. Stops
 /// early, at a window boundary, when `stop()` says so (`Ok(false)`); `Ok(true)` when the
-/// whole range ran.
+/// whole range ran. With `until` (adjoint target runs), block b runs the paths of
+/// detector d only when b < until[d].
+#[allow(clippy::too_many_arguments)]
 fn run_range(
     ctx: &Ctx,
     opts: &McOptions,
@@ -1038,6 +1067,7 @@ fn run_range(
     progress: &dyn Progress,
     acc: &mut Accumulated,
     stop: &dyn Fn() -> bool,
+    until: Option<&[u64]>,
 ) -> Result<bool> {
     let blocks = block_count(opts.walks);
     let threads = rayon::current_num_threads() as u64;
@@ -1058,7 +1088,13 @@ fn run_range(
         let results: Vec<BlockTally> = (next..next + size)
             .into_par_iter()
             .map(|b| {
-                let r = ctx.block(opts.seed, b, walks_of(opts.walks, blocks, b));
+                let active = until.map(|u| u.iter().map(|&e| b < e).collect::<Vec<bool>>());
+                let r = ctx.block(
+                    opts.seed,
+                    b,
+                    walks_of(opts.walks, blocks, b),
+                    active.as_deref(),
+                );
                 progress.advance(r.tally.count);
                 r
             })
@@ -1143,21 +1179,43 @@ pub struct TargetOutcome {
 /// The largest se(I)/|I| over the detectors of `t` (0 for I = se = 0; infinite for
 /// I = 0 < se or fewer than two walks), and its detector.
 pub fn worst_rel_se(t: &Tally) -> (f64, usize) {
-    let (m, se) = (t.mean(), t.std_error());
     let mut worst = (0.0f64, 0usize);
-    for (k, (e, s)) in m.iter().zip(&se).enumerate() {
-        let r = if s[0] == 0.0 {
-            0.0
-        } else if e[0] == 0.0 {
-            f64::INFINITY
-        } else {
-            s[0] / e[0].abs()
-        };
+    for (k, r) in rel_se(t).into_iter().enumerate() {
         if r > worst.0 {
             worst = (r, k);
         }
     }
     worst
+}
+
+/// se(I)/|I| of every detector of `t` (0 for I = se = 0; infinite for I = 0 < se or
+/// fewer than two walks).
+pub fn rel_se(t: &Tally) -> Vec<f64> {
+    t.mean()
+        .iter()
+        .zip(&t.std_error())
+        .map(|(e, s)| {
+            if s[0] == 0.0 {
+                0.0
+            } else if e[0] == 0.0 {
+                f64::INFINITY
+            } else {
+                s[0] / e[0].abs()
+            }
+        })
+        .collect()
+}
+
+/// The walks that bring a relative standard error `rel` after `n` walks down to
+/// `target`, predicted from se ∝ 1/√N: 1.05 · n · (rel/target)², clamped to
+/// [n + 1 block, 4 n] (4 n when `rel` is infinite).
+fn walks_wanted(n: u64, rel: f64, target: f64) -> u64 {
+    let want = if rel.is_finite() {
+        (1.05 * n as f64 * (rel / target).powi(2)).ceil()
+    } else {
+        f64::INFINITY
+    };
+    (want.min((4 * n) as f64) as u64).max(n + BLOCK_WALKS)
 }
 
 /// Blocks of the first target checkpoint (2 · 4096 walks; later ones grow at most 4×).
@@ -1174,6 +1232,18 @@ pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
 /// cap), for any thread count. Only `max_seconds` depends on the machine: it stops at a
 /// window boundary once the time is out, and the recorded walks again reproduce the
 /// numbers with `--walks`.
+///
+/// **Walks where they are needed** ([`Estimator::Adjoint`], which runs one path per
+/// detector per walk). At each checkpoint every detector gets its own prediction
+/// (the same formula, from its own count and se): the next blocks run the paths of
+/// detector d only until it has its predicted walks, and none once it is at the
+/// target; the checkpoint is where the last detector's share ends. So the detectors
+/// end with different walk counts (`Tally::counts`), each mean and se from its own:
+/// unbiased, since every detector's paths are still whole independent walks, and the
+/// total work is Σ_d N_d instead of detectors × max_d N_d. Which paths a block runs
+/// depends only on the tallies at the checkpoints, so the same seed and target give
+/// the same numbers for any thread count (but not the plain run of `--walks N`, which
+/// runs every detector in every walk).
 pub fn run_to_target(
     scene: &Scene,
     opts: &McOptions,
@@ -1208,6 +1278,9 @@ pub fn run_to_target(
             None => total,
         };
         let mut checkpoints = 0;
+        let allocate = opts.estimator == Estimator::Adjoint && target.rel_se.is_some();
+        // Per detector, the block its paths stop before (adjoint target runs).
+        let mut until: Option<Vec<u64>> = None;
         let stopped_by = loop {
             let whole = run_range(
                 &ctx,
@@ -1217,6 +1290,7 @@ pub fn run_to_target(
                 progress,
                 &mut acc,
                 &out_of_time,
+                until.as_deref(),
             )?;
             done = acc.sum.tally.count.div_ceil(BLOCK_WALKS);
             if !whole {
@@ -1238,13 +1312,32 @@ pub fn run_to_target(
             let r = target
                 .rel_se
                 .expect("only target runs have checkpoints before the cap");
-            let want = if worst.is_finite() {
-                (1.05 * done as f64 * (worst / r).powi(2)).ceil()
+            if allocate {
+                // Each detector's own share of the next blocks, whole blocks from `done`.
+                let t = &acc.sum.tally;
+                let ends: Vec<u64> = rel_se(t)
+                    .iter()
+                    .zip(&t.counts)
+                    .map(|(&rel, &n)| {
+                        if rel <= r {
+                            return done;
+                        }
+                        let extra = walks_wanted(n, rel, r) - n;
+                        (done + extra.div_ceil(BLOCK_WALKS)).min(total)
+                    })
+                    .collect();
+                checkpoint = ends
+                    .iter()
+                    .copied()
+                    .max()
+                    .unwrap_or(done)
+                    .max(done + 1)
+                    .min(total);
+                until = Some(ends);
             } else {
-                f64::INFINITY
-            };
-            let next = (want.min((4 * done) as f64) as u64).max(done + 1);
-            checkpoint = next.min(total);
+                let want = walks_wanted(done * BLOCK_WALKS, worst, r).div_ceil(BLOCK_WALKS);
+                checkpoint = want.max(done + 1).min(total);
+            }
         };
         progress.end();
         check_tally_finite(scene, &acc.sum.tally)?;

@@ -253,6 +253,10 @@ pub struct DetectorTally {
     pub detector: usize,
     pub sum: [f64; 4],
     pub sum_sq: [f64; 4],
+    /// The walks that scored this detector, when not all did (`--target-se` runs of the
+    /// adjoint estimator stop a detector's paths at the target); absent: `count`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<u64>,
 }
 
 /// The raw tallies of a Monte Carlo run: enough to merge runs and form errors again.
@@ -271,6 +275,7 @@ impl TallyRecord {
                     detector: i,
                     sum: t.sum[i].into(),
                     sum_sq: t.sum_sq[i].into(),
+                    count: (t.counts[i] != t.count).then_some(t.counts[i]),
                 })
                 .collect(),
         }
@@ -289,6 +294,16 @@ impl TallyRecord {
             }
             t.sum[i] = Stokes::from(d.sum);
             t.sum_sq[i] = Stokes::from(d.sum_sq);
+            t.counts[i] = match d.count {
+                Some(n) if n > self.count => {
+                    return Err(Error::input(format!(
+                        "tally row {i}: {n} walks for the detector, more than the run's {}",
+                        self.count
+                    )))
+                }
+                Some(n) => n,
+                None => self.count,
+            };
         }
         Ok(t)
     }
@@ -469,6 +484,10 @@ pub struct BlockRecord {
     pub local_estimates: u64,
     pub sum: Vec<[f64; 4]>,
     pub sum_sq: Vec<[f64; 4]>,
+    /// Walks that scored each detector, when not all did (a `--target-se` run of the
+    /// adjoint estimator, merged as one chunk); absent: `count` for every detector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counts: Option<Vec<u64>>,
 }
 
 impl BlockRecord {
@@ -480,10 +499,19 @@ impl BlockRecord {
             local_estimates: b.local_estimates,
             sum: b.tally.sum.iter().map(|s| (*s).into()).collect(),
             sum_sq: b.tally.sum_sq.iter().map(|s| (*s).into()).collect(),
+            counts: (!b.tally.uniform()).then(|| b.tally.counts.clone()),
         }
     }
 
     pub fn to_block(&self, detectors: usize) -> Result<crate::mc::BlockTally> {
+        if let Some(c) = &self.counts {
+            if c.len() != detectors || c.iter().any(|&n| n > self.count) {
+                return Err(Error::input(format!(
+                    "block {}: its per-detector walk counts must be {detectors} numbers of at most {}",
+                    self.index, self.count
+                )));
+            }
+        }
         if self.sum.len() != detectors || self.sum_sq.len() != detectors {
             return Err(Error::input(format!(
                 "block {} has {} detectors, expected {detectors}",
@@ -495,6 +523,7 @@ impl BlockRecord {
             index: self.index,
             tally: Tally {
                 count: self.count,
+                counts: self.counts.clone().unwrap_or(vec![self.count; detectors]),
                 sum: self.sum.iter().map(|s| Stokes::from(*s)).collect(),
                 sum_sq: self.sum_sq.iter().map(|s| Stokes::from(*s)).collect(),
             },
