@@ -416,3 +416,77 @@ fn mc_adjoint_target_gives_each_detector_its_walks() {
     assert_eq!(merged, want);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `solve --method hierarchical --min-depth D --max-depth D`: every part is split to
+/// exactly depth D (6 walls × 4^D leaves in summary.json); depths that are out of order,
+/// too deep, given to the dense method, or too many leaves for the memory limit are
+/// refused with a message and nothing written.
+#[test]
+fn solve_hierarchical_depth_flags() {
+    let dir = std::env::temp_dir().join(format!("polarad-cli-depth-{}", std::process::id()));
+    let ok = dir.join("ok");
+    let base = ["solve", "scenes/paper_room.toml", "-q"];
+    let mut args = base.to_vec();
+    args.extend([
+        "--method",
+        "hierarchical",
+        "--eps",
+        "1e-2",
+        "--min-depth",
+        "4",
+        "--max-depth",
+        "4",
+        "--out",
+        ok.to_str().unwrap(),
+    ]);
+    assert_exit(&polarad(&args), 0, "solve --min-depth 4 --max-depth 4");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ok.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["hierarchical"]["leaves"], 6 * 256);
+    for (extra, code, needle) in [
+        (
+            vec![
+                "--method",
+                "hierarchical",
+                "--min-depth",
+                "5",
+                "--max-depth",
+                "4",
+            ],
+            2,
+            "min depth <= max depth",
+        ),
+        (
+            vec!["--method", "hierarchical", "--max-depth", "13"],
+            2,
+            "max depth <= 12",
+        ),
+        (
+            vec!["--min-depth", "2"],
+            2,
+            "apply only to --method hierarchical",
+        ),
+        (
+            vec![
+                "--method",
+                "hierarchical",
+                "--min-depth",
+                "12",
+                "--max-depth",
+                "12",
+            ],
+            1,
+            "lower --min-depth",
+        ),
+    ] {
+        let c = dir.join("c");
+        let mut args = base.to_vec();
+        args.extend(extra.iter().copied());
+        args.extend(["--out", c.to_str().unwrap()]);
+        let o = polarad(&args);
+        assert_exit(&o, code, needle);
+        assert!(stderr(&o).contains(needle), "{}", stderr(&o));
+        assert!(!c.exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

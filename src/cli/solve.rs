@@ -33,6 +33,14 @@ pub struct SolveArgs {
     /// at most EPS × the emitted flux.
     #[arg(long)]
     pub eps: Option<f64>,
+    /// --method hierarchical: split every part to this depth before refining (4^D leaves
+    /// per part at least; default 3).
+    #[arg(long, value_name = "D")]
+    pub min_depth: Option<u32>,
+    /// --method hierarchical: never split an element deeper than this (at most 4^D leaves
+    /// per part; default 7, at most 12).
+    #[arg(long, value_name = "D")]
+    pub max_depth: Option<u32>,
     /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
@@ -78,6 +86,11 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
                 "--eps must lie in (0, 0.25) (the error columns also solve at 4 × eps), got {eps}"
             )));
         }
+    }
+    if method != Method::Hierarchical && (a.min_depth.is_some() || a.max_depth.is_some()) {
+        return Err(Error::input(
+            "--min-depth and --max-depth apply only to --method hierarchical",
+        ));
     }
     let solver = match (&a.solver, method) {
         (Some(s), _) => SolverKind::parse(s)?,
@@ -195,9 +208,12 @@ fn run_hierarchical(
         polarization,
         ..Default::default()
     };
+    let d = HierOptions::default();
     let h = HierOptions {
         eps,
-        ..Default::default()
+        min_depth: a.min_depth.unwrap_or(d.min_depth),
+        max_depth: a.max_depth.unwrap_or(d.max_depth),
+        ..d
     };
     let t0 = std::time::Instant::now();
     let (sol, err, coarse) =

@@ -119,6 +119,40 @@ fn check_eps(eps: f64) -> Result<()> {
     Ok(())
 }
 
+/// Largest [`HierOptions::max_depth`]: 4^12 ≈ 1.7·10⁷ leaves per part.
+pub const MAX_DEPTH: u32 = 12;
+
+/// Refuses depths outside 0 ≤ min_depth ≤ max_depth ≤ [`MAX_DEPTH`], and a min_depth
+/// whose up-front elements (4^min_depth leaves per part, 4/3 of that with their
+/// ancestors, each with its leaf state) would not fit in the memory limit.
+fn check_depths(scene: &Scene, opts: &Options, h: &HierOptions) -> Result<()> {
+    if h.max_depth > MAX_DEPTH || h.min_depth > h.max_depth {
+        return Err(Error::input(format!(
+            "element depths must satisfy 0 <= min depth <= max depth <= {MAX_DEPTH}, got min {} and max {}",
+            h.min_depth, h.max_depth
+        )));
+    }
+    let leaves = scene.parts.len() as u64 * 4u64.pow(h.min_depth);
+    // An element, its radiosities and source terms, and its share of the gather cut.
+    let per_element = std::mem::size_of::<super::elements::Element>() as u64 + 4 * 4 * 8 * 3;
+    let need = leaves / 3 * 4 * per_element;
+    let limit = memory_limit(opts);
+    if need > limit {
+        return Err(Error::Memory {
+            needed: need,
+            available: limit,
+            message: format!(
+                "min depth {} splits the {} parts into {leaves} leaves up front, which needs {:.2} GiB, more than the {:.2} GiB allowed; lower --min-depth",
+                h.min_depth,
+                scene.parts.len(),
+                need as f64 / (1u64 << 30) as f64,
+                limit as f64 / (1u64 << 30) as f64
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Refines, solves and gathers.
 pub fn solve(
     scene: &Scene,
@@ -127,6 +161,7 @@ pub fn solve(
     progress: &dyn Progress,
 ) -> Result<HierSolution> {
     check_eps(h.eps)?;
+    check_depths(scene, opts, h)?;
     let ctx = Context::new(scene, opts.polarization, &h.link_accuracy);
     let mut hier = Hierarchy::new(scene, h.max_depth);
     let mut e = 0;
