@@ -418,3 +418,60 @@ fn target_se_runs_are_reproducible_and_reach_the_target() {
         );
     }
 }
+
+/// The example scenes of scenes/ (issue 10: "on the scenes added to scenes/"): forward,
+/// adjoint and combined agree in I, Q, U and V, continuous mode, with the grids cut to a
+/// few points for time: the metal room (conductor walls, a polarized panel, detectors on
+/// a wall), the furnished room (umbra under the table) and the mesh room (an OBJ
+/// obelisk's shadow). Tolerance: 4 sqrt(se_a² + se_b²), as `check_agree` (module doc).
+#[test]
+fn forward_adjoint_and_combined_agree_on_the_example_scenes() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    for (file, sets, forward, adjoint) in [
+        (
+            "metal_room.toml",
+            vec!["detectors.2.counts=[2, 2]"],
+            400_000,
+            20_000,
+        ),
+        (
+            "furniture_room.toml",
+            vec!["detectors.1.counts=[2, 2]", "detectors.2.counts=[2, 2]"],
+            200_000,
+            10_000,
+        ),
+        ("mesh_room.toml", vec![], 400_000, 20_000),
+    ] {
+        let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = Scene::load(&dir.join(file), &o).expect(file);
+        let f = run(&s, Estimator::Forward, forward, 11, Mode::Continuous, None);
+        let a = run(&s, Estimator::Adjoint, adjoint, 12, Mode::Continuous, None);
+        let c = run(&s, Estimator::Combined, adjoint, 13, Mode::Continuous, None);
+        println!(
+            "{file}: {} detectors; {:.2} s forward, {:.2} s adjoint, {:.2} s combined",
+            s.detectors.len(),
+            f.seconds,
+            a.seconds,
+            c.seconds
+        );
+        check_agree(&format!("{file} forward vs adjoint"), &f, &a);
+        check_agree(&format!("{file} forward vs combined"), &f, &c);
+        check_agree(&format!("{file} adjoint vs combined"), &a, &c);
+        if file == "metal_room.toml" {
+            // The conductor walls make V (and the panel U): the frames are really tested
+            // only if the adjoint sees them, with the forward estimate's sign.
+            for (comp, name) in [(2, "U"), (3, "V")] {
+                let seen = (0..s.detectors.len())
+                    .filter(|&d| {
+                        a.irradiance[d][comp].abs() > 6.0 * a.std_error[d][comp]
+                            && a.irradiance[d][comp] * f.irradiance[d][comp] > 0.0
+                    })
+                    .count();
+                assert!(
+                    seen >= 5,
+                    "metal room: {name} seen at only {seen} detectors"
+                );
+            }
+        }
+    }
+}
