@@ -1207,16 +1207,21 @@ pub fn rel_se(t: &Tally) -> Vec<f64> {
 }
 
 /// The walks that bring a relative standard error `rel` after `n` walks down to
-/// `target`, predicted from se ∝ 1/√N: 1.05 · n · (rel/target)², clamped to
+/// `target`, predicted from se ∝ 1/√N: margin · n · (rel/target)², clamped to
 /// [n + 1 block, 4 n] (4 n when `rel` is infinite).
-fn walks_wanted(n: u64, rel: f64, target: f64) -> u64 {
+fn walks_wanted(n: u64, rel: f64, target: f64, margin: f64) -> u64 {
     let want = if rel.is_finite() {
-        (1.05 * n as f64 * (rel / target).powi(2)).ceil()
+        (margin * n as f64 * (rel / target).powi(2)).ceil()
     } else {
         f64::INFINITY
     };
     (want.min((4 * n) as f64) as u64).max(n + BLOCK_WALKS)
 }
+
+/// The margin of an adjoint target run's per-detector predictions: none, since a
+/// detector that falls short of the target gets only its own extra block(s) in the next
+/// round, not all detectors (as the 1.05 of the common prediction must cover).
+const ALLOCATED_MARGIN: f64 = 1.0;
 
 /// Blocks of the first target checkpoint (2 · 4096 walks; later ones grow at most 4×).
 pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
@@ -1236,7 +1241,8 @@ pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
 /// **Walks where they are needed** ([`Estimator::Adjoint`], which runs one path per
 /// detector per walk). At each checkpoint every detector gets its own prediction
 /// (the same formula, from its own count and se): the next blocks run the paths of
-/// detector d only until it has its predicted walks, and none once it is at the
+/// detector d only until it has its predicted walks (with no 1.05 margin: one that
+/// falls short gets its own extra blocks next round), and none once it is at the
 /// target; the checkpoint is where the last detector's share ends. So the detectors
 /// end with different walk counts (`Tally::counts`), each mean and se from its own:
 /// unbiased, since every detector's paths are still whole independent walks, and the
@@ -1322,7 +1328,7 @@ pub fn run_to_target(
                         if rel <= r {
                             return done;
                         }
-                        let extra = walks_wanted(n, rel, r) - n;
+                        let extra = walks_wanted(n, rel, r, ALLOCATED_MARGIN) - n;
                         (done + extra.div_ceil(BLOCK_WALKS)).min(total)
                     })
                     .collect();
@@ -1335,7 +1341,7 @@ pub fn run_to_target(
                     .min(total);
                 until = Some(ends);
             } else {
-                let want = walks_wanted(done * BLOCK_WALKS, worst, r).div_ceil(BLOCK_WALKS);
+                let want = walks_wanted(done * BLOCK_WALKS, worst, r, 1.05).div_ceil(BLOCK_WALKS);
                 checkpoint = want.max(done + 1).min(total);
             }
         };
