@@ -486,3 +486,65 @@ fn the_closed_room_keeps_the_flux_balance() {
         assert!((total - 1.0).abs() <= 1e-5, "boxed {boxed}: {total}");
     }
 }
+
+/// Diagnosis of the closed room's flux budget (issue 9): prints the direct flux onto the
+/// leaves, the flux of one application of K_h against ρ × the flux leaving, and what the
+/// links with a split source would move with their source's children's radiosities
+/// instead of its mean. `EPS` (default 1e-4), `BOXED` set for the box.
+#[test]
+#[ignore]
+fn flux_budget() {
+    use polarad::radiosity::hierarchy::links::{self, Context};
+    use polarad::radiosity::Operator;
+    let eps: f64 = std::env::var("EPS")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(1e-4);
+    let s = room_with_box(std::env::var("BOXED").is_ok());
+    let hopts = HierOptions {
+        eps,
+        ..Default::default()
+    };
+    let h = hierarchy::solve(&s, &opts(), &hopts, &Silent).unwrap();
+    let op = &h.operator;
+    let hier = &op.hierarchy;
+    let area = |k: usize| hier.elements[op.leaves[k]].area;
+    let n = op.leaves.len();
+    let direct: f64 = (0..n).map(|k| area(k) * h.rhs[4 * k]).sum::<f64>() / 0.5;
+    let out: f64 = (0..n).map(|k| area(k) * h.leaf_radiosity[k][0]).sum();
+    let x: Vec<f64> = h
+        .leaf_radiosity
+        .iter()
+        .flat_map(|b| b.iter().copied())
+        .collect();
+    let mut y = vec![0.0; x.len()];
+    op.apply(&x, &mut y);
+    let kb: f64 = (0..n).map(|k| area(k) * (x[4 * k] - y[4 * k])).sum();
+    println!(
+        "eps {eps:e}: {} leaves {} links; direct flux {direct:.6}, leaving {out:.6}, \
+         flux of K B {kb:.6} vs rho*leaving {:.6} (ratio {:.6})",
+        n,
+        op.links.len(),
+        0.5 * out,
+        kb / (0.5 * out)
+    );
+    let b_node = hier.pull(&op.leaves, &h.leaf_radiosity);
+    let ctx = Context::new(&s, opts().polarization, &hopts.link_accuracy);
+    let (mut mean_flux, mut child_flux, mut split) = (0.0, 0.0, 0usize);
+    for l in &op.links {
+        let Some(c) = hier.elements[l.src].children else {
+            continue;
+        };
+        split += 1;
+        let ar = hier.elements[l.recv].area;
+        mean_flux += ar * l.block.apply(&b_node[l.src])[0];
+        for ci in c {
+            let k = links::block(&ctx, hier, l.recv, ci, l.visibility);
+            child_flux += ar * k.apply(&b_node[ci])[0];
+        }
+    }
+    println!(
+        "{split} links with a split source: flux with the source's mean {mean_flux:.6}, \
+         with its children's radiosities {child_flux:.6} (difference {:.6})",
+        child_flux - mean_flux
+    );
+}
