@@ -230,9 +230,11 @@ fn error_columns_cover_the_true_error() {
     coverage("0");
 }
 
-/// KNOWN FAILURE, kept as a measurement: at a = 0.6 the columns cover the true error
-/// at only 201/411 detectors in I and 253/411 in Q (the true/err ratio has median 1.0
-/// and 90th percentile 3.1; before the oracle weighed ρ(θi) it was 124/411).
+/// Kept ignored (borderline), as a measurement: at a = 0.6 the columns cover the true
+/// error at 371/411 detectors in I (the bar is 370) and 411/411 in Q since split links
+/// read their source's children (eqs. 58–59; true/err ratio median 0.20, 90th percentile
+/// 0.84); before that 201/411 in I and 253/411 in Q (median 1.0, p90 3.1), and 124/411
+/// before the oracle weighed ρ(θi).
 #[test]
 #[ignore]
 fn error_columns_cover_the_true_error_at_a06() {
@@ -451,100 +453,191 @@ fn uncover_factor_is_the_whole_over_the_exposed_area() {
     assert_eq!(uncover_factor(g, &[wall], &w, w.area()), 1.0);
 }
 
-/// KNOWN FAILURE, kept as a measurement: in the closed paper room with ρ = 0.5 everywhere
-/// the flux leaving all surfaces must be Φ ρ/(1 − ρ) = 1. The hierarchical solve at
-/// ε = 1e-4 gives 0.99350 (0.98966 with the box on the floor), although its operator
-/// maps a uniform radiosity to exactly ρ times itself (to 2e-7) and the link integrals
-/// are converged (the dense assembly's rules give the same 6 digits): the coarse links
-/// are not flux-conserving per source (Σ_r A_r K_rs ≠ ρ A_s for a source whose receivers
-/// link to it at different levels), and the brightest sources (the floor under the
-/// lamp) lose. Tolerance if it were right: the integration error, 1e-5.
-#[test]
-#[ignore]
-fn the_closed_room_keeps_the_flux_balance() {
-    for boxed in [false, true] {
-        let s = room_with_box(boxed);
-        let h = hierarchy::solve(
-            &s,
-            &opts(),
-            &HierOptions {
-                eps: 1e-4,
-                ..Default::default()
-            },
-            &Silent,
-        )
-        .unwrap();
-        let hier = &h.operator.hierarchy;
-        let total: f64 = h
-            .operator
-            .leaves
-            .iter()
-            .zip(&h.leaf_radiosity)
-            .map(|(&e, b)| hier.elements[e].area * b[0])
-            .sum();
-        println!("boxed {boxed}: flux leaving the surfaces {total:.6} (want 1)");
-        assert!((total - 1.0).abs() <= 1e-5, "boxed {boxed}: {total}");
-    }
+/// The flux budget of a solved closed room (ρ = 0.5 Lambertian everywhere): the direct
+/// flux Φ_d = Σ A·B_lum/ρ onto the leaves, the flux Σ A·B leaving the surfaces, and the
+/// flux of K_h B with the links as solved (eq. 59), with their slopes G set to zero
+/// (the shares β_c only) and with no split at all (each source's mean, eq. 46).
+struct FluxBudget {
+    direct: f64,
+    leaving: f64,
+    kb: f64,
+    kb_shares: f64,
+    kb_mean: f64,
+    leaves: usize,
+    links: usize,
 }
 
-/// Diagnosis of the closed room's flux budget (issue 9): prints the direct flux onto the
-/// leaves, the flux of one application of K_h against ρ × the flux leaving, and what the
-/// links with a split source would move with their source's children's radiosities
-/// instead of its mean. `EPS` (default 1e-4), `BOXED` set for the box.
-#[test]
-#[ignore]
-fn flux_budget() {
-    use polarad::radiosity::hierarchy::links::{self, Context};
+fn flux_budget_of(s: &Scene, eps: f64) -> FluxBudget {
+    use polarad::radiosity::hierarchy::HierarchicalOperator;
     use polarad::radiosity::Operator;
-    let eps: f64 = std::env::var("EPS")
-        .map(|s| s.parse().unwrap())
-        .unwrap_or(1e-4);
-    let s = room_with_box(std::env::var("BOXED").is_ok());
-    let hopts = HierOptions {
-        eps,
-        ..Default::default()
-    };
-    let h = hierarchy::solve(&s, &opts(), &hopts, &Silent).unwrap();
+    let h = hierarchy::solve(
+        s,
+        &opts(),
+        &HierOptions {
+            eps,
+            ..Default::default()
+        },
+        &Silent,
+    )
+    .unwrap();
     let op = &h.operator;
-    let hier = &op.hierarchy;
-    let area = |k: usize| hier.elements[op.leaves[k]].area;
+    let area = |k: usize| op.hierarchy.elements[op.leaves[k]].area;
     let n = op.leaves.len();
-    let direct: f64 = (0..n).map(|k| area(k) * h.rhs[4 * k]).sum::<f64>() / 0.5;
-    let out: f64 = (0..n).map(|k| area(k) * h.leaf_radiosity[k][0]).sum();
     let x: Vec<f64> = h
         .leaf_radiosity
         .iter()
         .flat_map(|b| b.iter().copied())
         .collect();
-    let mut y = vec![0.0; x.len()];
-    op.apply(&x, &mut y);
-    let kb: f64 = (0..n).map(|k| area(k) * (x[4 * k] - y[4 * k])).sum();
+    let flux_of = |o: &HierarchicalOperator| {
+        let mut y = vec![0.0; x.len()];
+        o.apply(&x, &mut y);
+        (0..n).map(|k| area(k) * (x[4 * k] - y[4 * k])).sum::<f64>()
+    };
+    let variant = |keep_shares: bool| {
+        let links = op
+            .links
+            .iter()
+            .map(|l| {
+                let mut l = *l;
+                l.slope = [0.0; 3];
+                if !keep_shares {
+                    l.split = None;
+                }
+                l
+            })
+            .collect();
+        HierarchicalOperator::new(op.hierarchy.clone(), links)
+    };
+    FluxBudget {
+        direct: (0..n).map(|k| area(k) * h.rhs[4 * k]).sum::<f64>() / 0.5,
+        leaving: (0..n).map(|k| area(k) * h.leaf_radiosity[k][0]).sum(),
+        kb: flux_of(op),
+        kb_shares: flux_of(&variant(true)),
+        kb_mean: flux_of(&variant(false)),
+        leaves: n,
+        links: op.links.len(),
+    }
+}
+
+/// Issue 9: in the closed paper room with ρ = 0.5 everywhere the flux leaving all
+/// surfaces is ρ Φ_d/(1 − ρ) = Φ_d, Φ_d the direct flux the leaves receive (itself 1 to
+/// the source terms' integration error). With each link handing its
+/// receiver the source's mean (eq. 46) the solve gave 0.99350 at ε = 1e-4: a leaf whose
+/// flux leaves through links at its ancestors sends its ancestors' form factors, and the
+/// bright floor under the lamp lost. Eqs. 58–59 (the children's shares and the slope)
+/// make each link first order in the kernel's variation across its source.
+///
+/// Tolerance: the remaining error of eq. 59 is estimated by the change from the
+/// next-lower-order model (the shares β_c alone, slopes zero) to eq. 59, as an embedded
+/// pair estimates the higher-order result by the lower-order one: per bounce the flux of
+/// K_h B moves by δ, and over all bounces the flux leaving moves by δ/(1 − ρ). Measured
+/// remainder / estimate: 0.17, 0.05, 0.23 at ε = 1e-3, 4e-4, 1e-4. Plus the link
+/// integrals' own error, 1e-5 (the dense assembly's rules give the same six digits).
+/// Before eqs. 58–59 the estimate is 0 and the test fails by 6.5e-3.
+#[test]
+fn the_closed_room_keeps_the_flux_balance() {
+    let s = room_with_box(false);
+    let f = flux_budget_of(&s, 1e-4);
+    let estimate = (f.kb - f.kb_shares).abs() / (1.0 - 0.5) + 1e-5;
     println!(
-        "eps {eps:e}: {} leaves {} links; direct flux {direct:.6}, leaving {out:.6}, \
-         flux of K B {kb:.6} vs rho*leaving {:.6} (ratio {:.6})",
-        n,
-        op.links.len(),
-        0.5 * out,
-        kb / (0.5 * out)
+        "flux leaving {:.6}, direct {:.6}, estimate {estimate:.2e}",
+        f.leaving, f.direct
     );
-    let b_node = hier.pull(&op.leaves, &h.leaf_radiosity);
-    let ctx = Context::new(&s, opts().polarization, &hopts.link_accuracy);
-    let (mut mean_flux, mut child_flux, mut split) = (0.0, 0.0, 0usize);
-    for l in &op.links {
-        let Some(c) = hier.elements[l.src].children else {
-            continue;
-        };
-        split += 1;
-        let ar = hier.elements[l.recv].area;
-        mean_flux += ar * l.block.apply(&b_node[l.src])[0];
-        for ci in c {
-            let k = links::block(&ctx, hier, l.recv, ci, l.visibility);
-            child_flux += ar * k.apply(&b_node[ci])[0];
+    assert!(
+        (f.leaving - f.direct).abs() <= estimate,
+        "leaving {} vs direct {} (estimate {estimate:.2e})",
+        f.leaving,
+        f.direct
+    );
+}
+
+/// KNOWN FAILURE, kept as a measurement: the same closed room with a 0.4 × 0.4 × 0.3 box
+/// on its floor leaves 0.996017 at ε = 1e-4 (0.98966 before eqs. 58–59). Diagnosed
+/// (`flux_budget` with BOXED): most of what is left is the links' 16-ray visibility
+/// (a link whose 16 rays all pass is integrated as unoccluded, one whose rays are all
+/// blocked is dropped): integrating visibility in every link between parts not provably
+/// clear gives 0.999167, at 3× the linking time (5.7 s → 17.2 s); the direct flux onto
+/// the leaves is 1.000256 there (0.999999 without the box). Tolerance as in
+/// `the_closed_room_keeps_the_flux_balance`.
+#[test]
+#[ignore]
+fn the_closed_room_with_a_box_keeps_the_flux_balance() {
+    let s = room_with_box(true);
+    let f = flux_budget_of(&s, 1e-4);
+    let estimate = (f.kb - f.kb_shares).abs() / (1.0 - 0.5) + 1e-5;
+    println!(
+        "boxed: flux leaving {:.6}, direct {:.6}, estimate {estimate:.2e}",
+        f.leaving, f.direct
+    );
+    assert!((f.leaving - f.direct).abs() <= estimate, "{}", f.leaving);
+}
+
+/// Diagnosis of the closed room's flux budget (issue 9), printed: the direct flux onto the
+/// leaves, the flux leaving, and the flux of one application of K_h to the solved B
+/// against ρ × the flux leaving, with the links as solved (eq. 59), with the shares β_c
+/// only, and with each source's mean (eq. 46). `EPS` (default 1e-4), `BOXED` set for the
+/// box.
+#[test]
+#[ignore]
+fn flux_budget() {
+    let eps: f64 = std::env::var("EPS")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(1e-4);
+    let s = room_with_box(std::env::var("BOXED").is_ok());
+    let f = flux_budget_of(&s, eps);
+    let want = 0.5 * f.leaving;
+    println!(
+        "eps {eps:e}: {} leaves {} links; direct flux {:.6}, leaving {:.6}; flux of K B / \
+         (rho x leaving): eq. 59 {:.6}, shares only {:.6}, source means {:.6}",
+        f.leaves,
+        f.links,
+        f.direct,
+        f.leaving,
+        f.kb / want,
+        f.kb_shares / want,
+        f.kb_mean / want
+    );
+}
+
+/// The slow block-row path (`block_row_times`, gauss-seidel's) reads split links as
+/// `apply` does (eq. 59: the children's shares and the moment within them): on the paper
+/// room at a = 0.6 (full 4×4 blocks), ε = 1e-3, for a pseudo-random x, every leaf's row
+/// agrees with `apply` to 1e-12 of the largest entry (the two sum the same terms in a
+/// different order: some hundred terms of rounding 1e-16 each).
+#[test]
+fn block_rows_read_split_links_as_apply_does() {
+    use polarad::radiosity::Operator;
+    let s = paper(&["materials.wall.fresnel_fraction=0.6"]);
+    let h = hierarchy::solve(
+        &s,
+        &opts(),
+        &HierOptions {
+            eps: 1e-3,
+            ..Default::default()
+        },
+        &Silent,
+    )
+    .unwrap();
+    let op = &h.operator;
+    let split = op.links.iter().filter(|l| l.split.is_some()).count();
+    let sloped = op.links.iter().filter(|l| l.slope != [0.0; 3]).count();
+    println!(
+        "{} links, {split} split, {sloped} with a slope",
+        op.links.len()
+    );
+    assert!(sloped > 0 && split >= sloped);
+    let n = op.nrows();
+    let x: Vec<f64> = (0..n)
+        .map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.3)
+        .collect();
+    let mut y = vec![0.0; n];
+    op.apply(&x, &mut y);
+    let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for i in 0..op.leaves.len() {
+        let r = op.block_row_times(i, &x);
+        for c in 0..4 {
+            let d = (r[c] - y[4 * i + c]).abs();
+            assert!(d <= 1e-12 * scale, "leaf {i} component {c}: {d:e}");
         }
     }
-    println!(
-        "{split} links with a split source: flux with the source's mean {mean_flux:.6}, \
-         with its children's radiosities {child_flux:.6} (difference {:.6})",
-        child_flux - mean_flux
-    );
 }

@@ -16,7 +16,7 @@
 //!   radius of K.
 
 use crate::error::{Error, Result};
-use crate::radiosity::hierarchy::{Block, HierarchicalOperator};
+use crate::radiosity::hierarchy::{Block, HierarchicalOperator, Link};
 use crate::radiosity::operator::Operator;
 use nalgebra_sparse::CooMatrix;
 use serde::{Deserialize, Serialize};
@@ -229,7 +229,7 @@ pub struct HierarchicalExport {
 }
 
 /// The text of `hierarchical.factors`.
-pub const FACTORS: &str = "K_h = P * L * R (docs/model.md eq. 46) and A = I - K_h: pull.mtx is R (4*elements x 4*leaves; block (e, k) = (A_k / A_e) I4 for each leaf k under element e, area-weighted mean, eq. 44), links.mtx is L (4*elements x 4*elements; block (r, s) = the 4x4 transfer of the link r <- s, only its (0,0) entry for an intensity-only link), push.mtx is P (4*leaves x 4*elements; block (k, e) = I4 for e the leaf's element and each ancestor, eq. 45). Element unknown 4*e + c, leaf unknown 4*k + c.";
+pub const FACTORS: &str = "K_h = P * L * R (docs/model.md eq. 46) and A = I - K_h: pull.mtx is R (4*elements x 4*leaves; block (e, k) = (A_k / A_e) I4 for each leaf k under element e, area-weighted mean, eq. 44), links.mtx is L (4*elements x 4*elements; block (r, s) = the 4x4 transfer of the link r <- s, only its (0,0) entry for an intensity-only link; a link whose source s is split is written as the blocks (r, c) = beta_c times its transfer at the four children c of s, or, where it has a slope G, as the blocks (r, l) = (A_l / A_c)(beta_c + (A_c / A_s) G . (x_l - x_c)) times its transfer at every leaf l below each child c, eqs. 58-59), push.mtx is P (4*leaves x 4*elements; block (k, e) = I4 for e the leaf's element and each ancestor, eq. 45). Element unknown 4*e + c, leaf unknown 4*k + c.";
 
 /// The text of `unknown_order` for a hierarchy.
 pub const LEAF_UNKNOWN_ORDER: &str = "leaf-major: 0-based unknown 4*p + c is Stokes component c (0 = I, 1 = Q, 2 = U, 3 = V) of leaf p, the hierarchy's leaves in element order (hierarchical.leaf_elements; MatrixMarket indices are 1-based: 4*p + c + 1)";
@@ -260,7 +260,10 @@ K are non-zero (the Q, U, V rows are identity rows, b = 0 there)."
 /// - `pull` R (4·elements × 4·leaves, eq. 44): block (e, k) = (A_k / A_e) I₄ for every leaf
 ///   k in the subtree of e (a leaf's own row is I₄);
 /// - `links` L (4·elements × 4·elements): block (r, s) = the link block r ← s (eq. 24 with
-///   elements for patches); an intensity-only link has its (0, 0) entry alone;
+///   elements for patches); an intensity-only link has its (0, 0) entry alone; a link
+///   whose source is split (eqs. 58–59) is written at the source's four children c, as
+///   β_c · block, or, with a slope G, at every leaf l below them, as
+///   (A_l / A_c)(β_c + (A_c / A_s) G · (x_l − x_c)) · block;
 /// - `push` P (4·leaves × 4·elements, eq. 45): block (k, e) = I₄ for e = k's element and
 ///   each of its ancestors.
 ///
@@ -308,6 +311,39 @@ fn ancestors_or_self(op: &HierarchicalOperator, k: usize) -> Vec<usize> {
     v
 }
 
+/// The elements a link reads and the weight of each (eq. 59): for a split link, the
+/// source's four children c with their shares β_c, or, where it has a slope G, every leaf
+/// l below the children with (A_l / A_c)(β_c + (A_c / A_s) G · (x_l − x_c)) (x the
+/// centroids); else the source alone with weight 1.
+fn link_columns(op: &HierarchicalOperator, l: &Link) -> Vec<(usize, f64)> {
+    let h = &op.hierarchy;
+    match (l.split, h.elements[l.src].children) {
+        (Some(beta), Some(c)) if l.slope == [0.0; 3] => c.into_iter().zip(beta).collect(),
+        (Some(beta), Some(c)) => {
+            let g = glam::DVec3::from_array(l.slope);
+            let a_s = h.elements[l.src].area;
+            let mut v = Vec::new();
+            for (ci, bi) in c.into_iter().zip(beta) {
+                let (a_c, x_c) = (h.elements[ci].area, h.elements[ci].region.centroid());
+                let mut stack = vec![ci];
+                while let Some(e) = stack.pop() {
+                    match h.elements[e].children {
+                        Some(k) => stack.extend(k),
+                        None => {
+                            let el = &h.elements[e];
+                            let d = el.region.centroid() - x_c;
+                            v.push((e, el.area / a_c * (bi + a_c / a_s * g.dot(d))));
+                        }
+                    }
+                }
+            }
+            v.sort_by_key(|&(e, _)| e);
+            v
+        }
+        _ => vec![(l.src, 1.0)],
+    }
+}
+
 /// The three factors of eq. 46.
 pub fn hierarchical_factors(op: &HierarchicalOperator) -> HierarchicalFactors {
     let (ne, nl) = (op.hierarchy.len(), op.leaves.len());
@@ -325,16 +361,18 @@ pub fn hierarchical_factors(op: &HierarchicalOperator) -> HierarchicalFactors {
         let into = op.links_into(r);
         for i in 0..4 {
             for l in into {
-                match l.block {
-                    Block::Intensity(k) => {
-                        if i == 0 && k != 0.0 {
-                            links.push(4 * r, 4 * l.src, k);
+                for (s, w) in link_columns(op, l) {
+                    match l.block {
+                        Block::Intensity(k) => {
+                            if i == 0 && w * k != 0.0 {
+                                links.push(4 * r, 4 * s, w * k);
+                            }
                         }
-                    }
-                    Block::Full(m) => {
-                        for j in 0..4 {
-                            if m[(i, j)] != 0.0 {
-                                links.push(4 * r + i, 4 * l.src + j, m[(i, j)]);
+                        Block::Full(m) => {
+                            for j in 0..4 {
+                                if w * m[(i, j)] != 0.0 {
+                                    links.push(4 * r + i, 4 * s + j, w * m[(i, j)]);
+                                }
                             }
                         }
                     }
@@ -377,13 +415,16 @@ pub fn hierarchical_leaf_matrix(op: &HierarchicalOperator) -> Exported {
     k.par_chunks_mut(4 * n).enumerate().for_each(|(i, rows)| {
         for e in ancestors_or_self(op, i) {
             for l in op.links_into(e) {
-                for &(j, w) in &under[l.src] {
-                    match l.block {
-                        Block::Intensity(v) => rows[4 * j] += w * v,
-                        Block::Full(m) => {
-                            for r in 0..4 {
-                                for c in 0..4 {
-                                    rows[r * n + 4 * j + c] += w * m[(r, c)];
+                for (s, ws) in link_columns(op, l) {
+                    for &(j, wl) in &under[s] {
+                        let w = ws * wl;
+                        match l.block {
+                            Block::Intensity(v) => rows[4 * j] += w * v,
+                            Block::Full(m) => {
+                                for r in 0..4 {
+                                    for c in 0..4 {
+                                        rows[r * n + 4 * j + c] += w * m[(r, c)];
+                                    }
                                 }
                             }
                         }

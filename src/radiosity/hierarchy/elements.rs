@@ -14,6 +14,10 @@ use crate::optics::stokes::Stokes;
 use crate::scene::Scene;
 use glam::DVec3;
 
+/// A Stokes vector's first moment about a centroid, one Stokes vector per world axis:
+/// M = (1/A) ∫ (x − x_e) B(x) dA (docs/model.md eq. 59).
+pub type Moment = [Stokes; 3];
+
 /// One node of a part's quadtree.
 #[derive(Clone, Debug)]
 pub struct Element {
@@ -136,6 +140,33 @@ impl Hierarchy {
             }
         }
         b
+    }
+
+    /// Per element e, W_e = Σ_c (A_c / A_e) M_c over its children c (zero for a leaf),
+    /// M_c the first moment of the leaves' radiosities below c about c's centroid, from
+    /// the pulled radiosities `b` (eq. 59). Leaves are uniform, so M = 0 there, and
+    /// M_e = W_e + Σ_c (A_c / A_e)(x_c − x_e) B_c up the tree.
+    pub fn within_moments(&self, b: &[Stokes]) -> Vec<Moment> {
+        let zero = [Stokes::zeros(); 3];
+        let mut full = vec![zero; self.len()];
+        let mut within = vec![zero; self.len()];
+        for e in (0..self.len()).rev() {
+            if let Some(c) = self.elements[e].children {
+                let (a, xe) = (self.elements[e].area, self.elements[e].region.centroid());
+                let (mut w, mut m) = (zero, zero);
+                for ci in c {
+                    let ac = self.elements[ci].area / a;
+                    let d = self.elements[ci].region.centroid() - xe;
+                    for k in 0..3 {
+                        w[k] += full[ci][k] * ac;
+                        m[k] += full[ci][k] * ac + b[ci] * (ac * d[k]);
+                    }
+                }
+                within[e] = w;
+                full[e] = m;
+            }
+        }
+        within
     }
 
     /// Push (eq. 45): every element's value becomes the sum of its own and its ancestors'

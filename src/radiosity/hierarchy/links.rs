@@ -29,12 +29,21 @@
 //! source's mean, and the floor centre of the paper room came out 0.35% low. A pair whose integrated
 //! block is zero (wholly hidden, or behind) is dropped.
 //!
+//! **What a link takes from its source (docs/model.md eqs. 58–59).** A link whose source
+//! is split integrates its block over the source's four children and keeps their shares
+//! β_c of the intensity transfer and a slope G fitted to them; it transfers
+//! Σ_c β_c B_c + G · W_s (W_s the radiosity's first moment within the children) instead of
+//! the source's mean, so a leaf's light leaves through a coarse link with (to first
+//! order) its own form factor, not its ancestor's: the closed ρ = 0.5 room's flux went
+//! from 0.99350 to 1.000145 at ε = 1e-4. The oracle is unchanged (it still bounds the
+//! error of the mean).
+//!
 //! **Determinism.** Each pass evaluates the oracle on its candidates in parallel and
 //! collects in candidate order; splits are then applied serially in that order, and the
 //! blocks are computed in parallel and collected in order: the same links whatever the
 //! number of threads.
 
-use super::elements::Hierarchy;
+use super::elements::{Hierarchy, Moment};
 use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
 use crate::optics::material::Material;
@@ -71,6 +80,51 @@ pub struct Link {
     pub block: Block,
     /// Estimated visibility fraction (1 for pairs of parts that provably see each other).
     pub visibility: f64,
+    /// Where the source is split: the fraction β_c of the link's intensity transfer that
+    /// comes from each of its four children (docs/model.md eq. 58), the block being the
+    /// sum of the children's blocks. `None` for a leaf source, or one whose children
+    /// carry no transfer.
+    pub split: Option<[f64; 4]>,
+    /// With `split`: the relative slope G of the transfer across the source (eq. 58,
+    /// 1/m, in the source's plane), fitted to the β_c; zero without a split.
+    pub slope: [f64; 3],
+}
+
+impl Link {
+    /// The radiosity the link transfers (eq. 59): Σ_c β_c B_c + G · W_s for a split link
+    /// (W_s the first moment of the radiosity within the children of s about their own
+    /// centroids, [`Hierarchy::within_moments`]), else the source's mean B_s. `b` and `w`
+    /// hold every element's pulled radiosity (eq. 44) and moment.
+    #[inline]
+    pub fn source_value(&self, h: &Hierarchy, b: &[Stokes], w: &[Moment]) -> Stokes {
+        self.source_value_with(h, |e| b[e], || w[self.src])
+    }
+
+    /// [`Link::source_value`] with each element's radiosity from `b_of` and the source's
+    /// within-children moment from `w_of`.
+    #[inline]
+    pub fn source_value_with(
+        &self,
+        h: &Hierarchy,
+        mut b_of: impl FnMut(usize) -> Stokes,
+        w_of: impl FnOnce() -> Moment,
+    ) -> Stokes {
+        match (self.split, h.elements[self.src].children) {
+            (Some(beta), Some(c)) => {
+                let mut s = Stokes::zeros();
+                for (bi, ci) in beta.into_iter().zip(c) {
+                    s += b_of(ci) * bi;
+                }
+                if self.slope != [0.0; 3] {
+                    for (wk, gk) in w_of().into_iter().zip(self.slope) {
+                        s += wk * gk;
+                    }
+                }
+                s
+            }
+            _ => b_of(self.src),
+        }
+    }
 }
 
 /// The knobs of the refinement.
@@ -327,7 +381,7 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
             if visibility == 0.0 {
                 return None; // Θ = 0 at all 16 ray pairs: no transfer (see `block`)
             }
-            let block = block(ctx, h, r, s, visibility);
+            let (block, split, slope) = split_block(ctx, h, r, s, visibility);
             let zero = match block {
                 Block::Intensity(k) => k == 0.0,
                 Block::Full(m) => m.iter().all(|x| *x == 0.0),
@@ -337,9 +391,104 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
                 src: s,
                 block,
                 visibility,
+                split,
+                slope,
             })
         })
         .collect()
+}
+
+/// Recomputes, as split links (eq. 58), the links whose source has been split since
+/// they were made (by the refinement of other pairs); in parallel, in place.
+pub fn split_new_sources(ctx: &Context, h: &Hierarchy, links: &mut [Link]) {
+    links.par_iter_mut().for_each(|l| {
+        if l.split.is_none() && h.elements[l.src].children.is_some() {
+            let (block, split, slope) = split_block(ctx, h, l.recv, l.src, l.visibility);
+            l.block = block;
+            l.split = split;
+            l.slope = slope;
+        }
+    });
+}
+
+/// The block of the link r ← s and, where s is split, the children's shares of it and
+/// the slope fitted to them (docs/model.md eq. 58): K_rs = Σ_c K_rc over the four
+/// children c of s (each with its own factor of eq. 57), β_c = (K_rc)₀₀ / (K_rs)₀₀, and G
+/// the least-squares solution of β_c = a_c (1 + G · (x_c − x_s)) (a_c = A_c / A_s, x the
+/// centroids), scaled down where it would make the transfer negative across the source
+/// (max_c 2 |G · (x_c − x_s)| ≤ 1). A leaf source gives [`block`], no shares, no slope.
+pub fn split_block(
+    ctx: &Context,
+    h: &Hierarchy,
+    r: usize,
+    s: usize,
+    visibility: f64,
+) -> (Block, Option<[f64; 4]>, [f64; 3]) {
+    let Some(children) = h.elements[s].children else {
+        return (block(ctx, h, r, s, visibility), None, [0.0; 3]);
+    };
+    let parts = children.map(|c| block(ctx, h, r, c, visibility));
+    let intensity = |b: &Block| match b {
+        Block::Intensity(k) => *k,
+        Block::Full(m) => m[(0, 0)],
+    };
+    let total: f64 = parts.iter().map(intensity).sum();
+    let sum = match parts[0] {
+        Block::Intensity(_) => Block::Intensity(total),
+        Block::Full(_) => Block::Full(parts.iter().fold(Mueller::zeros(), |acc, b| match b {
+            Block::Full(m) => acc + m,
+            Block::Intensity(k) => {
+                let mut m = Mueller::zeros();
+                m[(0, 0)] = *k;
+                acc + m
+            }
+        })),
+    };
+    if total <= 0.0 {
+        return (sum, None, [0.0; 3]);
+    }
+    let beta = parts.map(|b| intensity(&b) / total);
+    (sum, Some(beta), slope(h, s, &children, &beta))
+}
+
+/// The least-squares G of [`split_block`], in the plane of s (tangent t, bitangent n × t).
+fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f64; 3] {
+    let t = h.tangent(s);
+    let u = h.normal(s).cross(t);
+    let (xs, area) = (h.elements[s].region.centroid(), h.elements[s].area);
+    let (mut m, mut rhs) = ([[0.0f64; 2]; 2], [0.0f64; 2]);
+    let mut offsets = [glam::DVec3::ZERO; 4];
+    for (k, (&c, &b)) in children.iter().zip(beta).enumerate() {
+        let a = h.elements[c].area / area;
+        let d = h.elements[c].region.centroid() - xs;
+        offsets[k] = d;
+        let p = [a * d.dot(t), a * d.dot(u)];
+        for i in 0..2 {
+            for j in 0..2 {
+                m[i][j] += p[i] * p[j];
+            }
+            rhs[i] += p[i] * (b - a);
+        }
+    }
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    if det.abs() <= 1e-300 || det.is_nan() {
+        return [0.0; 3];
+    }
+    let g1 = (rhs[0] * m[1][1] - rhs[1] * m[0][1]) / det;
+    let g2 = (m[0][0] * rhs[1] - m[1][0] * rhs[0]) / det;
+    let mut g = t * g1 + u * g2;
+    let reach = offsets
+        .iter()
+        .map(|d| 2.0 * g.dot(*d).abs())
+        .fold(0.0, f64::max);
+    if reach > 1.0 {
+        g /= reach;
+    }
+    if g.is_finite() {
+        g.to_array()
+    } else {
+        [0.0; 3]
+    }
 }
 
 /// K_rs of eq. 24 between two elements, by the dense assembly's integral. Visibility is

@@ -19,7 +19,7 @@ pub mod links;
 pub mod operator;
 pub mod solve;
 
-pub use elements::{Element, Hierarchy};
+pub use elements::{Element, Hierarchy, Moment};
 pub use links::{Block, Link};
 pub use operator::HierarchicalOperator;
 pub use solve::{solve, solve_with_error, HierOptions, HierSolution, HierStats};

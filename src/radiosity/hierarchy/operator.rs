@@ -3,7 +3,7 @@
 //! gather over the links into every element, push what each element gathered down to its
 //! leaves (eq. 45). The iterative solvers take it unchanged.
 
-use super::elements::Hierarchy;
+use super::elements::{Hierarchy, Moment};
 use super::links::Link;
 use crate::optics::stokes::Stokes;
 use crate::radiosity::operator::Operator;
@@ -52,12 +52,13 @@ impl HierarchicalOperator {
     /// K_h x per leaf: pull, gather, push.
     pub fn transport(&self, x: &[f64]) -> Vec<Stokes> {
         let b = self.hierarchy.pull(&self.leaves, &self.leaf_values(x));
+        let w = self.hierarchy.within_moments(&b);
         let mut g: Vec<Stokes> = (0..self.hierarchy.len())
             .into_par_iter()
             .map(|e| {
                 let mut s = Stokes::zeros();
                 for l in self.links_into(e) {
-                    s += l.block.apply(&b[l.src]);
+                    s += l.block.apply(&l.source_value(&self.hierarchy, &b, &w));
                 }
                 s
             })
@@ -66,21 +67,36 @@ impl HierarchicalOperator {
         self.leaves.iter().map(|&e| g[e]).collect()
     }
 
-    /// The area-weighted mean of the leaves below `e`.
-    fn subtree_mean(&self, e: usize, x: &[f64], leaf_of: &dyn Fn(usize) -> usize) -> Stokes {
+    /// The area-weighted mean of the leaves below `e` and their first moment about e's
+    /// centroid (eq. 59; zero at a leaf).
+    fn subtree_stats(
+        &self,
+        e: usize,
+        x: &[f64],
+        leaf_of: &dyn Fn(usize) -> usize,
+    ) -> (Stokes, Moment) {
         let h = &self.hierarchy;
         match h.elements[e].children {
             None => {
                 let k = leaf_of(e);
-                Stokes::from_column_slice(&x[4 * k..4 * k + 4])
+                (
+                    Stokes::from_column_slice(&x[4 * k..4 * k + 4]),
+                    [Stokes::zeros(); 3],
+                )
             }
             Some(c) => {
-                let mut s = Stokes::zeros();
+                let xe = h.elements[e].region.centroid();
+                let (mut s, mut m) = (Stokes::zeros(), [Stokes::zeros(); 3]);
                 for ci in c {
-                    s += self.subtree_mean(ci, x, leaf_of)
-                        * (h.elements[ci].area / h.elements[e].area);
+                    let a = h.elements[ci].area / h.elements[e].area;
+                    let d = h.elements[ci].region.centroid() - xe;
+                    let (bc, mc) = self.subtree_stats(ci, x, leaf_of);
+                    s += bc * a;
+                    for k in 0..3 {
+                        m[k] += mc[k] * a + bc * (a * d[k]);
+                    }
                 }
-                s
+                (s, m)
             }
         }
     }
@@ -91,6 +107,7 @@ impl HierarchicalOperator {
             + elements
                 * (std::mem::size_of::<super::elements::Element>()
                     + 2 * std::mem::size_of::<Stokes>()
+                    + 2 * std::mem::size_of::<Moment>()
                     + 2 * std::mem::size_of::<usize>())) as u64
     }
 }
@@ -131,7 +148,20 @@ impl Operator for HierarchicalOperator {
         let mut e = Some(self.leaves[i]);
         while let Some(el) = e {
             for l in self.links_into(el) {
-                g += l.block.apply(&self.subtree_mean(l.src, x, &leaf_of));
+                let h = &self.hierarchy;
+                let within = || {
+                    let mut w = [Stokes::zeros(); 3];
+                    for ci in h.elements[l.src].children.into_iter().flatten() {
+                        let a = h.elements[ci].area / h.elements[l.src].area;
+                        let mc = self.subtree_stats(ci, x, &leaf_of).1;
+                        for k in 0..3 {
+                            w[k] += mc[k] * a;
+                        }
+                    }
+                    w
+                };
+                let v = l.source_value_with(h, |e| self.subtree_stats(e, x, &leaf_of).0, within);
+                g += l.block.apply(&v);
             }
             e = self.hierarchy.elements[el].parent;
         }

@@ -299,6 +299,9 @@ pub fn solve(
                 ),
             });
         }
+        // Kept links whose source the refinement split transfer its children's
+        // radiosities from now on (eq. 59).
+        links::split_new_sources(&ctx, &hier, &mut all_links);
         all_links.extend(links::make_links(&ctx, &hier, &pairs));
         progress.end();
         stats.link_seconds += t0.elapsed().as_secs_f64();
