@@ -433,16 +433,19 @@ pub fn split_block(
         Block::Full(m) => m[(0, 0)],
     };
     let total: f64 = parts.iter().map(intensity).sum();
-    let sum = match parts[0] {
-        Block::Intensity(_) => Block::Intensity(total),
-        Block::Full(_) => Block::Full(parts.iter().fold(Mueller::zeros(), |acc, b| match b {
+    // A child covered whole gives Intensity(0) even into a polarizing receiver: the sum is
+    // full when any child's block is.
+    let sum = if parts.iter().any(|b| matches!(b, Block::Full(_))) {
+        Block::Full(parts.iter().fold(Mueller::zeros(), |acc, b| match b {
             Block::Full(m) => acc + m,
             Block::Intensity(k) => {
                 let mut m = Mueller::zeros();
                 m[(0, 0)] = *k;
                 acc + m
             }
-        })),
+        }))
+    } else {
+        Block::Intensity(total)
     };
     if total <= 0.0 {
         return (sum, None, [0.0; 3]);
