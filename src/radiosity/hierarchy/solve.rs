@@ -502,8 +502,9 @@ pub fn patch_means(scene: &Scene, op: &HierarchicalOperator, b: &[Stokes]) -> Ve
 
 /// The factor of the error columns: err = ERR_FACTOR · |E(ε) − E(4ε)|. With an error
 /// falling as ε^p, E(ε) − E(4ε) = (4^p − 1)·e(ε); on the paper room p ≈ 0.4–0.5 was
-/// measured (e halves, or a bit less, per factor 4 in ε), so 4^p − 1 ≈ 0.7–1 and
-/// a factor 2 covers p ≥ 0.29.
+/// measured (e halves, or a bit less, per factor 4 in ε), p ≈ 0.7 at the floor centre
+/// since split links read their children (eqs. 58–59), so 4^p − 1 ≈ 0.7–1.6 and a
+/// factor 2 covers p ≥ 0.29.
 pub const ERR_FACTOR: f64 = 2.0;
 
 /// [`solve`] at ε, and again at 4ε for the error columns: returns the solution at ε and
