@@ -557,7 +557,8 @@ fn the_closed_room_keeps_the_flux_balance() {
 /// (a link whose 16 rays all pass is integrated as unoccluded, one whose rays are all
 /// blocked is dropped): integrating visibility in every link between parts not provably
 /// clear gives 0.999167, at 3× the linking time (5.7 s → 17.2 s); the direct flux onto
-/// the leaves is 1.000256 there (0.999999 without the box). Tolerance as in
+/// the leaves is 1.000256 there (0.999999 without the box). (On the furniture room the
+/// same change moves the solve further from Monte Carlo: README.) Tolerance as in
 /// `the_closed_room_keeps_the_flux_balance`.
 #[test]
 #[ignore]
