@@ -160,6 +160,60 @@ fn mesh_room_checks() {
     assert!(out.contains("72 patches"), "{out}");
 }
 
+/// The office (270 planar parts, 4 luminaires, steel cabinets) and the boulder room (a
+/// 20 480-triangle OBJ) load and check; the boulder's 20 486 parts are more than the
+/// hierarchical method takes without clustering, which it says (exit 1) instead of
+/// starting 4·10⁸ part pairs; Monte Carlo runs on it (its BVH), and the granite's Fresnel
+/// share polarizes the floor's light (Q at more than 4 se somewhere on the floor line).
+#[test]
+fn office_and_boulder_rooms() {
+    let out = polarad(&["check", "scenes/office.toml"]);
+    assert!(out.contains("270 planar parts"), "{out}");
+    assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
+    let out = polarad(&["check", "scenes/boulder_room.toml"]);
+    assert!(out.contains("20486 planar parts"), "{out}");
+    let dir = out_dir("boulder");
+    let o = Command::new(env!("CARGO_BIN_EXE_polarad"))
+        .args([
+            "solve",
+            "scenes/boulder_room.toml",
+            "--method",
+            "hierarchical",
+            "--out",
+        ])
+        .arg(dir.join("h"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("without clustering") && err.contains("use `polarad mc`"),
+        "{err}"
+    );
+    assert!(!dir.join("h").exists());
+    let mc = dir.join("mc");
+    polarad(&[
+        "mc",
+        "scenes/boulder_room.toml",
+        "--walks",
+        "20000",
+        "--set",
+        "detectors.1.counts=[1, 1]",
+        "-q",
+        "--out",
+        mc.to_str().unwrap(),
+    ]);
+    let rows = read_detectors(&mc);
+    assert_eq!(rows.len(), 11);
+    assert!(rows.iter().all(|(_, e, _)| e[0] > 0.0), "{rows:?}");
+    assert!(
+        rows.iter().any(|(_, e, se)| e[1].abs() > 4.0 * se[1]),
+        "no Q seen: {rows:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The occluded example scenes through the library: the dense solve's shadow refinement
 /// (depth 9 by default) takes minutes on them, so the deterministic side runs at two
 /// lower shadow depths d and d + 1 (`depths`) and its quadrature error is estimated from

@@ -119,6 +119,12 @@ fn check_eps(eps: f64) -> Result<()> {
     Ok(())
 }
 
+/// Most planar parts a hierarchical solve takes: with no clustering, the first links
+/// join every facing pair of parts (each refined by the oracle, with visibility rays),
+/// so the work grows as parts²: the 48-part furnished room starts from 2 304 pairs,
+/// 2 048 parts would start from 4·10⁶. A 20k-triangle mesh (4·10⁸ pairs) is refused.
+pub const MAX_PARTS: usize = 2048;
+
 /// Largest [`HierOptions::max_depth`]: 4^12 ≈ 1.7·10⁷ leaves per part.
 pub const MAX_DEPTH: u32 = 12;
 
@@ -126,6 +132,15 @@ pub const MAX_DEPTH: u32 = 12;
 /// whose up-front elements (4^min_depth leaves per part, 4/3 of that with their
 /// ancestors, each with its leaf state) would not fit in the memory limit.
 fn check_depths(scene: &Scene, opts: &Options, h: &HierOptions) -> Result<()> {
+    let parts = scene.parts.len();
+    if parts > MAX_PARTS {
+        return Err(Error::failure(format!(
+            "{parts} planar parts: without clustering (not implemented yet) the hierarchical method \
+             starts from every facing pair of parts ({:.1e} pairs here), which it can do for at \
+             most {MAX_PARTS} parts; use `polarad mc`, or a coarser mesh",
+            (parts as f64).powi(2)
+        )));
+    }
     if h.max_depth > MAX_DEPTH || h.min_depth > h.max_depth {
         return Err(Error::input(format!(
             "element depths must satisfy 0 <= min depth <= max depth <= {MAX_DEPTH}, got min {} and max {}",
