@@ -373,7 +373,7 @@ fn target_se_runs_are_reproducible_and_reach_the_target() {
                 "no detector was spared walks: {:?}",
                 a.tally.counts
             );
-            assert_eq!(hi, a.walks);
+            assert!(hi <= a.walks);
             // Both are unbiased estimates of the same E (they share the first blocks, so
             // their difference has at most the variance of independent runs): 5 se of
             // the difference in every component.

@@ -425,8 +425,7 @@ fn mc_adjoint_target_gives_each_detector_its_walks() {
 fn solve_hierarchical_depth_flags() {
     let dir = std::env::temp_dir().join(format!("polarad-cli-depth-{}", std::process::id()));
     let ok = dir.join("ok");
-    let base = ["solve", "scenes/paper_room.toml", "-q"];
-    let mut args = base.to_vec();
+    let mut args = vec!["solve", "scenes/paper_room.toml", "-q"];
     args.extend([
         "--method",
         "hierarchical",
@@ -443,6 +442,8 @@ fn solve_hierarchical_depth_flags() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(ok.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["hierarchical"]["leaves"], 6 * 256);
+    // A min depth whose leaves cannot fit anywhere: the office's 270 parts × 4^12 leaves
+    // (about 2 TB), refused before any is made, whatever the machine's memory.
     for (extra, code, needle) in [
         (
             vec![
@@ -454,12 +455,24 @@ fn solve_hierarchical_depth_flags() {
                 "4",
             ],
             2,
-            "min depth <= max depth",
+            "--min-depth 5 is deeper than --max-depth 4",
         ),
         (
             vec!["--method", "hierarchical", "--max-depth", "13"],
             2,
-            "max depth <= 12",
+            "--max-depth must be at most 12",
+        ),
+        (
+            vec![
+                "--method",
+                "hierarchical",
+                "--max-depth",
+                "2",
+                "--eps",
+                "1e-2",
+            ],
+            0,
+            "",
         ),
         (
             vec!["--min-depth", "2"],
@@ -474,17 +487,38 @@ fn solve_hierarchical_depth_flags() {
                 "12",
                 "--max-depth",
                 "12",
+                "--scene-file",
+                "scenes/office.toml",
             ],
             1,
             "lower --min-depth",
         ),
     ] {
         let c = dir.join("c");
-        let mut args = base.to_vec();
-        args.extend(extra.iter().copied());
+        // "--scene-file F" (test-only marker) replaces the paper room by F.
+        let mut args: Vec<&str> = vec!["solve", "-q"];
+        match extra.iter().position(|&x| x == "--scene-file") {
+            Some(i) => {
+                args.push(extra[i + 1]);
+                args.extend(extra[..i].iter().copied());
+            }
+            None => {
+                args.push("scenes/paper_room.toml");
+                args.extend(extra.iter().copied());
+            }
+        }
         args.extend(["--out", c.to_str().unwrap()]);
         let o = polarad(&args);
         assert_exit(&o, code, needle);
+        if code == 0 {
+            // --max-depth 2 alone lowers the min depth with it: 4² leaves per wall.
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(c.join("summary.json")).unwrap())
+                    .unwrap();
+            assert_eq!(summary["hierarchical"]["leaves"], 6 * 16);
+            let _ = std::fs::remove_dir_all(&c);
+            continue;
+        }
         assert!(stderr(&o).contains(needle), "{}", stderr(&o));
         assert!(!c.exists());
     }

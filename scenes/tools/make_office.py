@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
-"""Writes scenes/office.toml: an open-plan office of about 200 planar parts.
+"""Writes scenes/office.toml: an open-plan office of 270 planar parts.
 
     python3 scenes/tools/make_office.py > scenes/office.toml
 
-A 7.2 m x 4.8 m x 2.8 m room; 8 desks (a top on four legs, 5 boxes each) in two rows of
-four, each row with a low partition (a thin box) down its middle; 2 metal cabinets
-against the back wall; 4 ceiling panels. 6 room quads + 44 boxes x 6 faces = 270 parts
-before the faces lying on the floor are dropped as covered (docs/model.md eq. 52).
+(scenes/office.toml is generated: edit this script, not that file.) A 7.2 m x 4.8 m x
+2.8 m room; 8 desks (a top on four legs, 5 boxes each) in two rows of four, each row with
+a low partition (a thin box) along its back edge; 2 steel cabinets near the back wall;
+4 ceiling panels. 6 room quads + 44 boxes x 6 faces = 270 parts; the faces standing on
+the floor are parts too, their covered points see nothing (docs/model.md eq. 52).
 """
 
 desks = []

@@ -232,7 +232,8 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
         &r,
     );
     summary.blocks = Some(match &outcome {
-        // A budgeted run is the plain run of the walks it did.
+        // A budgeted run is the plain run of the walks it did (an adjoint one, whose
+        // detectors have counts of their own, only covers those blocks: merge knows it).
         Some(_) => BlockRange {
             start: 0,
             end: mc::block_count(r.walks),
@@ -311,8 +312,19 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
                 r.tally.counts.iter().min().copied().unwrap_or(0),
                 r.tally.counts.iter().max().copied().unwrap_or(0),
             );
+            let again = if o.stopped_by == StoppedBy::MaxSeconds {
+                "stopped by the clock, so no flags give exactly these numbers again".to_string()
+            } else {
+                format!(
+                    "the same --target-se, --seed {}, --estimator{} give these numbers again",
+                    a.seed,
+                    a.walks
+                        .map(|w| format!(" and --walks {w}"))
+                        .unwrap_or_default()
+                )
+            };
             format!(
-                "each detector got the adjoint paths it needed ({lo} to {hi} walks, per detector in summary.json tallies); the same --target-se, --seed and --estimator give these numbers again"
+                "each detector got the adjoint paths it needed ({lo} to {hi} walks, per detector in summary.json tallies); {again}"
             )
         };
         println!(

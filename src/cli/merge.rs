@@ -23,8 +23,8 @@ use polarad::mc::{self, BlockTally, McResult};
 use polarad::optics::frames::FrameConvention;
 use polarad::report::output;
 use polarad::report::records::{
-    detector_set_stats, from_json, scene_fingerprint, to_json, BlockRange, BlockRecord,
-    BlocksRecord, McSummary, MergeInfo, FORMAT_VERSION,
+    detector_set_stats, from_json, mc_format_version, scene_fingerprint, to_json, BlockRange,
+    BlockRecord, BlocksRecord, McSummary, MergeInfo, FORMAT_VERSION_READ,
 };
 use polarad::scene::Scene;
 use std::collections::BTreeMap;
@@ -61,9 +61,9 @@ struct Input {
 
 fn load(dir: &Path) -> Result<Input> {
     let summary: McSummary = from_json(&dir.join("summary.json"))?;
-    if summary.format_version > FORMAT_VERSION {
+    if summary.format_version > FORMAT_VERSION_READ {
         return Err(Error::input(format!(
-            "{}: summary.json format_version {} is newer than this polarad's {FORMAT_VERSION}",
+            "{}: summary.json format_version {} is newer than this polarad's {FORMAT_VERSION_READ}",
             dir.display(),
             summary.format_version
         )));
@@ -323,7 +323,7 @@ pub fn run(a: &MergeArgs) -> Result<()> {
     let mut files = "detectors.csv, summary.json".to_string();
     if seeds.len() == 1 && per_block_all {
         let rec = BlocksRecord {
-            format_version: FORMAT_VERSION,
+            format_version: mc_format_version(ordered.iter().all(|b| b.tally.uniform())),
             fingerprint: summary.fingerprint.clone(),
             seed: seeds[0],
             walks: summary.blocks.as_ref().map_or(r.walks, |b| b.run_walks),

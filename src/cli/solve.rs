@@ -183,6 +183,35 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+/// The element depths of `--min-depth`/`--max-depth`: a flag given alone moves the
+/// other's default out of its way (`--max-depth 2` lowers the min depth to 2,
+/// `--min-depth 8` raises the max depth to 8).
+fn depths(min: Option<u32>, max: Option<u32>) -> Result<HierOptions> {
+    let d = HierOptions::default();
+    let (min_depth, max_depth) = match (min, max) {
+        (Some(lo), Some(hi)) => (lo, hi),
+        (Some(lo), None) => (lo, d.max_depth.max(lo)),
+        (None, Some(hi)) => (d.min_depth.min(hi), hi),
+        (None, None) => (d.min_depth, d.max_depth),
+    };
+    if max_depth > hierarchy::MAX_DEPTH {
+        return Err(Error::input(format!(
+            "--max-depth must be at most {}, got {max_depth}",
+            hierarchy::MAX_DEPTH
+        )));
+    }
+    if min_depth > max_depth {
+        return Err(Error::input(format!(
+            "--min-depth {min_depth} is deeper than --max-depth {max_depth}"
+        )));
+    }
+    Ok(HierOptions {
+        min_depth,
+        max_depth,
+        ..d
+    })
+}
+
 /// `--method hierarchical`: solves at ε and 4ε (for the error columns), writes the same
 /// three files; patches.csv has one row per scene patch (the area-weighted mean of the
 /// leaves over it), detectors.csv gains I_err, Q_err, U_err, V_err = |E(ε) − E(4ε)|.
@@ -208,12 +237,9 @@ fn run_hierarchical(
         polarization,
         ..Default::default()
     };
-    let d = HierOptions::default();
     let h = HierOptions {
         eps,
-        min_depth: a.min_depth.unwrap_or(d.min_depth),
-        max_depth: a.max_depth.unwrap_or(d.max_depth),
-        ..d
+        ..depths(a.min_depth, a.max_depth)?
     };
     let t0 = std::time::Instant::now();
     let (sol, err, coarse) =

@@ -1223,6 +1223,10 @@ fn walks_wanted(n: u64, rel: f64, target: f64, margin: f64) -> u64 {
 /// round, not all detectors (as the 1.05 of the common prediction must cover).
 const ALLOCATED_MARGIN: f64 = 1.0;
 
+/// The margin of the common prediction (every detector in every walk): 5% more walks
+/// than se ∝ 1/√N predicts, so that the next checkpoint usually is the last.
+const COMMON_MARGIN: f64 = 1.05;
+
 /// Blocks of the first target checkpoint (2 · 4096 walks; later ones grow at most 4×).
 pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
 
@@ -1245,8 +1249,10 @@ pub const FIRST_CHECKPOINT_BLOCKS: u64 = 2;
 /// falls short gets its own extra blocks next round), and none once it is at the
 /// target; the checkpoint is where the last detector's share ends. So the detectors
 /// end with different walk counts (`Tally::counts`), each mean and se from its own:
-/// unbiased, since every detector's paths are still whole independent walks, and the
-/// total work is Σ_d N_d instead of detectors × max_d N_d. Which paths a block runs
+/// each still a mean of whole independent walks (its stopping depends on its own running
+/// se, which biases it at order target², far below its se, as the common stopping
+/// rule's does), and the total work is Σ_d N_d instead of detectors × max_d N_d. A
+/// detector that has seen no light (I = se = 0) keeps running while any other does. Which paths a block runs
 /// depends only on the tallies at the checkpoints, so the same seed and target give
 /// the same numbers for any thread count (but not the plain run of `--walks N`, which
 /// runs every detector in every walk).
@@ -1321,7 +1327,8 @@ pub fn run_to_target(
             if allocate {
                 // Each detector's own share of the next blocks, whole blocks from `done`.
                 let t = &acc.sum.tally;
-                let ends: Vec<u64> = rel_se(t)
+                let se = t.std_error();
+                let mut ends: Vec<u64> = rel_se(t)
                     .iter()
                     .zip(&t.counts)
                     .map(|(&rel, &n)| {
@@ -1339,9 +1346,19 @@ pub fn run_to_target(
                     .unwrap_or(done)
                     .max(done + 1)
                     .min(total);
+                // A detector that has seen no light yet (I = se = 0, "at the target" by
+                // rel_se) keeps its paths as long as any other detector runs, as every
+                // detector did before the allocation: no light in the first blocks is
+                // not proof of none.
+                for (end, s) in ends.iter_mut().zip(&se) {
+                    if s[0] == 0.0 {
+                        *end = checkpoint;
+                    }
+                }
                 until = Some(ends);
             } else {
-                let want = walks_wanted(done * BLOCK_WALKS, worst, r, 1.05).div_ceil(BLOCK_WALKS);
+                let want =
+                    walks_wanted(done * BLOCK_WALKS, worst, r, COMMON_MARGIN).div_ceil(BLOCK_WALKS);
                 checkpoint = want.max(done + 1).min(total);
             }
         };

@@ -16,6 +16,25 @@ use std::fmt::Write as _;
 /// The version of the records' layout; bumped when a field changes meaning.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// The version of Monte Carlo records whose detectors have walk counts of their own (an
+/// adjoint `--target-se` run: `count` in the tallies' rows, `counts` in blocks). A
+/// polarad older than them would read the rows as scored by every walk and divide by
+/// `walks`, so they carry a version it refuses; records with equal counts stay at
+/// [`FORMAT_VERSION`].
+pub const FORMAT_VERSION_DETECTOR_COUNTS: u32 = 2;
+
+/// The newest record version this polarad reads.
+pub const FORMAT_VERSION_READ: u32 = FORMAT_VERSION_DETECTOR_COUNTS;
+
+/// The version to write for Monte Carlo records of these tallies.
+pub fn mc_format_version(uniform: bool) -> u32 {
+    if uniform {
+        FORMAT_VERSION
+    } else {
+        FORMAT_VERSION_DETECTOR_COUNTS
+    }
+}
+
 /// Illuminance statistics of one detector set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SetStats {
@@ -433,7 +452,7 @@ impl McSummary {
             parts.push(&frame);
         }
         McSummary {
-            format_version: FORMAT_VERSION,
+            format_version: mc_format_version(r.tally.uniform()),
             fingerprint: fingerprint(&parts),
             scene_fingerprint: scene_fp,
             scene: scene.source.display().to_string(),

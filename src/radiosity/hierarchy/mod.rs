@@ -22,4 +22,6 @@ pub mod solve;
 pub use elements::{Element, Hierarchy, Moment};
 pub use links::{Block, Link};
 pub use operator::HierarchicalOperator;
-pub use solve::{solve, solve_with_error, HierOptions, HierSolution, HierStats};
+pub use solve::{
+    solve, solve_with_error, HierOptions, HierSolution, HierStats, MAX_DEPTH, MAX_PARTS,
+};

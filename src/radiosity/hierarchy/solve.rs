@@ -132,38 +132,54 @@ pub const MAX_DEPTH: u32 = 12;
 /// whose up-front elements (4^min_depth leaves per part, 4/3 of that with their
 /// ancestors, each with its leaf state) would not fit in the memory limit.
 fn check_depths(scene: &Scene, opts: &Options, h: &HierOptions) -> Result<()> {
-    let parts = scene.parts.len();
-    if parts > MAX_PARTS {
-        return Err(Error::failure(format!(
-            "{parts} planar parts: without clustering (not implemented yet) the hierarchical method \
-             starts from every facing pair of parts ({:.1e} pairs here), which it can do for at \
-             most {MAX_PARTS} parts; use `polarad mc`, or a coarser mesh",
-            (parts as f64).powi(2)
-        )));
-    }
     if h.max_depth > MAX_DEPTH || h.min_depth > h.max_depth {
         return Err(Error::input(format!(
             "element depths must satisfy 0 <= min depth <= max depth <= {MAX_DEPTH}, got min {} and max {}",
             h.min_depth, h.max_depth
         )));
     }
-    let leaves = scene.parts.len() as u64 * 4u64.pow(h.min_depth);
-    // An element, its radiosities and source terms, and its share of the gather cut.
-    let per_element = std::mem::size_of::<super::elements::Element>() as u64 + 4 * 4 * 8 * 3;
-    let need = leaves / 3 * 4 * per_element;
+    let parts = scene.parts.len() as u64;
+    let leaves = 4u64
+        .checked_pow(h.min_depth)
+        .and_then(|n| n.checked_mul(parts))
+        .unwrap_or(u64::MAX);
+    // Per element (a leaf and, for 4 leaves, 4/3 of one with its ancestors): the
+    // Element itself, and its Stokes radiosity, source term and gathered value (4 f64
+    // each), with the two first moments of eq. 59 (3 Stokes each) — what
+    // `HierarchicalOperator::bytes_for` counts per element, and a little more.
+    let per_element = std::mem::size_of::<super::elements::Element>() as u64
+        + 3 * std::mem::size_of::<Stokes>() as u64
+        + 2 * std::mem::size_of::<super::elements::Moment>() as u64;
+    let need = leaves
+        .saturating_mul(4)
+        .div_ceil(3)
+        .saturating_mul(per_element);
     let limit = memory_limit(opts);
     if need > limit {
         return Err(Error::Memory {
             needed: need,
             available: limit,
             message: format!(
-                "min depth {} splits the {} parts into {leaves} leaves up front, which needs {:.2} GiB, more than the {:.2} GiB allowed; lower --min-depth",
+                "min depth {} splits the {parts} parts into {leaves} leaves up front, which needs {:.2} GiB, more than the {:.2} GiB allowed; lower --min-depth",
                 h.min_depth,
-                scene.parts.len(),
                 need as f64 / (1u64 << 30) as f64,
                 limit as f64 / (1u64 << 30) as f64
             ),
         });
+    }
+    Ok(())
+}
+
+/// Refuses more than [`MAX_PARTS`] parts (no clustering yet).
+fn check_parts(scene: &Scene) -> Result<()> {
+    let parts = scene.parts.len();
+    if parts > MAX_PARTS {
+        return Err(Error::failure(format!(
+            "{parts} planar parts: without clustering (not implemented yet) the hierarchical method \
+             starts by testing every ordered pair of parts ({:.1e} here) and links the facing ones, \
+             which it can do for at most {MAX_PARTS} parts; use `polarad mc`, or a coarser mesh",
+            (parts as f64).powi(2)
+        )));
     }
     Ok(())
 }
@@ -176,12 +192,13 @@ pub fn solve(
     progress: &dyn Progress,
 ) -> Result<HierSolution> {
     check_eps(h.eps)?;
+    check_parts(scene)?;
     check_depths(scene, opts, h)?;
     let ctx = Context::new(scene, opts.polarization, &h.link_accuracy);
     let mut hier = Hierarchy::new(scene, h.max_depth);
     let mut e = 0;
     while e < hier.len() {
-        if hier.elements[e].depth < h.min_depth.min(h.max_depth) {
+        if hier.elements[e].depth < h.min_depth {
             hier.split(e);
         }
         e += 1;
