@@ -272,7 +272,7 @@ pub fn run(a: &MergeArgs) -> Result<()> {
     let note = if let Some((seed, walks, total)) = exact_seed {
         format!("seed {seed}, blocks 0..{total} complete: bit for bit the single run `polarad mc --seed {seed} --walks {walks}`")
     } else if allocated {
-        "an adjoint --target-se run is among the inputs (its detectors have walk counts of their own, see summary.json tallies): an unbiased estimate, bit-identical to no run of --walks N".to_string()
+        "an adjoint --target-se run is among the inputs (its detectors have walk counts of their own, see summary.json tallies): each detector the mean of its own walks, bit-identical to no run of --walks N".to_string()
     } else if seeds.len() > 1 {
         format!(
             "seeds {seeds:?} merged as independent samples: there is no single run to be bit-identical to"

@@ -175,8 +175,8 @@ fn check_parts(scene: &Scene) -> Result<()> {
     let parts = scene.parts.len();
     if parts > MAX_PARTS {
         return Err(Error::failure(format!(
-            "{parts} planar parts: without clustering (not implemented yet) the hierarchical method \
-             starts by testing every ordered pair of parts ({:.1e} here) and links the facing ones, \
+            "{parts} planar parts: without clustering (which polarad does not do) the hierarchical \
+             method starts by testing every ordered pair of parts ({:.1e} here) and links the facing ones, \
              which it can do for at most {MAX_PARTS} parts; use `polarad mc`, or a coarser mesh",
             (parts as f64).powi(2)
         )));
