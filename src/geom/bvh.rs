@@ -26,6 +26,9 @@ pub struct Geometry {
     bvh: Bvh2,
     /// Parts in BVH order, with their original index.
     prims: Vec<(Region, usize)>,
+    /// The plane (unit normal n, offset n · x) of each part in BVH order: a segment whose
+    /// ends lie strictly on one side cannot meet the part (tested before the part itself).
+    planes: Vec<(DVec3, f64)>,
     /// Parts in their own order (normal, region).
     parts: Vec<(DVec3, Region)>,
     /// clear[a·n + b]: no third part can block a segment between a point in front of
@@ -126,10 +129,20 @@ impl Geometry {
             .iter()
             .map(|&i| (parts[i as usize], i as usize))
             .collect();
+        let planes = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let r = &parts[i as usize];
+                let n = r.normal();
+                (n, n.dot(r.anchor()))
+            })
+            .collect();
         let plain: Vec<(DVec3, Region)> = parts.iter().map(|r| (r.normal(), *r)).collect();
         let mut g = Geometry {
             bvh,
             prims,
+            planes,
             parts: plain,
             clear: Vec::new(),
             all_clear: false,
@@ -375,22 +388,23 @@ impl Geometry {
         }
         let dir = d / len;
         let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
-        let blocks = |region: &Region, part: &usize| {
+        let blocks = |id: usize| {
+            let (region, part) = &self.prims[id];
+            let (n, c) = self.planes[id];
+            // Both ends strictly on one side of the part's plane: no crossing (the cheap
+            // test that rejects most parts, the room's walls above all).
+            if (n.dot(p) - c) * (n.dot(q) - c) > 0.0 {
+                return false;
+            }
             !p_on.contains(part)
                 && !q_on.contains(part)
                 && matches!(region.intersect(p, dir), Some(t) if t > t0 && t < t1)
         };
         if self.prims.len() <= BRUTE_FORCE_PARTS {
-            return !self.prims.iter().any(|(r, part)| blocks(r, part));
+            return !(0..self.prims.len()).any(blocks);
         }
         let ray = Ray::new(f32v(p), f32v(dir), 0.0, (len * (1.0 + 1e-5)) as f32);
-        self.bvh.ray_traverse_miss(ray, |_, id| {
-            let (region, part) = &self.prims[id];
-            if blocks(region, part) {
-                0.0
-            } else {
-                f32::INFINITY
-            }
-        })
+        self.bvh
+            .ray_traverse_miss(ray, |_, id| if blocks(id) { 0.0 } else { f32::INFINITY })
     }
 }
