@@ -34,20 +34,13 @@ fn explore() {
     let fa = format!("materials.wall.fresnel_fraction={a}");
     let md = format!("mesh.divisions={div}");
     let s = paper(&[&fa, &md]);
+    let max_depth: u32 = std::env::var("MAXD")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(7);
     let t = Instant::now();
-    let h = hierarchy::solve(
-        &s,
-        &opts(),
-        &HierOptions {
-            eps,
-            max_depth: std::env::var("MAXD")
-                .map(|s| s.parse().unwrap())
-                .unwrap_or(7),
-            ..Default::default()
-        },
-        &Silent,
-    )
-    .unwrap();
+    // The min depth follows a MAXD below the default 3 (as `--max-depth` does).
+    let h = hierarchy::solve(&s, &opts(), &with_depth(eps, max_depth), &Silent)
+        .unwrap_or_else(|e| panic!("{e}"));
     println!("hier {:.2}s {:?}", t.elapsed().as_secs_f64(), h.stats);
     if std::env::var("DENSE").is_ok() {
         let t = Instant::now();
@@ -552,13 +545,13 @@ fn the_closed_room_keeps_the_flux_balance() {
 }
 
 /// KNOWN FAILURE, kept as a measurement: the same closed room with a 0.4 × 0.4 × 0.3 box
-/// on its floor leaves 0.996017 at ε = 1e-4 (0.98966 before eqs. 58–59). Diagnosed
-/// (`flux_budget` with BOXED): most of what is left is the links' 16-ray visibility
-/// (a link whose 16 rays all pass is integrated as unoccluded, one whose rays are all
-/// blocked is dropped): integrating visibility in every link between parts not provably
-/// clear gives 0.999167, at 3× the linking time (5.7 s → 17.2 s); the direct flux onto
-/// the leaves is 1.000256 there (0.999999 without the box). (On the furniture room the
-/// same change moves the solve further from Monte Carlo: README.) Tolerance as in
+/// on its floor leaves 1.001892 at ε = 1e-4 against a direct flux of 1.000259 (0.996017
+/// while links whose 16 rays were all blocked were dropped, 0.98966 before eqs. 58–59).
+/// Diagnosed (`flux_budget` with BOXED): what is left is the links' 16-ray visibility
+/// classification (a link whose 16 rays all pass is integrated as unoccluded); integrating
+/// visibility in every link between parts not provably clear gave 0.999167 (with the
+/// all-blocked links dropped), at 3× the linking time (5.7 s → 17.2 s). (On the furniture
+/// room the same change moves the solve further from Monte Carlo: README.) Tolerance as in
 /// `the_closed_room_keeps_the_flux_balance`.
 #[test]
 #[ignore]

@@ -75,6 +75,9 @@ pub struct Accuracy {
     /// leg's, seen from the floor beside it — and then counts light the leg blocks; the
     /// probe costs (2^p + 1)² rays and no kernel evaluations where nothing is hidden.
     pub shadow_probe: u32,
+    /// [`Accuracy::min_shadow_depth`] of a luminaire seen through occluders (at least
+    /// 4⁴ = 256 cells in the dense rules, [`Accuracy::for_luminaires`]).
+    pub luminaire_shadow_depth: u32,
     /// Distance/size ratios above which Gauss orders 2, 3, 4 and 6 are used; below the
     /// last one a region is split.
     pub thresholds: [f64; 4],
@@ -151,10 +154,11 @@ impl Work {
 
 impl Accuracy {
     /// The rules for luminaires: small, bright and often partly shadowed, so their
-    /// visibility is tested on at least 4⁴ = 256 cells.
+    /// visibility is tested on at least 4^[`Accuracy::luminaire_shadow_depth`] cells (4⁴ =
+    /// 256 by default).
     pub fn for_luminaires(&self) -> Accuracy {
         Accuracy {
-            min_shadow_depth: self.min_shadow_depth.max(4),
+            min_shadow_depth: self.min_shadow_depth.max(self.luminaire_shadow_depth),
             ..*self
         }
     }
@@ -169,6 +173,7 @@ impl Default for Accuracy {
             max_shadow_depth: 9,
             min_shadow_depth: 0,
             shadow_probe: 2,
+            luminaire_shadow_depth: 4,
             thresholds: [3.0, 1.5, 0.75, 0.4],
             // Measured (cells per point, per block): the paper room 537 / 66960 (the
             // touching pairs: 1024 receiver points), a floating box at 8 divisions

@@ -22,7 +22,8 @@
 //! 0.15% off the dense value at the floor centre of the paper room). V is the visibility
 //! fraction estimated by 4 × 4 rays between the elements (pairs of parts that provably
 //! see each other skip it: V = 1); a partially visible pair adds its whole transfer, so
-//! shadow edges are refined. Not estimated: the variation of the frame rotation R(φ)
+//! shadow edges are refined (and an all-blocked pair is still integrated with
+//! visibility, see [`block`]). Not estimated: the variation of the frame rotation R(φ)
 //! across the elements (it moves Q, U only). The last term is the variation of the
 //! source's radiosity over its children c (known once a solve has run; new children
 //! start from their parent's value): without it a coarse link hands the receiver the
@@ -142,12 +143,24 @@ enum Decision {
     SplitSrc,
 }
 
+/// Source cells a link integrated with visibility may visit (a quarter of them for one
+/// receiver point; the dense rules allow 131 072 and 16 384). The oracle bounds a partly
+/// visible link's whole transfer by ε·Φ, so its shadow need not be resolved finely, and
+/// each cell casts a ray per Gauss point: on the office (270 parts) the dense budget made
+/// linking at ε = 3e-2 take 115 s, 1 024 cells 25 s (`--min-depth 0`, same session).
+/// Unoccluded links keep the dense budget: touching walls need it (the paper room's
+/// all-leaf hierarchy matches the dense system to 1e-7, tested).
+pub const SHADOWED_CELLS_PER_BLOCK: u64 = 1024;
+
 /// Everything the oracle and the block integrals read.
 pub struct Context<'a> {
     pub scene: &'a Scene,
     pub materials: &'a [Material],
     pub polarization: Polarization,
     pub accuracy: &'a Accuracy,
+    /// `accuracy` with the refinement budget of a link integrated with visibility
+    /// ([`SHADOWED_CELLS_PER_BLOCK`]).
+    pub shadowed_accuracy: Accuracy,
     /// Material of each part.
     pub part_material: Vec<usize>,
 }
@@ -168,6 +181,13 @@ impl<'a> Context<'a> {
             materials: &scene.materials,
             polarization,
             accuracy,
+            shadowed_accuracy: Accuracy {
+                max_cells_per_block: accuracy.max_cells_per_block.min(SHADOWED_CELLS_PER_BLOCK),
+                max_cells_per_point: accuracy
+                    .max_cells_per_point
+                    .min(SHADOWED_CELLS_PER_BLOCK / 4),
+                ..*accuracy
+            },
             part_material,
         }
     }
@@ -378,9 +398,6 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
     pairs
         .par_iter()
         .filter_map(|&(r, s, visibility)| {
-            if visibility == 0.0 {
-                return None; // Θ = 0 at all 16 ray pairs: no transfer (see `block`)
-            }
             let (block, split, slope) = split_block(ctx, h, r, s, visibility);
             let zero = match block {
                 Block::Intensity(k) => k == 0.0,
@@ -495,11 +512,15 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 }
 
 /// K_rs of eq. 24 between two elements, by the dense assembly's integral. Visibility is
-/// tested inside the integral (shadow-edge refinement) only for a partially visible link
-/// (0 < `visibility` < 1 from the 16 rays of [`visibility`]); a link whose 16 rays all
-/// pass is integrated as unoccluded, and one whose rays are all blocked carries nothing
-/// (`make_links` drops it). The oracle counts a partial link's whole transfer as its
-/// error, so penumbrae are refined by splitting elements, not by the integral.
+/// tested inside the integral (shadow-edge refinement) unless the 16 rays of
+/// [`visibility`] all pass (then the link is integrated as unoccluded). A link whose 16
+/// rays are all blocked is integrated with visibility too, not dropped: an element partly
+/// under a box standing on it has its sample points under the box and still sends and
+/// receives through its exposed part (eq. 57); dropping such links left the furniture room
+/// 0.48% / 0.67% / 0.31% below Monte Carlo (floor line, under the table, work plane; ε =
+/// 1e-4), integrating them 0.20% / 0.24% / 0.22%, for 40% more linking time. The oracle
+/// counts a partial link's whole transfer as its error, so penumbrae are refined by
+/// splitting elements, not by the integral.
 pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) -> Block {
     let (er, es) = (&h.elements[r], &h.elements[s]);
     let (ron, son) = ([er.part], [es.part]);
@@ -524,13 +545,18 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) 
     if uncover == 0.0 {
         return Block::Intensity(0.0); // all covered: dropped by `make_links`
     }
+    let accuracy = if check {
+        &ctx.shadowed_accuracy
+    } else {
+        ctx.accuracy
+    };
     let k = region_from_source(
         &recv,
         ctx.polarization,
         &src,
         ctx.geometry(),
         check,
-        ctx.accuracy,
+        accuracy,
     ) * uncover;
     if Response::Surface(material).intensity_only(ctx.polarization) {
         Block::Intensity(k[(0, 0)])
