@@ -297,6 +297,38 @@ fn the_hierarchical_export_reads_back_and_factors() {
     let _ = std::fs::remove_dir_all(&sol);
 }
 
+/// `export --method hierarchical --min-depth D --max-depth D` splits every part into
+/// exactly 4^D leaves (the leaves are the unknowns: 4 rows of b each): D = 2 has 4 times
+/// the rows of D = 1.
+#[test]
+fn the_hierarchical_export_takes_the_depth_flags() {
+    let rows = |d: &str| {
+        let out = tmp(&format!("depth{d}"));
+        ok(
+            &polarad(&[
+                "export",
+                SCENE,
+                "--method",
+                "hierarchical",
+                "--eps",
+                "1e-2",
+                "--min-depth",
+                d,
+                "--max-depth",
+                d,
+                "--out",
+                out.to_str().unwrap(),
+                "-q",
+            ]),
+            "export --method hierarchical with depths",
+        );
+        coo_to_vector(&load_mtx(&out.join("b.mtx")).unwrap()).len()
+    };
+    let (one, two) = (rows("1"), rows("2"));
+    assert!(one > 0);
+    assert_eq!(two, 4 * one);
+}
+
 /// Bad combinations are refused before any work.
 #[test]
 fn export_refuses_bad_options() {
@@ -310,6 +342,21 @@ fn export_refuses_bad_options() {
             "--eps applies only",
         ),
         (vec!["--method", "sparse"], "unknown method"),
+        (
+            vec!["--method", "dense", "--max-depth", "2"],
+            "apply only to --method hierarchical",
+        ),
+        (
+            vec![
+                "--method",
+                "hierarchical",
+                "--min-depth",
+                "5",
+                "--max-depth",
+                "3",
+            ],
+            "deeper than --max-depth",
+        ),
     ] {
         let out = tmp("refuse");
         let mut full = vec!["export", SCENE, "--out", out.to_str().unwrap()];

@@ -35,6 +35,14 @@ pub struct ExportArgs {
     /// Refinement tolerance of --method hierarchical (as `solve --eps`).
     #[arg(long)]
     pub eps: Option<f64>,
+    /// --method hierarchical: split every part to this depth before refining (as `solve
+    /// --min-depth`; default 3).
+    #[arg(long, value_name = "D")]
+    pub min_depth: Option<u32>,
+    /// --method hierarchical: never split an element deeper than this (as `solve
+    /// --max-depth`; default 7, at most 12).
+    #[arg(long, value_name = "D")]
+    pub max_depth: Option<u32>,
     /// The solver that computes x.mtx. Default: lu for --method dense, jacobi for
     /// --method hierarchical (which has no dense matrix to factor).
     #[arg(long)]
@@ -69,6 +77,11 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
     let method = Method::parse(&a.method)?;
     if a.eps.is_some() && method != Method::Hierarchical {
         return Err(Error::input("--eps applies only to --method hierarchical"));
+    }
+    if method != Method::Hierarchical && (a.min_depth.is_some() || a.max_depth.is_some()) {
+        return Err(Error::input(
+            "--min-depth and --max-depth apply only to --method hierarchical",
+        ));
     }
     let solver = match (&a.solver, method) {
         (Some(s), _) => SolverKind::parse(s)?,
@@ -129,7 +142,7 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
         Method::Hierarchical => {
             let h = HierOptions {
                 eps: a.eps.unwrap_or(HierOptions::default().eps),
-                ..Default::default()
+                ..super::solve::depths(a.min_depth, a.max_depth)?
             };
             let sol = hierarchy::solve(&scene, &opts, &h, &progress)?;
             let op = &sol.operator;

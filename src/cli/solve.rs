@@ -186,7 +186,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
 /// The element depths of `--min-depth`/`--max-depth`: a flag given alone moves the
 /// other's default out of its way (`--max-depth 2` lowers the min depth to 2,
 /// `--min-depth 8` raises the max depth to 8).
-fn depths(min: Option<u32>, max: Option<u32>) -> Result<HierOptions> {
+pub(crate) fn depths(min: Option<u32>, max: Option<u32>) -> Result<HierOptions> {
     let d = HierOptions::default();
     let (min_depth, max_depth) = match (min, max) {
         (Some(lo), Some(hi)) => (lo, hi),
