@@ -68,14 +68,16 @@ impl HierOptions {
 
 /// Shadow-edge depth of a partially visible link's integral. A link the oracle accepts
 /// while partly visible carries at most ε·Φ (its whole transfer counts as its error), so
-/// its shadow need not be resolved finely: on the furniture room (ε = 1e-4) depth 2 and a
-/// budget of 1 024 cells per link moved no detector's mean by more than 0.02% of the
-/// depth-6, 131 072-cell rule and cut linking from 28.6 s to 4.1 s (same session).
+/// its shadow need not be resolved finely. Furniture room (ε = 1e-4, one session): depth 6
+/// with 4 096 cells per link, linking 28.6 s; depth 2 with 1 024 cells
+/// ([`links::SHADOWED_CELLS_PER_BLOCK`]), 4.1 s; the detector sets' mean differences to
+/// Monte Carlo moved by less than 0.01%.
 pub const LINK_SHADOW_DEPTH: u32 = 2;
 
 /// Shadow-edge depth of the elements' luminaire source terms (the dense rules go to 9):
 /// the luminaire refinement splits elements across shadow edges anyway. Furniture room:
-/// 11.0 s → 1.0 s for the luminaire refinement, detector means within 0.005%.
+/// 11.0 s → 1.0 s for the luminaire refinement, the detector sets' mean differences to
+/// Monte Carlo moved by less than 0.005%.
 pub const SOURCE_SHADOW_DEPTH: u32 = 6;
 
 /// [`Accuracy::luminaire_shadow_depth`] of the elements' source terms (the dense rules:
@@ -84,7 +86,8 @@ pub const SOURCE_SHADOW_DEPTH: u32 = 6;
 pub const SOURCE_LUMINAIRE_DEPTH: u32 = 2;
 
 /// Shadow-edge depth of the detector gather's element integrals (the dense rules go to
-/// 9). Furniture room: gather 28.5 s → 1.8 s, detector means within 0.03%.
+/// 9). Furniture room: gather 28.5 s → 1.8 s, the detector sets' mean differences to
+/// Monte Carlo moved by less than 0.01%.
 pub const GATHER_SHADOW_DEPTH: u32 = 4;
 
 impl Default for HierOptions {
