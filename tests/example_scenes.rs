@@ -332,3 +332,78 @@ fn mesh_room_solve_and_mc_agree() {
         (4, 5),
     );
 }
+
+/// detectors.csv's I_err..V_err columns (the hierarchical method's error estimate).
+fn read_errors(dir: &Path) -> Vec<[f64; 4]> {
+    let text = std::fs::read_to_string(dir.join("detectors.csv")).expect("detectors.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let cols = ["I_err", "Q_err", "U_err", "V_err"]
+        .map(|n| header.iter().position(|h| *h == n).expect("error columns"));
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            cols.map(|i| f[i].parse::<f64>().expect("number"))
+        })
+        .collect()
+}
+
+/// Issue 9: `solve --method hierarchical` (default ε) against continuous Monte Carlo
+/// (`mc`, forward walks, no patches) on the metal room (conductor walls: Q, U, V) and the
+/// furniture room (umbra under the table), in I, Q, U and V.
+///
+/// Tolerance: the error columns estimate the discretization error (2·|E(ε) − E(4ε)|, not
+/// a bound), so the criterion is the issue's coverage: |E_h − E_mc| ≤ X_err + 2·se at ≥ 90%
+/// of the detectors in every component (2·se alone covers 95% of pure noise). Measured
+/// (1e6 and 2e6 walks): metal room I 57/61, Q, U, V 61/61; furniture room I 182/189,
+/// Q, U, V 189/189; the largest |diff|/(err + 2 se) 1.64. Fewer walks here (for CI time)
+/// only widen the se. Also no detector may be off by more than 3·(err + 2 se) + 1e-9·I.
+#[test]
+fn hierarchical_agrees_with_continuous_mc_on_the_metal_and_furniture_rooms() {
+    for (tag, scene, walks) in [
+        ("metal", "scenes/metal_room.toml", "1000000"),
+        ("furniture", "scenes/furniture_room.toml", "300000"),
+    ] {
+        let (d1, d2) = (
+            out_dir(&format!("{tag}-hier")),
+            out_dir(&format!("{tag}-hier-mc")),
+        );
+        let (o1, o2) = (d1.to_str().unwrap(), d2.to_str().unwrap());
+        polarad(&[
+            "solve",
+            scene,
+            "--method",
+            "hierarchical",
+            "--out",
+            o1,
+            "-q",
+        ]);
+        polarad(&[
+            "mc", scene, "--walks", walks, "--seed", "1", "--out", o2, "-q",
+        ]);
+        let (h, err, mc) = (read_detectors(&d1), read_errors(&d1), read_detectors(&d2));
+        assert_eq!(h.len(), mc.len());
+        assert_eq!(h.len(), err.len());
+        for c in 0..4 {
+            let mut covered = 0;
+            for (k, (((name, e, _), (_, m, se)), x)) in h.iter().zip(&mc).zip(&err).enumerate() {
+                let diff = (e[c] - m[c]).abs();
+                let tol = x[c] + 2.0 * se[c];
+                covered += usize::from(diff <= tol);
+                assert!(
+                    diff <= 3.0 * tol + 1e-9 * e[0].abs(),
+                    "{tag} detector {k} ({name}) component {c}: hierarchical {:.6e} ± {:.2e}, mc {:.6e} ± {:.2e}",
+                    e[c], x[c], m[c], se[c]
+                );
+            }
+            println!("{tag} component {c}: covered at {covered}/{}", h.len());
+            assert!(
+                10 * covered >= 9 * h.len(),
+                "{tag} component {c}: covered at only {covered}/{}",
+                h.len()
+            );
+        }
+        let _ = std::fs::remove_dir_all(&d1);
+        let _ = std::fs::remove_dir_all(&d2);
+    }
+}
