@@ -518,7 +518,9 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 /// under a box standing on it has its sample points under the box and still sends and
 /// receives through its exposed part (eq. 57); dropping such links left the furniture room
 /// 0.48% / 0.67% / 0.31% below Monte Carlo (floor line, under the table, work plane; ε =
-/// 1e-4), integrating them 0.20% / 0.24% / 0.22%, for 40% more linking time. The oracle
+/// 1e-4), integrating them 0.20% / 0.24% / 0.22%, for 40% more linking time (on the
+/// office it moved the floor line under the desks from +2.2% to +4.7% above Monte Carlo
+/// at ε = 1e-3, not understood: README). The oracle
 /// counts a partial link's whole transfer as its error, so penumbrae are refined by
 /// splitting elements, not by the integral.
 pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) -> Block {
