@@ -378,6 +378,12 @@ impl Geometry {
 
     /// Θ: whether nothing lies between `p` and `q` (parts in `p_on`/`q_on` are skipped).
     pub fn visible(&self, p: DVec3, p_on: &[usize], q: DVec3, q_on: &[usize]) -> bool {
+        self.visible_unless(p, q, |part| p_on.contains(&part) || q_on.contains(&part))
+    }
+
+    /// Θ with the parts for which `skip` is true ignored (the members of a cluster,
+    /// which the hierarchy tests by their rank instead of by a list).
+    pub fn visible_unless(&self, p: DVec3, q: DVec3, skip: impl Fn(usize) -> bool) -> bool {
         if self.prims.is_empty() {
             return true;
         }
@@ -396,9 +402,7 @@ impl Geometry {
             if (n.dot(p) - c) * (n.dot(q) - c) > 0.0 {
                 return false;
             }
-            !p_on.contains(part)
-                && !q_on.contains(part)
-                && matches!(region.intersect(p, dir), Some(t) if t > t0 && t < t1)
+            !skip(*part) && matches!(region.intersect(p, dir), Some(t) if t > t0 && t < t1)
         };
         if self.prims.len() <= BRUTE_FORCE_PARTS {
             return !(0..self.prims.len()).any(blocks);
