@@ -475,6 +475,16 @@ fn solve_hierarchical_depth_flags() {
             "",
         ),
         (
+            vec!["--method", "hierarchical", "--clusters", "maybe"],
+            2,
+            "--clusters must be auto, on or off, got \"maybe\"",
+        ),
+        (
+            vec!["--clusters", "on"],
+            2,
+            "--clusters applies only to --method hierarchical",
+        ),
+        (
             vec!["--min-depth", "2"],
             2,
             "apply only to --method hierarchical",

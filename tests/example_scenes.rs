@@ -162,8 +162,8 @@ fn mesh_room_checks() {
 
 /// The office (270 planar parts, 4 luminaires, steel cabinets) and the boulder room (a
 /// 20 480-triangle OBJ) load and check; the boulder's 20 486 parts are more than the
-/// hierarchical method takes without clustering, which it says (exit 1) instead of
-/// starting 4·10⁸ part pairs; Monte Carlo runs on it (its BVH), and the granite's Fresnel
+/// hierarchical method takes with `--clusters off`, which it says (exit 1) instead of
+/// starting 4·10⁸ part pairs (clustered, the default there, it takes minutes: README); Monte Carlo runs on it (its BVH), and the granite's Fresnel
 /// share polarizes the floor's light (Q at more than 4 se somewhere on the floor line).
 #[test]
 fn office_and_boulder_rooms() {
@@ -179,6 +179,8 @@ fn office_and_boulder_rooms() {
             "scenes/boulder_room.toml",
             "--method",
             "hierarchical",
+            "--clusters",
+            "off",
             "--out",
         ])
         .arg(dir.join("h"))
@@ -188,7 +190,7 @@ fn office_and_boulder_rooms() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("without clustering") && err.contains("use `polarad mc`"),
+        err.contains("without clustering") && err.contains("--clusters auto or on"),
         "{err}"
     );
     assert!(!dir.join("h").exists());

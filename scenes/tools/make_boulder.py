@@ -2,13 +2,15 @@
 """Writes scenes/meshes/boulder.obj: a lumpy closed boulder of 20 480 triangles.
 
     python3 scenes/tools/make_boulder.py > scenes/meshes/boulder.obj
+    python3 scenes/tools/make_boulder.py 3 > small_boulder.obj   # 1 280 triangles
 
-An icosahedron subdivided 5 times (20 * 4^5 triangles) on the unit sphere, each vertex
+An icosahedron subdivided 5 times (or as many times as the first argument says) (20 * 4^5 triangles) on the unit sphere, each vertex
 pushed out along its direction by a smooth deterministic bump field (radius 0.8-1.2),
 faces counter-clockwise seen from outside (outward normals). Units are arbitrary; the
 scene scales it.
 """
 import math
+import sys
 
 t = (1 + 5 ** 0.5) / 2
 verts = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
@@ -17,7 +19,7 @@ verts = [tuple(c / math.sqrt(sum(x * x for x in v)) for c in v) for v in verts]
 faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
          (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
          (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-for _ in range(5):
+for _ in range(int(sys.argv[1]) if len(sys.argv) > 1 else 5):
     cache = {}
     def mid(a, b):
         key = (min(a, b), max(a, b))

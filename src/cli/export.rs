@@ -140,8 +140,10 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
             }
         }
         Method::Hierarchical => {
+            // The exported factors (eq. 46) have no cluster links: never clustered.
             let h = HierOptions {
                 eps: a.eps.unwrap_or(HierOptions::default().eps),
+                clusters: hierarchy::ClusterMode::Off,
                 ..super::solve::depths(a.min_depth, a.max_depth)?
             };
             let sol = hierarchy::solve(&scene, &opts, &h, &progress)?;

@@ -41,6 +41,10 @@ pub struct SolveArgs {
     /// per part; default 7, at most 12).
     #[arg(long, value_name = "D")]
     pub max_depth: Option<u32>,
+    /// --method hierarchical: group parts into clusters that link as one (intensity only
+    /// through cluster links; docs/model.md §11): auto (above 512 parts), on, off.
+    #[arg(long, value_name = "auto|on|off")]
+    pub clusters: Option<String>,
     /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
@@ -90,6 +94,11 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     if method != Method::Hierarchical && (a.min_depth.is_some() || a.max_depth.is_some()) {
         return Err(Error::input(
             "--min-depth and --max-depth apply only to --method hierarchical",
+        ));
+    }
+    if method != Method::Hierarchical && a.clusters.is_some() {
+        return Err(Error::input(
+            "--clusters applies only to --method hierarchical",
         ));
     }
     let solver = match (&a.solver, method) {
@@ -183,6 +192,19 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+/// The `--clusters` value.
+pub(crate) fn cluster_mode(s: Option<&str>) -> Result<hierarchy::ClusterMode> {
+    use hierarchy::ClusterMode;
+    match s {
+        None | Some("auto") => Ok(ClusterMode::Auto),
+        Some("on") => Ok(ClusterMode::On),
+        Some("off") => Ok(ClusterMode::Off),
+        Some(other) => Err(Error::input(format!(
+            "--clusters must be auto, on or off, got {other:?}"
+        ))),
+    }
+}
+
 /// The element depths of `--min-depth`/`--max-depth`: a flag given alone moves the
 /// other's default out of its way (`--max-depth 2` lowers the min depth to 2,
 /// `--min-depth 8` raises the max depth to 8).
@@ -239,6 +261,7 @@ fn run_hierarchical(
     };
     let h = HierOptions {
         eps,
+        clusters: cluster_mode(a.clusters.as_deref())?,
         ..depths(a.min_depth, a.max_depth)?
     };
     let t0 = std::time::Instant::now();
@@ -264,6 +287,14 @@ fn run_hierarchical(
     )?;
     set.write("summary.json", &to_json(&summary)?)?;
     set.commit()?;
+    if sol.stats.clusters > 0 {
+        println!(
+            "clusters: {} clusters over {} parts, {} cluster links (intensity only)",
+            sol.stats.clusters,
+            scene.parts.len(),
+            sol.stats.cluster_links
+        );
+    }
     println!(
         "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4), {} cycles, {:.1} MiB; solver {}: {} iterations, residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
         sol.stats.elements,

@@ -152,6 +152,14 @@ enum Decision {
 /// all-leaf hierarchy matches the dense system to 1e-7, tested).
 pub const SHADOWED_CELLS_PER_BLOCK: u64 = 1024;
 
+/// What a clustered solve ([`Context::clustered`]) allows a link integrated with
+/// visibility: 256 source cells, shadow edges to depth 1, a 3 × 3 shadow probe. Boulder
+/// room with a 1 280-triangle mesh (ε = 1e-4, one session, against the unclustered solve
+/// at the dense link rules): with [`SHADOWED_CELLS_PER_BLOCK`] and its rules linking took
+/// 7.8 s and the detectors moved by +0.033% on average (0.095% at most); with these 4.5 s
+/// and +0.036% (0.095%).
+pub const CLUSTERED_SHADOWED_CELLS: u64 = 256;
+
 /// Everything the oracle and the block integrals read.
 pub struct Context<'a> {
     pub scene: &'a Scene,
@@ -163,6 +171,9 @@ pub struct Context<'a> {
     pub shadowed_accuracy: Accuracy,
     /// Material of each part.
     pub part_material: Vec<usize>,
+    /// Whether the 16 visibility rays of a pair count its mutually facing point pairs
+    /// only (set for clustered solves, [`CLUSTERED_SHADOWED_CELLS`]).
+    pub facing_visibility: bool,
 }
 
 impl<'a> Context<'a> {
@@ -189,7 +200,20 @@ impl<'a> Context<'a> {
                 ..*accuracy
             },
             part_material,
+            facing_visibility: false,
         }
+    }
+
+    /// The settings of a clustered solve: [`Context::facing_visibility`] and the cheaper
+    /// shadowed rules of [`CLUSTERED_SHADOWED_CELLS`].
+    pub fn clustered(mut self) -> Self {
+        self.facing_visibility = true;
+        let a = &mut self.shadowed_accuracy;
+        a.max_cells_per_block = a.max_cells_per_block.min(CLUSTERED_SHADOWED_CELLS);
+        a.max_cells_per_point = a.max_cells_per_point.min(CLUSTERED_SHADOWED_CELLS / 4);
+        a.max_shadow_depth = a.max_shadow_depth.min(1);
+        a.shadow_probe = a.shadow_probe.min(1);
+        self
     }
 
     fn geometry(&self) -> &Geometry {
@@ -232,19 +256,28 @@ fn visibility(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> f64 {
     }
     const Q: [(f64, f64); 4] = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)];
     let (ron, son) = ([er.part], [es.part]);
-    let mut seen = 0usize;
+    let (nr, ns) = (h.normal(r), h.normal(s));
+    let (mut seen, mut facing) = (0usize, 0usize);
     for &(s1, t1) in &Q {
         let p = er.region.point(s1, t1);
         for &(s2, t2) in &Q {
-            if ctx
-                .geometry()
-                .visible(p, &ron, es.region.point(s2, t2), &son)
-            {
+            let q = es.region.point(s2, t2);
+            // Clustered solves count the mutually facing pairs only: the others carry no
+            // light, and a ray from behind a mesh triangle crosses its own mesh, so that
+            // most pairs with a triangle came out partly visible.
+            if ctx.facing_visibility && (nr.dot(q - p) <= 0.0 || ns.dot(p - q) <= 0.0) {
+                continue;
+            }
+            facing += 1;
+            if ctx.geometry().visible(p, &ron, q, &son) {
                 seen += 1;
             }
         }
     }
-    seen as f64 / 16.0
+    if facing == 0 {
+        return 1.0;
+    }
+    seen as f64 / facing as f64
 }
 
 /// The oracle (see the module documentation). `b_node` is the current radiosity
@@ -368,7 +401,11 @@ pub fn refine_pairs(
 
 /// Splits `e` (if not yet split); new children start from their parent's radiosity
 /// estimate (push of the estimate, eq. 45).
-fn split_with_estimate(h: &mut Hierarchy, b_node: &mut Vec<Stokes>, e: usize) -> [usize; 4] {
+pub(super) fn split_with_estimate(
+    h: &mut Hierarchy,
+    b_node: &mut Vec<Stokes>,
+    e: usize,
+) -> [usize; 4] {
     let c = h.split(e);
     while b_node.len() < h.len() {
         let i = b_node.len();

@@ -11,9 +11,12 @@
 //! - [`solve`]: refine → solve → refine with the new radiosities, the detector gather
 //!   from the leaves, the scene patches' radiosities, and the error estimate.
 //!
-//! Not done: clustering (Smits–Arvo–Greenberg, Sillion): the initial links join every
-//! pair of facing parts, O(s²) in the number of parts.
+//! - [`clusters`]: a tree over the parts (Smits–Arvo–Greenberg, Sillion) whose clusters
+//!   link as one, intensity only (docs/model.md §11); used above
+//!   [`solve::CLUSTER_AUTO_PARTS`] parts or with `--clusters on`. Unclustered, the first
+//!   links join every pair of facing parts, O(s²) in the number of parts.
 
+pub mod clusters;
 pub mod elements;
 pub mod links;
 pub mod operator;
@@ -23,5 +26,6 @@ pub use elements::{Element, Hierarchy, Moment};
 pub use links::{Block, Link};
 pub use operator::HierarchicalOperator;
 pub use solve::{
-    solve, solve_with_error, HierOptions, HierSolution, HierStats, MAX_DEPTH, MAX_PARTS,
+    solve, solve_with_error, ClusterMode, HierOptions, HierSolution, HierStats, CLUSTER_AUTO_PARTS,
+    MAX_DEPTH, MAX_PARTS,
 };

@@ -3,6 +3,7 @@
 //! gather over the links into every element, push what each element gathered down to its
 //! leaves (eq. 45). The iterative solvers take it unchanged.
 
+use super::clusters::{Clustering, Moments, Node};
 use super::elements::{Hierarchy, Moment};
 use super::links::Link;
 use crate::optics::stokes::Stokes;
@@ -18,10 +19,22 @@ pub struct HierarchicalOperator {
     /// `links[offsets[e]..offsets[e + 1]]`.
     pub links: Vec<Link>,
     offsets: Vec<usize>,
+    /// The cluster tree and the links with a cluster at an end (intensity only,
+    /// docs/model.md eqs. 60–63); `None` for an unclustered hierarchy.
+    pub clustering: Option<Clustering>,
 }
 
 impl HierarchicalOperator {
-    pub fn new(hierarchy: Hierarchy, mut links: Vec<Link>) -> HierarchicalOperator {
+    pub fn new(hierarchy: Hierarchy, links: Vec<Link>) -> HierarchicalOperator {
+        Self::with_clusters(hierarchy, links, None)
+    }
+
+    /// An operator whose links include the cluster links of `clustering`.
+    pub fn with_clusters(
+        hierarchy: Hierarchy,
+        mut links: Vec<Link>,
+        clustering: Option<Clustering>,
+    ) -> HierarchicalOperator {
         links.sort_by_key(|l| (l.recv, l.src));
         let ne = hierarchy.len();
         let mut offsets = vec![0usize; ne + 1];
@@ -37,6 +50,7 @@ impl HierarchicalOperator {
             leaves,
             links,
             offsets,
+            clustering,
         }
     }
 
@@ -63,6 +77,9 @@ impl HierarchicalOperator {
                 s
             })
             .collect();
+        if let Some(c) = &self.clustering {
+            c.gather_push(&self.hierarchy, &b, &mut g);
+        }
         self.hierarchy.push(&mut g);
         self.leaves.iter().map(|&e| g[e]).collect()
     }
@@ -165,10 +182,30 @@ impl Operator for HierarchicalOperator {
             }
             e = self.hierarchy.elements[el].parent;
         }
+        if let Some(c) = &self.clustering {
+            let h = &self.hierarchy;
+            let element_flux =
+                |e: usize| h.elements[e].area * self.subtree_stats(e, x, &leaf_of).0[0];
+            let source_of = |n: Node, dir: glam::DVec3| match n {
+                Node::Element(e) => element_flux(e),
+                Node::Cluster(k) => {
+                    let mut m = Moments::default();
+                    for &p in c.tree.members(k) {
+                        let root = h.roots[p];
+                        m.add(element_flux(root), h.normal(root));
+                    }
+                    m.clamped_cosine(dir)
+                }
+            };
+            g[0] += c.row(h, self.leaves[i], &source_of);
+        }
         Vector4::from_column_slice(&x[4 * i..4 * i + 4]) - g
     }
 
     fn memory_bytes(&self) -> u64 {
         Self::bytes_for(self.links.len(), self.hierarchy.len())
+            + self.clustering.as_ref().map_or(0, |c| {
+                Clustering::bytes_for(c.links.len(), c.tree.order.len())
+            })
     }
 }

@@ -8,6 +8,7 @@
 //! dense system of the finest mesh). It does not include the finest mesh's own
 //! discretization error (bounded by `max_depth`).
 
+use super::clusters::{self, ClusterLink, ClusterTree, Clustering, Node};
 use super::elements::Hierarchy;
 use super::links::{self, Context, Link};
 use super::operator::HierarchicalOperator;
@@ -48,6 +49,31 @@ pub struct HierOptions {
     /// while the element's radiosity spread times its estimated kernel is below it
     /// (docs/model.md eq. 53). 0 gathers from every leaf.
     pub gather_factor: f64,
+    /// Whether parts are grouped into clusters ([`super::clusters`]).
+    pub clusters: ClusterMode,
+}
+
+/// When a hierarchical solve clusters its parts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClusterMode {
+    /// Above [`CLUSTER_AUTO_PARTS`] parts.
+    Auto,
+    On,
+    Off,
+}
+
+/// [`ClusterMode::Auto`] clusters scenes of more parts than this.
+pub const CLUSTER_AUTO_PARTS: usize = 512;
+
+impl ClusterMode {
+    /// Whether a scene of `parts` parts is clustered.
+    pub fn applies(self, parts: usize) -> bool {
+        match self {
+            ClusterMode::Auto => parts > CLUSTER_AUTO_PARTS,
+            ClusterMode::On => parts > 1,
+            ClusterMode::Off => false,
+        }
+    }
 }
 
 impl HierOptions {
@@ -99,6 +125,7 @@ impl Default for HierOptions {
             max_cycles: 4,
             link_accuracy: HierOptions::default_link_accuracy(),
             gather_factor: 1.0,
+            clusters: ClusterMode::Auto,
         }
     }
 }
@@ -113,6 +140,9 @@ pub struct HierStats {
     pub full_links: usize,
     pub cycles: usize,
     pub memory_bytes: u64,
+    /// Clusters and links with a cluster at an end (0 for an unclustered solve).
+    pub clusters: usize,
+    pub cluster_links: usize,
     pub link_seconds: f64,
     pub solve_seconds: f64,
     pub iterations: usize,
@@ -147,7 +177,7 @@ fn check_eps(eps: f64) -> Result<()> {
     Ok(())
 }
 
-/// Most planar parts a hierarchical solve takes: with no clustering, the first links
+/// Most planar parts an unclustered hierarchical solve takes: the first links
 /// join every facing pair of parts (each refined by the oracle, with visibility rays),
 /// so the work grows as parts²: the 48-part furnished room starts from 2 304 pairs,
 /// 2 048 parts would start from 4·10⁶. A 20k-triangle mesh (4·10⁸ pairs) is refused.
@@ -198,14 +228,14 @@ fn check_depths(scene: &Scene, opts: &Options, h: &HierOptions) -> Result<()> {
     Ok(())
 }
 
-/// Refuses more than [`MAX_PARTS`] parts (no clustering yet).
-fn check_parts(scene: &Scene) -> Result<()> {
+/// Refuses more than [`MAX_PARTS`] parts without clustering.
+fn check_parts(scene: &Scene, clustered: bool) -> Result<()> {
     let parts = scene.parts.len();
-    if parts > MAX_PARTS {
+    if parts > MAX_PARTS && !clustered {
         return Err(Error::failure(format!(
-            "{parts} planar parts: without clustering (which polarad does not do) the hierarchical \
+            "{parts} planar parts: without clustering (--clusters off) the hierarchical \
              method starts by testing every ordered pair of parts ({:.1e} here) and links the facing ones, \
-             which it can do for at most {MAX_PARTS} parts; use `polarad mc`, or a coarser mesh",
+             which it can do for at most {MAX_PARTS} parts; `polarad solve --method hierarchical` clusters them (--clusters auto or on), `polarad export` does not",
             (parts as f64).powi(2)
         )));
     }
@@ -292,17 +322,28 @@ pub fn solve_cached(
     cache: &SourceCache,
 ) -> Result<HierSolution> {
     check_eps(h.eps)?;
-    check_parts(scene)?;
+    let clustered = h.clusters.applies(scene.parts.len());
+    check_parts(scene, clustered)?;
     check_depths(scene, opts, h)?;
     let ctx = Context::new(scene, opts.polarization, &h.link_accuracy);
+    let ctx = if clustered { ctx.clustered() } else { ctx };
     let mut hier = Hierarchy::new(scene, h.max_depth);
+    // Clustered, the up-front split stops at the size of the largest part's min-depth
+    // leaves: a mesh's small triangles stay whole until the oracle splits them.
+    let min_area = if clustered {
+        let largest = hier.elements.iter().map(|e| e.area).fold(0.0, f64::max);
+        largest / 4f64.powi(h.min_depth as i32)
+    } else {
+        0.0
+    };
     let mut e = 0;
     while e < hier.len() {
-        if hier.elements[e].depth < h.min_depth {
+        if hier.elements[e].depth < h.min_depth && hier.elements[e].area > min_area {
             hier.split(e);
         }
         e += 1;
     }
+    let tree = clustered.then(|| ClusterTree::build(scene, &hier));
     let total_flux = scene.total_flux();
     let threshold = h.eps * total_flux;
     let lum_clear = luminaire_clear(scene);
@@ -442,14 +483,23 @@ pub fn solve_cached(
     let mut b_node = hier.pull(&leaves0, &leaf_est);
 
     let mut candidates: Vec<(usize, usize)> = Vec::new();
-    for &r in &roots {
-        for &s in &roots {
-            if r != s && links::facing(&hier, r, s) {
-                candidates.push((r, s));
+    let mut cluster_candidates: Vec<(Node, Node)> = Vec::new();
+    match &tree {
+        Some(t) if !t.clusters.is_empty() => {
+            cluster_candidates.push((Node::Cluster(0), Node::Cluster(0)));
+        }
+        _ => {
+            for &r in &roots {
+                for &s in &roots {
+                    if r != s && links::facing(&hier, r, s) {
+                        candidates.push((r, s));
+                    }
+                }
             }
         }
     }
     let mut all_links: Vec<Link> = Vec::new();
+    let mut all_cluster_links: Vec<ClusterLink> = Vec::new();
     let mut stats = HierStats::default();
     let mut last: Option<(HierarchicalOperator, Vec<f64>, SolveReport)> = None;
     for cycle in 0..h.max_cycles {
@@ -468,11 +518,41 @@ pub fn solve_cached(
                 }
             }
             all_links = keep;
-            if candidates.is_empty() {
+            if let Some(t) = &tree {
+                let moments = t.moments(&hier, &b_node);
+                let flags: Vec<bool> = all_cluster_links
+                    .par_iter()
+                    .map(|l| {
+                        clusters::needs_refinement(&ctx, t, &hier, l, &b_node, &moments, threshold)
+                    })
+                    .collect();
+                let mut keep = Vec::with_capacity(all_cluster_links.len());
+                for (l, f) in all_cluster_links.drain(..).zip(flags) {
+                    if f {
+                        cluster_candidates.push((l.recv, l.src));
+                    } else {
+                        keep.push(l);
+                    }
+                }
+                all_cluster_links = keep;
+            }
+            if candidates.is_empty() && cluster_candidates.is_empty() {
                 break;
             }
         }
         progress.begin("links", 0, "cycles");
+        if let Some(t) = &tree {
+            let (linked, pairs) = clusters::refine_pairs(
+                &ctx,
+                t,
+                &mut hier,
+                std::mem::take(&mut cluster_candidates),
+                &mut b_node,
+                threshold,
+            );
+            all_cluster_links.extend(linked);
+            candidates.extend(pairs);
+        }
         let pairs = links::refine_pairs(
             &ctx,
             &mut hier,
@@ -480,7 +560,8 @@ pub fn solve_cached(
             &mut b_node,
             threshold,
         );
-        let need = HierarchicalOperator::bytes_for(all_links.len() + pairs.len(), hier.len());
+        let need = HierarchicalOperator::bytes_for(all_links.len() + pairs.len(), hier.len())
+            + Clustering::bytes_for(all_cluster_links.len(), scene.parts.len());
         if need > limit {
             return Err(Error::Memory {
                 needed: need,
@@ -489,7 +570,7 @@ pub fn solve_cached(
                     "the hierarchy of {} elements and {} links needs {:.2} GiB, more than \
                      the {:.2} GiB allowed; raise --eps",
                     hier.len(),
-                    all_links.len() + pairs.len(),
+                    all_links.len() + pairs.len() + all_cluster_links.len(),
                     need as f64 / (1u64 << 30) as f64,
                     limit as f64 / (1u64 << 30) as f64
                 ),
@@ -504,7 +585,11 @@ pub fn solve_cached(
         check_cancelled(progress)?;
 
         // Solve on the current leaves.
-        let op = HierarchicalOperator::new(hier, std::mem::take(&mut all_links));
+        let clustering = tree
+            .as_ref()
+            .map(|t| Clustering::new(t.clone(), all_cluster_links.clone()));
+        let op =
+            HierarchicalOperator::with_clusters(hier, std::mem::take(&mut all_links), clustering);
         fill_sources(&op.hierarchy, &mut source, &op.leaves);
         let b: Vec<f64> = op
             .leaves
@@ -539,6 +624,10 @@ pub fn solve_cached(
         .iter()
         .filter(|l| matches!(l.block, links::Block::Full(_)))
         .count();
+    if let Some(c) = &op.clustering {
+        stats.clusters = c.tree.clusters.len();
+        stats.cluster_links = c.links.len();
+    }
     stats.memory_bytes = crate::radiosity::Operator::memory_bytes(&op);
 
     let t1 = Instant::now();
@@ -615,9 +704,15 @@ fn gather(
                 tangent: d.tangent,
                 on: &d.on_parts,
             };
-            let clear: Vec<bool> = (0..scene.parts.len())
-                .map(|p| geom.point_part_clear(d.position, d.normal, &d.on_parts, p))
-                .collect();
+            // The clear test reads every part per part: skipped (visibility tested in every
+            // integral) for the scenes that are clustered by default.
+            let clear: Vec<bool> = if scene.parts.len() > CLUSTER_AUTO_PARTS {
+                vec![false; scene.parts.len()]
+            } else {
+                (0..scene.parts.len())
+                    .map(|p| geom.point_part_clear(d.position, d.normal, &d.on_parts, p))
+                    .collect()
+            };
             let response = Response::DetectorIn(scene.frame_of(d));
             let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
             let (mut bound, mut transfers) = (0.0, 0u64);
