@@ -135,40 +135,50 @@ fn same_cluster_links_for_one_and_two_threads() {
     assert_eq!(a.detectors, b.detectors);
 }
 
-/// Clustered against unclustered at the same ε (docs/model.md §11 lists what clusters
-/// lose). Measured on this room at ε = 1e-3: clustered − unclustered −0.22% on the floor
-/// grid's mean (1.6% at most) and −0.46% on the floor line's (1.4% at most, in the
-/// boulder's shadow, where against 10⁶ Monte Carlo walks the unclustered solve is up to
-/// 8% and the clustered one up to 7% high: README). The bound: each detector within the two solves'
-/// error columns plus 3% of its value, and the floor grid's mean within 1%.
+/// Clustered against continuous Monte Carlo (docs/model.md §11 lists what clusters
+/// lose). Measured on this room (one session, 10⁶ walks, seed 1): clustered at ε = 1e-4
+/// −0.19% on the floor line's mean (0.93% at most) and −0.18% on the floor grid's (0.74%);
+/// the unclustered solve at the same ε +0.50% (1.9%) and +0.04% (2.0%), at ε = 1e-3 up to
+/// 8% high in the boulder's shadow (README). With 2·10⁵ walks (relative se about 0.1–0.5%)
+/// the bound is |E_h − E_mc| ≤ I_err + 3 se + 0.5% of E at ≥ 90% of the detectors (0.5%:
+/// the clustered solve's largest measured deviation is 0.93%, half of it inside the error
+/// columns), and the floor grid's mean within 0.5%.
 #[test]
-fn clustered_solve_is_close_to_the_unclustered_one() {
+fn clustered_solve_agrees_with_monte_carlo() {
+    use polarad::mc::{self, McOptions};
     let s = boulder();
-    let on = hierarchy::solve_with_error(&s, &opts(), &clustered(1e-3), &Silent).unwrap();
-    let off = hierarchy::solve_with_error(
+    let (sol, err, _) =
+        hierarchy::solve_with_error(&s, &opts(), &clustered(1e-4), &Silent).unwrap();
+    assert!(
+        sol.stats.cluster_links > 100,
+        "{} cluster links",
+        sol.stats.cluster_links
+    );
+    let r = mc::run(
         &s,
-        &opts(),
-        &HierOptions {
-            clusters: ClusterMode::Off,
-            ..clustered(1e-3)
+        &McOptions {
+            walks: 200_000,
+            seed: 7,
+            ..Default::default()
         },
-        &Silent,
     )
     .unwrap();
-    let (mut sum, mut count) = (0.0, 0);
+    let (mut covered, mut sum, mut count) = (0, 0.0, 0);
     for (d, det) in s.detectors.iter().enumerate() {
-        let (a, b) = (on.0.detectors[d][0], off.0.detectors[d][0]);
-        let bound = on.1[d][0] + off.1[d][0] + 0.03 * b.abs();
-        let set = &s.detector_sets[det.set].name;
-        assert!((a - b).abs() <= bound, "detector {d} ({set}): {a} vs {b}");
-        if set == "floor_grid" {
-            sum += a / b - 1.0;
+        let (a, m, se) = (sol.detectors[d][0], r.irradiance[d][0], r.std_error[d][0]);
+        if (a - m).abs() <= err[d][0] + 3.0 * se + 0.005 * m.abs() {
+            covered += 1;
+        }
+        if s.detector_sets[det.set].name == "floor_grid" {
+            sum += a / m - 1.0;
             count += 1;
         }
     }
+    let n = s.detectors.len();
+    assert!(10 * covered >= 9 * n, "{covered} of {n} detectors covered");
     assert!(count > 0);
     assert!(
-        (sum / count as f64).abs() <= 0.01,
+        (sum / count as f64).abs() <= 0.005,
         "floor grid mean {}",
         sum / count as f64
     );

@@ -203,6 +203,8 @@ impl SolveSummary {
                 total_seconds,
                 gather_transfers: fine.gather_transfers,
                 gather_factor: fine.gather_factor,
+                clusters: st.clusters,
+                cluster_links: st.cluster_links,
             }),
             ..Self::common(scene, overrides, opts, &fine.report, &fine.detectors)
         }
@@ -264,6 +266,12 @@ pub struct HierarchicalRecord {
     pub gather_transfers: u64,
     #[serde(default)]
     pub gather_factor: f64,
+    /// Clusters and links with a cluster at an end (0 for an unclustered solve; absent in
+    /// summaries written before clustering).
+    #[serde(default)]
+    pub clusters: usize,
+    #[serde(default)]
+    pub cluster_links: usize,
 }
 
 /// One detector's raw Monte Carlo sums.

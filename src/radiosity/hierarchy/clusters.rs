@@ -5,23 +5,26 @@
 //! itself, and splits clusters as the oracle asks (docs/model.md §11).
 //!
 //! **The approximation (eqs. 60–63).** A cluster has no single exit frame: its members
-//! are not coplanar. A link with a cluster at either end carries the **intensity only**:
-//! - the sending end's radiant intensity toward the receiver's centre is Φ_s · e_s, with
-//!   Φ_s = Σ_m A_m B_m,I its flux (the members' mean radiosities) and
-//!   e_s = (1/π) Σ_m (A_m/A_s) cos⁺θ_m its members' mean cosine toward that centre
-//!   (eq. 60: the members' radiosity taken as uniform over the cluster);
-//! - the receiving cluster gets the irradiance E = Φ_s e_s q_r V / d² on every member
-//!   (q_r its members' mean cosine toward the sender, eq. 61), and each member reflects
-//!   ρ_h E, ρ_h its material's hemispherical albedo (eq. 62), as unpolarized radiosity;
-//!   an element receiving from a cluster reflects ρ(θ) Φ_s e_s cos⁺θ V / d² (eq. 63);
-//! - V is the fraction of 4 × 4 rays between the ends (members' centroids for a
-//!   cluster) that no part outside both ends blocks.
+//! are not coplanar. A link with a cluster at either end carries the **intensity only**,
+//! evaluated point to point between the parts of its ends at every application (each part
+//! a point at its centroid with its root element's mean radiosity; an element end a point
+//! at its centroid):
+//! - into an element r from a cluster s: ΔB_r = ρ(θ_r) V Σ_m B_m A_m cos⁺θ_m cos⁺θ_r /
+//!   (π d_m²) (eqs. 60–61);
+//! - into a cluster from an element s: each part m reflects ρ_h,m V B_s A_s cos⁺θ_s
+//!   cos⁺θ_m / (π d²) (eq. 62, ρ_h its material's hemispherical albedo), as unpolarized
+//!   radiosity;
+//! - into a cluster r from a cluster s: the irradiance at r's centre at normal incidence,
+//!   times each part's own cosine toward s's centre (eq. 63);
+//! - V is the fraction of 4 × 4 rays between the ends (centroids of the parts facing the
+//!   other end, for a cluster) that no part outside both ends blocks.
 //!
 //! What is lost: the Q, U, V a Fresnel member would give to light arriving through a
-//! cluster link, the variation of the radiosity and of the orientation within a cluster,
-//! and occlusion inside a cluster. The oracle therefore counts a cluster link's whole
-//! transfer as its error, and accepts it only below ε·Φ, with the ends' bounding spheres
-//! apart; everything nearer is split down to elements, which link as before.
+//! cluster link, the extent of each part (a point), and occlusion inside a cluster. The
+//! oracle therefore counts a cluster link's whole transfer (estimated between the ends'
+//! centres) as its error, and accepts it only below ε·Φ, with the ends' bounding spheres
+//! apart; everything nearer is split down to elements, which link as before. Applying a
+//! link costs the number of parts of its ends.
 //!
 //! **Invariants.** Clusters are stored parent first (a forward pass pushes, a reverse
 //! pass pulls); the members of cluster c are the contiguous parts `order[start..end]`;
@@ -41,52 +44,6 @@ use std::f64::consts::PI;
 pub enum Node {
     Cluster(usize),
     Element(usize),
-}
-
-/// Σ w, Σ w n and Σ w n nᵀ over weighted unit vectors n (the symmetric tensor as xx, yy,
-/// zz, xy, xz, yz): enough to evaluate Σ w cos⁺(n · ω) for any ω in the order-2
-/// Legendre expansion of the clamped cosine (docs/model.md eq. 60).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Moments {
-    pub s: f64,
-    pub v: DVec3,
-    pub t: [f64; 6],
-}
-
-impl Moments {
-    /// Adds the weight `w` in the direction `n` (a unit vector).
-    #[inline]
-    pub fn add(&mut self, w: f64, n: DVec3) {
-        self.s += w;
-        self.v += n * w;
-        let t = &mut self.t;
-        t[0] += w * n.x * n.x;
-        t[1] += w * n.y * n.y;
-        t[2] += w * n.z * n.z;
-        t[3] += w * n.x * n.y;
-        t[4] += w * n.x * n.z;
-        t[5] += w * n.y * n.z;
-    }
-
-    #[inline]
-    pub fn add_all(&mut self, o: &Moments) {
-        self.s += o.s;
-        self.v += o.v;
-        for k in 0..6 {
-            self.t[k] += o.t[k];
-        }
-    }
-
-    /// Σ w cos⁺(n · ω) ≈ Σ w (3/32 + (n · ω)/2 + 15/32 (n · ω)²) (eq. 60), at least 0.
-    #[inline]
-    pub fn clamped_cosine(&self, w: DVec3) -> f64 {
-        let t = &self.t;
-        let q = w.x * w.x * t[0]
-            + w.y * w.y * t[1]
-            + w.z * w.z * t[2]
-            + 2.0 * (w.x * w.y * t[3] + w.x * w.z * t[4] + w.y * w.z * t[5]);
-        (3.0 / 32.0 * self.s + 0.5 * w.dot(self.v) + 15.0 / 32.0 * q).max(0.0)
-    }
 }
 
 /// A group of parts.
@@ -263,21 +220,67 @@ impl ClusterTree {
         &self.order[self.clusters[c].start..self.clusters[c].end]
     }
 
-    /// Per cluster, the moments of its members' fluxes A_m B_m,I over their normals n_m
-    /// (eq. 60; the flux Φ is `.s`), from every element's pulled radiosity `b`.
-    pub fn moments(&self, h: &Hierarchy, b: &[Stokes]) -> Vec<Moments> {
-        let mut m = vec![Moments::default(); self.clusters.len()];
-        for c in (0..self.clusters.len()).rev() {
-            let mut sum = Moments::default();
-            for &n in &self.clusters[c].children {
-                match n {
-                    Node::Cluster(k) => sum.add_all(&m[k]),
-                    Node::Element(e) => sum.add(h.elements[e].area * b[e][0], h.normal(e)),
+    /// Σ_m A_m B_m,I cos⁺(n_m · dir) over the parts m of cluster `c` (eq. 60), from
+    /// their root elements' pulled radiosities `b`.
+    pub fn emitted(&self, h: &Hierarchy, b: &[Stokes], c: usize, dir: DVec3) -> f64 {
+        self.members(c)
+            .iter()
+            .map(|&p| {
+                let cos = self.normal[p].dot(dir);
+                if cos > 0.0 {
+                    self.part_area[p] * b[h.roots[p]][0] * cos
+                } else {
+                    0.0
                 }
-            }
-            m[c] = sum;
+            })
+            .sum()
+    }
+
+    /// The normal of part `p`.
+    pub fn part_normal(&self, p: usize) -> DVec3 {
+        self.normal[p]
+    }
+
+    /// The irradiance (per unit radiosity I) a surface point `x` with normal `nx` gets
+    /// from the part or element at `xs` with normal `ns` and area `a`, taken as a point:
+    /// a cos⁺θ_s cos⁺θ_x / (π d²) (eqs. 60–63).
+    #[inline]
+    fn point_factor(xs: DVec3, ns: DVec3, a: f64, x: DVec3, nx: DVec3) -> f64 {
+        let d = x - xs;
+        let d2 = d.length_squared();
+        if d2 == 0.0 {
+            return 0.0;
         }
-        m
+        let (cs, cx) = (ns.dot(d), -nx.dot(d));
+        if cs <= 0.0 || cx <= 0.0 {
+            return 0.0;
+        }
+        a * cs * cx / (PI * d2 * d2)
+    }
+
+    /// The irradiance at `x` (normal `nx`) from the parts of cluster `c`, each a point at
+    /// its centroid with its root's radiosity `b_of` (eq. 60 with each member's own
+    /// distance and cosines).
+    fn cluster_irradiance(
+        &self,
+        h: &Hierarchy,
+        c: usize,
+        b_of: &dyn Fn(usize) -> f64,
+        x: DVec3,
+        nx: DVec3,
+    ) -> f64 {
+        self.members(c)
+            .iter()
+            .map(|&p| {
+                let f =
+                    Self::point_factor(self.centroid[p], self.normal[p], self.part_area[p], x, nx);
+                if f == 0.0 {
+                    0.0
+                } else {
+                    f * b_of(h.roots[p])
+                }
+            })
+            .sum()
     }
 
     fn center(&self, h: &Hierarchy, n: Node) -> DVec3 {
@@ -392,25 +395,25 @@ impl ClusterTree {
 }
 
 /// What a link's source contributes toward `dir` (eq. 60): an element its flux A B_I
-/// (its cosine is in the link's factor), a cluster Σ_m A_m B_m,I cos⁺θ_m from its
-/// moments `m`.
+/// (its cosine is in the link's factor), a cluster Σ_m A_m B_m,I cos⁺θ_m over its parts.
 #[inline]
-fn source_term(h: &Hierarchy, b: &[Stokes], m: &[Moments], n: Node, dir: DVec3) -> f64 {
+fn source_term(tree: &ClusterTree, h: &Hierarchy, b: &[Stokes], n: Node, dir: DVec3) -> f64 {
     match n {
-        Node::Cluster(c) => m[c].clamped_cosine(dir),
+        Node::Cluster(c) => tree.emitted(h, b, c, dir),
         Node::Element(e) => h.elements[e].area * b[e][0],
     }
 }
 
-/// A link with a cluster at one end or both (eqs. 60–63): the source's term toward
-/// `dir` times `k` is the radiosity I an element receiver gains, or the irradiance at
-/// normal incidence from −`dir` on a cluster receiver's members.
+/// A link with a cluster at one end or both (eqs. 60–63), evaluated point to point
+/// between the ends' parts (a cluster's members, an element's centroid) at every
+/// application: `k` is V times the receiver's reflectance for an element receiver (V for a
+/// cluster receiver, whose members reflect with their own albedos).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClusterLink {
     pub recv: Node,
     pub src: Node,
     pub k: f64,
-    /// Unit vector from the source's centre toward the receiver's.
+    /// Unit vector from the source's centre toward the receiver's (the oracle's estimate).
     pub dir: [f64; 3],
     pub visibility: f64,
 }
@@ -430,8 +433,9 @@ enum Decision {
     SplitBoth,
 }
 
-/// For recv ← src without visibility: the factor k of eqs. 61 and 63, the estimated
-/// reflected flux per unit source term, and the direction from src to recv; `None` where
+/// For recv ← src without visibility: the receiver's reflectance in the link's factor
+/// (ρ(θ) of an element receiver, 1 for a cluster), the estimated reflected flux per unit
+/// source term, and the direction from src to recv; `None` where
 /// the ends cannot exchange light (one wholly behind the other's plane).
 fn transfer(
     ctx: &Context,
@@ -460,7 +464,7 @@ fn transfer(
             let k = emit / dist2;
             let q = tree.mean_cosine(c, cb);
             (
-                k,
+                1.0,
                 k * q * tree.clusters[c].albedo_max * tree.clusters[c].area,
             )
         }
@@ -471,14 +475,12 @@ fn transfer(
             }
             let cos = (-n.dot(dir)).max(0.0);
             let rho = ctx.material_of(h, e).reflectance_scalar(cos);
-            let k = rho * emit * cos / dist2;
-            (k, k * h.elements[e].area)
+            (rho, rho * emit * cos / dist2 * h.elements[e].area)
         }
     };
     Some((k, reflected, dir))
 }
 
-#[allow(clippy::too_many_arguments)] // the oracle's inputs, as in links::decide
 fn decide(
     ctx: &Context,
     tree: &ClusterTree,
@@ -486,7 +488,6 @@ fn decide(
     a: Node,
     b: Node,
     b_node: &[Stokes],
-    moments: &[Moments],
     threshold: f64,
 ) -> Decision {
     if a == b {
@@ -516,7 +517,7 @@ fn decide(
         return split;
     }
     // The whole transfer is the error of the approximation (module documentation).
-    let err = reflected * source_term(h, b_node, moments, b, dir).abs();
+    let err = reflected * source_term(tree, h, b_node, b, dir).abs();
     if err > threshold {
         return split;
     }
@@ -545,12 +546,11 @@ pub fn refine_pairs(
 ) -> (Vec<ClusterLink>, Vec<(usize, usize)>) {
     let (mut linked, mut elements) = (Vec::new(), Vec::new());
     while !candidates.is_empty() {
-        let moments = tree.moments(h, b_node);
         let decisions: Vec<Decision> = {
             let (hh, bn): (&Hierarchy, &[Stokes]) = (h, b_node);
             candidates
                 .par_iter()
-                .map(|&(a, b)| decide(ctx, tree, hh, a, b, bn, &moments, threshold))
+                .map(|&(a, b)| decide(ctx, tree, hh, a, b, bn, threshold))
                 .collect()
         };
         let mut next = Vec::new();
@@ -604,11 +604,10 @@ pub fn needs_refinement(
     h: &Hierarchy,
     l: &ClusterLink,
     b_node: &[Stokes],
-    moments: &[Moments],
     threshold: f64,
 ) -> bool {
     !matches!(
-        decide(ctx, tree, h, l.recv, l.src, b_node, moments, threshold),
+        decide(ctx, tree, h, l.recv, l.src, b_node, threshold),
         Decision::Link { .. } | Decision::Drop
     )
 }
@@ -618,76 +617,124 @@ pub fn needs_refinement(
 #[derive(Clone, Debug)]
 pub struct Clustering {
     pub tree: ClusterTree,
-    /// Sorted by (recv, src).
+    /// Sorted by (recv, src): the links into clusters first, those into cluster c at
+    /// `links[into_cluster[c]..into_cluster[c + 1]]`.
     pub links: Vec<ClusterLink>,
+    into_cluster: Vec<usize>,
 }
 
 impl Clustering {
     pub fn new(tree: ClusterTree, mut links: Vec<ClusterLink>) -> Clustering {
         links.sort_by_key(|l| (l.recv, l.src));
-        Clustering { tree, links }
+        let into_cluster = (0..=tree.clusters.len())
+            .map(|c| links.partition_point(|l| l.recv < Node::Cluster(c)))
+            .collect();
+        Clustering {
+            tree,
+            links,
+            into_cluster,
+        }
+    }
+
+    fn links_into_cluster(&self, c: usize) -> &[ClusterLink] {
+        &self.links[self.into_cluster[c]..self.into_cluster[c + 1]]
+    }
+
+    /// What link l delivers (before its factor k): into an element, the irradiance at its
+    /// centroid; into a cluster with a cluster source, the irradiance at the receiver's
+    /// centre at normal incidence (its members then take their own cosine toward the
+    /// source's centre); into a cluster with an element source, the element's radiosity
+    /// (its members then take their own point factor, `ClusterTree::point_factor`).
+    fn link_value(&self, h: &Hierarchy, l: &ClusterLink, b_of: &dyn Fn(usize) -> f64) -> f64 {
+        let tree = &self.tree;
+        match (l.recv, l.src) {
+            (Node::Element(r), Node::Cluster(c)) => {
+                let x = h.elements[r].region.centroid();
+                tree.cluster_irradiance(h, c, b_of, x, h.normal(r))
+            }
+            (Node::Cluster(a), Node::Cluster(c)) => {
+                let x = tree.clusters[a].center;
+                let toward = (tree.clusters[c].center - x).normalize_or_zero();
+                tree.cluster_irradiance(h, c, b_of, x, toward)
+            }
+            (_, Node::Element(e)) => b_of(e),
+        }
+    }
+
+    /// ρ_h E part `p` gets through the links into the clusters above it (eqs. 61–62),
+    /// `value_of(j)` what link j delivers ([`Clustering::link_value`] times its k).
+    fn reflected_into_part(&self, h: &Hierarchy, p: usize, value_of: &dyn Fn(usize) -> f64) -> f64 {
+        let tree = &self.tree;
+        let (x, n) = (tree.centroid[p], tree.normal[p]);
+        let mut e = 0.0;
+        let mut c = tree.parent_of_part[p];
+        while let Some(ci) = c {
+            let start = self.into_cluster[ci];
+            for (j, l) in self.links_into_cluster(ci).iter().enumerate() {
+                let f = match l.src {
+                    Node::Element(s) => {
+                        let el = &h.elements[s];
+                        ClusterTree::point_factor(el.region.centroid(), h.normal(s), el.area, x, n)
+                    }
+                    Node::Cluster(s) => {
+                        let u = (tree.clusters[s].center - x).normalize_or_zero();
+                        n.dot(u).max(0.0)
+                    }
+                };
+                if f > 0.0 {
+                    e += value_of(start + j) * f;
+                }
+            }
+            c = tree.clusters[ci].parent;
+        }
+        tree.albedo[p] * e
     }
 
     /// Adds the cluster links' transfer to `g` (what every element gathered, before the
-    /// push): the links into elements add to their I; the irradiance into a cluster is
-    /// kept as moments over its incoming directions, pushed down the cluster tree, and
-    /// reflected by each part's root as ρ_h E(n) (eqs. 61–62). `b` is every element's
-    /// pulled radiosity.
+    /// push): the links into elements add to their I; the links into a cluster reach each
+    /// part below it with that part's own distance and cosines, and the part's root
+    /// reflects ρ_h E (eqs. 61–62). `b` is every element's pulled radiosity.
     pub fn gather_push(&self, h: &Hierarchy, b: &[Stokes], g: &mut [Stokes]) {
-        let tree = &self.tree;
-        let m = tree.moments(h, b);
+        let b_of = |e: usize| b[e][0];
         let values: Vec<f64> = self
             .links
             .par_iter()
-            .map(|l| l.k * source_term(h, b, &m, l.src, DVec3::from_array(l.dir)))
+            .map(|l| l.k * self.link_value(h, l, &b_of))
             .collect();
-        let mut incoming = vec![Moments::default(); tree.clusters.len()];
-        for (l, v) in self.links.iter().zip(values) {
-            match l.recv {
-                Node::Cluster(c) => incoming[c].add(v, -DVec3::from_array(l.dir)),
-                Node::Element(e) => g[e][0] += v,
+        for (l, v) in self.links.iter().zip(&values) {
+            if let Node::Element(e) = l.recv {
+                g[e][0] += v;
             }
         }
-        for c in 0..tree.clusters.len() {
-            let e_c = incoming[c];
-            for &child in &tree.clusters[c].children {
-                match child {
-                    Node::Cluster(k) => incoming[k].add_all(&e_c),
-                    Node::Element(e) => {
-                        let part = h.elements[e].part;
-                        g[e][0] += tree.albedo[part] * e_c.clamped_cosine(h.normal(e));
-                    }
-                }
-            }
+        let per_part: Vec<f64> = (0..self.tree.order.len())
+            .into_par_iter()
+            .map(|p| self.reflected_into_part(h, p, &|j| values[j]))
+            .collect();
+        for (p, r) in per_part.into_iter().enumerate() {
+            g[h.roots[p]][0] += r;
         }
     }
 
     /// The cluster links' part of (K x) for the leaf `leaf` (its I only): the links into
-    /// its element ancestors and into the clusters above its part, each source's term
-    /// toward a direction from `source_of`.
-    pub fn row(&self, h: &Hierarchy, leaf: usize, source_of: &dyn Fn(Node, DVec3) -> f64) -> f64 {
-        let tree = &self.tree;
+    /// its element ancestors and into the clusters above its part, with each element's
+    /// radiosity I from `b_of`.
+    pub fn row(&self, h: &Hierarchy, leaf: usize, b_of: &dyn Fn(usize) -> f64) -> f64 {
         let mut s = 0.0;
         let mut e = Some(leaf);
         let mut root = leaf;
         while let Some(el) = e {
             for l in self.links_into(Node::Element(el)) {
-                s += l.k * source_of(l.src, DVec3::from_array(l.dir));
+                s += l.k * self.link_value(h, l, b_of);
             }
             root = el;
             e = h.elements[el].parent;
         }
         let part = h.elements[root].part;
-        let mut c = tree.parent_of_part[part];
-        let mut incoming = Moments::default();
-        while let Some(ci) = c {
-            for l in self.links_into(Node::Cluster(ci)) {
-                let dir = DVec3::from_array(l.dir);
-                incoming.add(l.k * source_of(l.src, dir), -dir);
-            }
-            c = tree.clusters[ci].parent;
-        }
-        s + tree.albedo[part] * incoming.clamped_cosine(h.normal(root))
+        let value_of = |j: usize| {
+            let l = &self.links[j];
+            l.k * self.link_value(h, l, b_of)
+        };
+        s + self.reflected_into_part(h, part, &value_of)
     }
 
     fn links_into(&self, n: Node) -> &[ClusterLink] {

@@ -3,7 +3,7 @@
 //! gather over the links into every element, push what each element gathered down to its
 //! leaves (eq. 45). The iterative solvers take it unchanged.
 
-use super::clusters::{Clustering, Moments, Node};
+use super::clusters::Clustering;
 use super::elements::{Hierarchy, Moment};
 use super::links::Link;
 use crate::optics::stokes::Stokes;
@@ -183,21 +183,8 @@ impl Operator for HierarchicalOperator {
             e = self.hierarchy.elements[el].parent;
         }
         if let Some(c) = &self.clustering {
-            let h = &self.hierarchy;
-            let element_flux =
-                |e: usize| h.elements[e].area * self.subtree_stats(e, x, &leaf_of).0[0];
-            let source_of = |n: Node, dir: glam::DVec3| match n {
-                Node::Element(e) => element_flux(e),
-                Node::Cluster(k) => {
-                    let mut m = Moments::default();
-                    for &p in c.tree.members(k) {
-                        let root = h.roots[p];
-                        m.add(element_flux(root), h.normal(root));
-                    }
-                    m.clamped_cosine(dir)
-                }
-            };
-            g[0] += c.row(h, self.leaves[i], &source_of);
+            let b_of = |e: usize| self.subtree_stats(e, x, &leaf_of).0[0];
+            g[0] += c.row(&self.hierarchy, self.leaves[i], &b_of);
         }
         Vector4::from_column_slice(&x[4 * i..4 * i + 4]) - g
     }

@@ -519,12 +519,9 @@ pub fn solve_cached(
             }
             all_links = keep;
             if let Some(t) = &tree {
-                let moments = t.moments(&hier, &b_node);
                 let flags: Vec<bool> = all_cluster_links
                     .par_iter()
-                    .map(|l| {
-                        clusters::needs_refinement(&ctx, t, &hier, l, &b_node, &moments, threshold)
-                    })
+                    .map(|l| clusters::needs_refinement(&ctx, t, &hier, l, &b_node, threshold))
                     .collect();
                 let mut keep = Vec::with_capacity(all_cluster_links.len());
                 for (l, f) in all_cluster_links.drain(..).zip(flags) {
