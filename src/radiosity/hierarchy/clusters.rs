@@ -299,6 +299,15 @@ impl ClusterTree {
         }
     }
 
+    /// Whether some part of cluster `c` has some of the sphere (`center`, `radius`) in
+    /// front of its plane: if none has, the cluster and anything inside the sphere
+    /// exchange no light.
+    fn may_face(&self, c: usize, center: DVec3, radius: f64) -> bool {
+        self.members(c)
+            .iter()
+            .any(|&p| self.normal[p].dot(center - self.centroid[p]) > -radius)
+    }
+
     /// The members' area-weighted mean of cos⁺θ toward the point `toward` (eqs. 60–61).
     fn mean_cosine(&self, c: usize, toward: DVec3) -> f64 {
         let cl = &self.clusters[c];
@@ -436,7 +445,8 @@ enum Decision {
 /// For recv ← src without visibility: the receiver's reflectance in the link's factor
 /// (ρ(θ) of an element receiver, 1 for a cluster), the estimated reflected flux per unit
 /// source term, and the direction from src to recv; `None` where
-/// the ends cannot exchange light (one wholly behind the other's plane).
+/// the ends cannot exchange light (one wholly behind the other's plane, or behind the
+/// plane of every part of the other).
 fn transfer(
     ctx: &Context,
     tree: &ClusterTree,
@@ -450,7 +460,12 @@ fn transfer(
     let dist2 = d.length_squared();
     let dir = d / dist2.sqrt(); // from the source toward the receiver
     let emit = match b {
-        Node::Cluster(_) => 1.0 / PI,
+        Node::Cluster(c) => {
+            if !tree.may_face(c, ca, ra) {
+                return None;
+            }
+            1.0 / PI
+        }
         Node::Element(e) => {
             let n = h.normal(e);
             if n.dot(d) <= -ra {
@@ -461,6 +476,9 @@ fn transfer(
     };
     let (k, reflected) = match a {
         Node::Cluster(c) => {
+            if !tree.may_face(c, cb, rb) {
+                return None;
+            }
             let k = emit / dist2;
             let q = tree.mean_cosine(c, cb);
             (
