@@ -220,8 +220,9 @@ impl ClusterTree {
         &self.order[self.clusters[c].start..self.clusters[c].end]
     }
 
-    /// Σ_m A_m B_m,I cos⁺(n_m · dir) over the parts m of cluster `c` (eq. 60), from
-    /// their root elements' pulled radiosities `b`.
+    /// Σ_m A_m B_m,I cos⁺(n_m · dir) over the parts m of cluster `c`, from their root
+    /// elements' pulled radiosities `b`: the oracle's estimate of what the cluster sends
+    /// toward `dir` (the links themselves use eq. 60 part by part).
     pub fn emitted(&self, h: &Hierarchy, b: &[Stokes], c: usize, dir: DVec3) -> f64 {
         self.members(c)
             .iter()
@@ -403,8 +404,8 @@ impl ClusterTree {
     }
 }
 
-/// What a link's source contributes toward `dir` (eq. 60): an element its flux A B_I
-/// (its cosine is in the link's factor), a cluster Σ_m A_m B_m,I cos⁺θ_m over its parts.
+/// The oracle's estimate of what a source sends toward `dir`: an element its flux A B_I
+/// (its cosine is in the estimate's factor), a cluster [`ClusterTree::emitted`].
 #[inline]
 fn source_term(tree: &ClusterTree, h: &Hierarchy, b: &[Stokes], n: Node, dir: DVec3) -> f64 {
     match n {
