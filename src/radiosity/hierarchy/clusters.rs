@@ -35,6 +35,7 @@ use super::links::{self, Context};
 use crate::geom::quadrature::gauss_legendre;
 use crate::optics::stokes::Stokes;
 use crate::scene::Scene;
+use crate::transport::{kernel, SurfacePoint};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -244,19 +245,17 @@ impl ClusterTree {
 
     /// The irradiance (per unit radiosity I) a surface point `x` with normal `nx` gets
     /// from the part or element at `xs` with normal `ns` and area `a`, taken as a point:
-    /// a cos⁺θ_s cos⁺θ_x / (π d²) (eqs. 60–63).
+    /// a · k(x, xs) with the kernel of [`crate::transport::kernel`] (eq. 20 without Θ;
+    /// eqs. 60–63). Only intensities travel, so the tangents are irrelevant.
     #[inline]
     fn point_factor(xs: DVec3, ns: DVec3, a: f64, x: DVec3, nx: DVec3) -> f64 {
-        let d = x - xs;
-        let d2 = d.length_squared();
-        if d2 == 0.0 {
-            return 0.0;
-        }
-        let (cs, cx) = (ns.dot(d), -nx.dot(d));
-        if cs <= 0.0 || cx <= 0.0 {
-            return 0.0;
-        }
-        a * cs * cx / (PI * d2 * d2)
+        let point = |position: DVec3, normal: DVec3| SurfacePoint {
+            position,
+            normal,
+            tangent: normal.any_orthonormal_vector(),
+            on: &[],
+        };
+        kernel(&point(x, nx), &point(xs, ns)).map_or(0.0, |(k, _)| a * k)
     }
 
     /// The irradiance at `x` (normal `nx`) from the parts of cluster `c`, each a point at

@@ -303,6 +303,26 @@ fn region_key(r: &Region) -> [u64; 14] {
     k
 }
 
+/// Moves the links for which `reopened` gives a pair (evaluated in parallel, applied in
+/// link order) from `links` to the candidate pairs of the next refinement.
+fn reopen<L: Sync, N>(
+    links: &mut Vec<L>,
+    candidates: &mut Vec<(N, N)>,
+    reopened: impl Fn(&L) -> Option<(N, N)> + Sync + Send,
+) where
+    N: Send,
+{
+    let pairs: Vec<Option<(N, N)>> = links.par_iter().map(reopened).collect();
+    let mut keep = Vec::with_capacity(links.len());
+    for (l, p) in links.drain(..).zip(pairs) {
+        match p {
+            Some(pair) => candidates.push(pair),
+            None => keep.push(l),
+        }
+    }
+    *links = keep;
+}
+
 /// Refines, solves and gathers.
 pub fn solve(
     scene: &Scene,
@@ -505,33 +525,15 @@ pub fn solve_cached(
     for cycle in 0..h.max_cycles {
         let t0 = Instant::now();
         if cycle > 0 {
-            let flags: Vec<bool> = all_links
-                .par_iter()
-                .map(|l| links::needs_refinement(&ctx, &hier, l, &b_node, threshold))
-                .collect();
-            let mut keep = Vec::with_capacity(all_links.len());
-            for (l, f) in all_links.drain(..).zip(flags) {
-                if f {
-                    candidates.push((l.recv, l.src));
-                } else {
-                    keep.push(l);
-                }
-            }
-            all_links = keep;
+            reopen(&mut all_links, &mut candidates, |l| {
+                links::needs_refinement(&ctx, &hier, l, &b_node, threshold)
+                    .then_some((l.recv, l.src))
+            });
             if let Some(t) = &tree {
-                let flags: Vec<bool> = all_cluster_links
-                    .par_iter()
-                    .map(|l| clusters::needs_refinement(&ctx, t, &hier, l, &b_node, threshold))
-                    .collect();
-                let mut keep = Vec::with_capacity(all_cluster_links.len());
-                for (l, f) in all_cluster_links.drain(..).zip(flags) {
-                    if f {
-                        cluster_candidates.push((l.recv, l.src));
-                    } else {
-                        keep.push(l);
-                    }
-                }
-                all_cluster_links = keep;
+                reopen(&mut all_cluster_links, &mut cluster_candidates, |l| {
+                    clusters::needs_refinement(&ctx, t, &hier, l, &b_node, threshold)
+                        .then_some((l.recv, l.src))
+                });
             }
             if candidates.is_empty() && cluster_candidates.is_empty() {
                 break;
