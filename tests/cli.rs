@@ -490,6 +490,16 @@ fn solve_hierarchical_depth_flags() {
             "apply only to --method hierarchical",
         ),
         (
+            vec!["--method", "hierarchical", "--importance", "-1"],
+            2,
+            "--importance must be a finite number >= 0, got -1",
+        ),
+        (
+            vec!["--importance", "8"],
+            2,
+            "--importance applies only to --method hierarchical",
+        ),
+        (
             vec![
                 "--method",
                 "hierarchical",

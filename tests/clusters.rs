@@ -2,6 +2,7 @@
 //! invariants, the two forms of the clustered operator agreeing, determinism, and the
 //! clustered solve against the unclustered one.
 
+use polarad::optics::stokes::Stokes;
 use polarad::progress::Silent;
 use polarad::radiosity::hierarchy::clusters::{ClusterTree, Node};
 use polarad::radiosity::hierarchy::{self, ClusterMode, HierOptions, Hierarchy};
@@ -9,6 +10,7 @@ use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{Operator, Options};
 use polarad::scene::Scene;
 use std::path::Path;
+use std::sync::OnceLock;
 
 fn boulder() -> Scene {
     Scene::load(Path::new("tests/fixtures/boulder80_room.toml"), &[]).unwrap()
@@ -181,5 +183,66 @@ fn clustered_solve_agrees_with_monte_carlo() {
         (sum / count as f64).abs() <= 0.005,
         "floor grid mean {}",
         sum / count as f64
+    );
+}
+
+/// Monte Carlo on the boulder room, shared by the tests against it (2·10⁵ walks, seed 7).
+fn boulder_mc() -> &'static polarad::mc::McResult {
+    static MC: OnceLock<polarad::mc::McResult> = OnceLock::new();
+    MC.get_or_init(|| {
+        polarad::mc::run(
+            &boulder(),
+            &polarad::mc::McOptions {
+                walks: 200_000,
+                seed: 7,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    })
+}
+
+/// Per detector, how far |E_h − E_mc| exceeds I_err + 3 se, relative to E_mc.
+fn excess(s: &Scene, e: &[Stokes], err: &[Stokes], mc: &polarad::mc::McResult) -> Vec<f64> {
+    (0..s.detectors.len())
+        .map(|d| {
+            let (a, m, se) = (e[d][0], mc.irradiance[d][0], mc.std_error[d][0]);
+            ((a - m).abs() - err[d][0] - 3.0 * se) / m.abs()
+        })
+        .collect()
+}
+
+/// The detector test of docs/model.md eq. 64, unclustered at ε = 1e-3. Without it the
+/// boulder's lowest triangles take the floor's mean radiosity from coarse floor elements
+/// (each link's whole transfer is below ε·Φ) and the floor in the boulder's shadow comes
+/// out 6–8% above Monte Carlo, 3.5% beyond I_err + 3 se (10⁶ walks, one session; the ε and
+/// 4ε solves link those triangles alike). With c = 8 every detector was within
+/// I_err + 3 se + 0.5% (floor line within 1.4% of Monte Carlo at most). Asserted: with the
+/// default c the clustered test's bound (I_err + 3 se + 0.5% at ≥ 90% of the detectors),
+/// and with c = 0 some detector more than 1.5% beyond I_err + 3 se (so this room shows
+/// the failure the factor mends).
+#[test]
+fn the_detector_test_refines_what_the_shadow_sees() {
+    let s = boulder();
+    let mc = boulder_mc();
+    let run = |importance: f64| {
+        let h = HierOptions {
+            eps: 1e-3,
+            clusters: ClusterMode::Off,
+            importance,
+            ..Default::default()
+        };
+        let (sol, err, _) = hierarchy::solve_with_error(&s, &opts(), &h, &Silent).unwrap();
+        excess(&s, &sol.detectors, &err, mc)
+    };
+    let with = run(HierOptions::default().importance);
+    let n = s.detectors.len();
+    let covered = with.iter().filter(|&&x| x <= 0.005).count();
+    assert!(10 * covered >= 9 * n, "{covered} of {n} detectors covered");
+    let without = run(0.0);
+    let worst = without.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        worst > 0.015,
+        "without the detector test: worst excess {worst}"
     );
 }

@@ -140,10 +140,14 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
             }
         }
         Method::Hierarchical => {
-            // The exported factors (eq. 46) have no cluster links: never clustered.
+            // The exported factors (eq. 46) have no cluster links: never clustered. No
+            // detector test (eq. 64) either: the export reports the leaves' system, not
+            // the detectors, and refining for them only grows it (paper room at ε = 1e-4:
+            // 2 532 leaves with it, 672 without).
             let h = HierOptions {
                 eps: a.eps.unwrap_or(HierOptions::default().eps),
                 clusters: hierarchy::ClusterMode::Off,
+                importance: 0.0,
                 ..super::solve::depths(a.min_depth, a.max_depth)?
             };
             let sol = hierarchy::solve(&scene, &opts, &h, &progress)?;

@@ -45,6 +45,11 @@ pub struct SolveArgs {
     /// through cluster links; docs/model.md §11): auto (above 512 parts), on, off.
     #[arg(long, value_name = "auto|on|off")]
     pub clusters: Option<String>,
+    /// --method hierarchical: refine links into what detectors see up close until each
+    /// may change a detector's irradiance by at most C × eps × Φ / A (Φ the emitted
+    /// flux, A the scene's area; docs/model.md eq. 64); 0 turns it off (default 8).
+    #[arg(long, value_name = "C", allow_hyphen_values = true)]
+    pub importance: Option<f64>,
     /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
@@ -100,6 +105,18 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         return Err(Error::input(
             "--clusters applies only to --method hierarchical",
         ));
+    }
+    if let Some(c) = a.importance {
+        if method != Method::Hierarchical {
+            return Err(Error::input(
+                "--importance applies only to --method hierarchical",
+            ));
+        }
+        if !(c.is_finite() && c >= 0.0) {
+            return Err(Error::input(format!(
+                "--importance must be a finite number >= 0, got {c}"
+            )));
+        }
     }
     let solver = match (&a.solver, method) {
         (Some(s), _) => SolverKind::parse(s)?,
@@ -262,6 +279,7 @@ fn run_hierarchical(
     let h = HierOptions {
         eps,
         clusters: cluster_mode(a.clusters.as_deref())?,
+        importance: a.importance.unwrap_or(HierOptions::default().importance),
         ..depths(a.min_depth, a.max_depth)?
     };
     let t0 = std::time::Instant::now();

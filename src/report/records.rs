@@ -203,6 +203,7 @@ impl SolveSummary {
                 total_seconds,
                 gather_transfers: fine.gather_transfers,
                 gather_factor: fine.gather_factor,
+                importance: fine.importance,
                 clusters: st.clusters,
                 cluster_links: st.cluster_links,
             }),
@@ -272,6 +273,10 @@ pub struct HierarchicalRecord {
     pub clusters: usize,
     #[serde(default)]
     pub cluster_links: usize,
+    /// c of docs/model.md eq. 64, the detector test (absent, read as 0, in summaries
+    /// written before it).
+    #[serde(default)]
+    pub importance: f64,
 }
 
 /// One detector's raw Monte Carlo sums.

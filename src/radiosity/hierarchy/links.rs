@@ -30,6 +30,12 @@
 //! source's mean, and the floor centre of the paper room came out 0.35% low. A pair whose integrated
 //! block is zero (wholly hidden, or behind) is dropped.
 //!
+//! **For the detectors (docs/model.md eq. 64).** The threshold ε·Φ is multiplied by
+//! [`detector_factor`] w_r ≤ 1 of the receiver, so that no link changes a detector's
+//! irradiance by more than c·ε·Φ/A: a small element seen up close by a detector (the
+//! underside of a boulder above floor points) is refined although its whole transfer is
+//! below ε·Φ.
+//!
 //! **What a link takes from its source (docs/model.md eqs. 58–59).** A link whose source
 //! is split integrates its block over the source's four children and keeps their shares
 //! β_c of the intensity transfer and a slope G fitted to them; it transfers
@@ -174,6 +180,11 @@ pub struct Context<'a> {
     /// Whether the 16 visibility rays of a pair count its mutually facing point pairs
     /// only (set for clustered solves, [`CLUSTERED_SHADOWED_CELLS`]).
     pub facing_visibility: bool,
+    /// c of eq. 64 ([`detector_factor`]); 0 leaves the threshold at ε·Φ.
+    pub importance: f64,
+    /// Per part, the detectors strictly in front of its plane (the only ones eq. 64
+    /// reads for its elements).
+    pub front_detectors: Vec<Vec<usize>>,
 }
 
 impl<'a> Context<'a> {
@@ -181,7 +192,21 @@ impl<'a> Context<'a> {
         scene: &'a Scene,
         polarization: Polarization,
         accuracy: &'a Accuracy,
+        importance: f64,
     ) -> Context<'a> {
+        let front_detectors = scene
+            .parts
+            .iter()
+            .map(|p| {
+                let scale = p.region.diameter();
+                (0..scene.detectors.len())
+                    .filter(|&i| {
+                        let d = &scene.detectors[i];
+                        p.normal.dot(d.position - p.region.anchor()) > 1e-9 * scale
+                    })
+                    .collect()
+            })
+            .collect();
         let part_material = scene
             .parts
             .iter()
@@ -201,6 +226,8 @@ impl<'a> Context<'a> {
             },
             part_material,
             facing_visibility: false,
+            importance,
+            front_detectors,
         }
     }
 
@@ -280,6 +307,42 @@ fn visibility(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> f64 {
     seen as f64 / facing as f64
 }
 
+/// The factor w_r ≤ 1 of eq. 64 on the oracle's threshold for a link into `r`: a flux
+/// error δΦ in what `r` reflects changes a detector's irradiance by about δΦ · k(d, r),
+/// k = cos θ_r cos θ_d / (π d²) the point-to-point kernel between `r`'s centroid and the
+/// detector, so a link may change a detector by at most c · ε · Φ / A (A the scene's
+/// area, c = [`Context::importance`]): w_r = min(1, c / (A · max_d k(d, r))). The
+/// distance is taken at least the element's radius; detectors behind `r`, or that face
+/// away from it, are skipped, occlusion is not (the factor can only tighten the test).
+/// After Smits, Arvo and Salesin's importance-driven radiosity (1992), with the direct
+/// importance only.
+pub fn detector_factor(ctx: &Context, h: &Hierarchy, r: usize) -> f64 {
+    let list = &ctx.front_detectors[h.elements[r].part];
+    if ctx.importance <= 0.0 || list.is_empty() {
+        return 1.0;
+    }
+    let er = &h.elements[r];
+    let (p, n) = (er.region.centroid(), h.normal(r));
+    let radius = 0.5 * er.region.diameter();
+    let mut k_max = 0.0f64;
+    for &i in list {
+        let d = &ctx.scene.detectors[i];
+        let v = d.position - p;
+        let dist = v.length();
+        let (cos_r, cos_d) = (n.dot(v) / dist, -d.normal.dot(v) / dist);
+        if dist > 0.0 && cos_r > 0.0 && cos_d > 0.0 {
+            let dd = dist.max(radius);
+            k_max = k_max.max(cos_r * cos_d / (std::f64::consts::PI * dd * dd));
+        }
+    }
+    let eta = ctx.scene.total_area() * k_max;
+    if eta <= ctx.importance {
+        1.0
+    } else {
+        ctx.importance / eta
+    }
+}
+
 /// The oracle (see the module documentation). `b_node` is the current radiosity
 /// estimate of every element.
 fn decide(
@@ -331,6 +394,7 @@ fn decide(
     // Kernel variation (RenderPark's |ρ ΔK B|) and source variation; the whole transfer is
     // added below where the visibility is partial.
     let err_smooth = scale * (g_max - g_min) + er.area * g_mean * db;
+    let threshold = threshold * detector_factor(ctx, h, r);
     let can_r = er.depth < h.max_depth;
     let can_s = es.depth < h.max_depth;
     // The visibility term only adds to the error, so a pair already over the threshold

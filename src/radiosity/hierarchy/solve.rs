@@ -51,6 +51,10 @@ pub struct HierOptions {
     pub gather_factor: f64,
     /// Whether parts are grouped into clusters ([`super::clusters`]).
     pub clusters: ClusterMode,
+    /// c of docs/model.md eq. 64: a link may change a detector's irradiance by at most
+    /// c · ε · Φ / A (A the scene's area), besides carrying at most ε · Φ
+    /// ([`links::detector_factor`]); 0 turns the detector test off.
+    pub importance: f64,
 }
 
 /// When a hierarchical solve clusters its parts.
@@ -116,6 +120,15 @@ pub const SOURCE_LUMINAIRE_DEPTH: u32 = 2;
 /// Monte Carlo moved by less than 0.01%.
 pub const GATHER_SHADOW_DEPTH: u32 = 4;
 
+/// The default c of docs/model.md eq. 64. Measured against Monte Carlo (10⁶ walks; one
+/// session; I, mean / largest deviation; README "Refining for the detectors"): 80-triangle
+/// boulder room unclustered at ε = 1e-3, floor line +1.88% / 8.19% with c = 0, −0.06% /
+/// 1.09% with 4, +0.18% / 1.37% with 8, +0.40% / 2.23% with 16 (2.02 → 2.58 / 2.40 / 2.15 s);
+/// furniture room at ε = 1e-4, work plane −0.22% / 1.43% with 0, −0.08% / 0.53% with 4,
+/// −0.14% / 0.75% with 8 (10.4 → 15.1 / 12.4 s); the paper room (unoccluded) gains little
+/// (floor centre −0.107% → −0.087% of the continuum at ε = 1e-4, 1.3 → 2.6 s).
+pub const DEFAULT_IMPORTANCE: f64 = 8.0;
+
 impl Default for HierOptions {
     fn default() -> Self {
         HierOptions {
@@ -126,6 +139,7 @@ impl Default for HierOptions {
             link_accuracy: HierOptions::default_link_accuracy(),
             gather_factor: 1.0,
             clusters: ClusterMode::Auto,
+            importance: DEFAULT_IMPORTANCE,
         }
     }
 }
@@ -168,6 +182,8 @@ pub struct HierSolution {
     pub gather_transfers: u64,
     /// [`HierOptions::gather_factor`] of this solve.
     pub gather_factor: f64,
+    /// [`HierOptions::importance`] of this solve (c of eq. 64).
+    pub importance: f64,
 }
 
 fn check_eps(eps: f64) -> Result<()> {
@@ -345,7 +361,7 @@ pub fn solve_cached(
     let clustered = h.clusters.applies(scene.parts.len());
     check_parts(scene, clustered)?;
     check_depths(scene, opts, h)?;
-    let ctx = Context::new(scene, opts.polarization, &h.link_accuracy);
+    let ctx = Context::new(scene, opts.polarization, &h.link_accuracy, h.importance);
     let ctx = if clustered { ctx.clustered() } else { ctx };
     let mut hier = Hierarchy::new(scene, h.max_depth);
     // Clustered, the up-front split stops at the size of the largest part's min-depth
@@ -652,6 +668,7 @@ pub fn solve_cached(
         gather_bound,
         gather_transfers,
         gather_factor: h.gather_factor,
+        importance: h.importance,
     })
 }
 
