@@ -216,11 +216,11 @@ fn excess(s: &Scene, e: &[Stokes], err: &[Stokes], mc: &polarad::mc::McResult) -
 /// boulder's lowest triangles take the floor's mean radiosity from coarse floor elements
 /// (each link's whole transfer is below ε·Φ) and the floor in the boulder's shadow comes
 /// out 6–8% above Monte Carlo, 3.5% beyond I_err + 3 se (10⁶ walks, one session; the ε and
-/// 4ε solves link those triangles alike). With c = 8 every detector was within
-/// I_err + 3 se + 0.5% (floor line within 1.4% of Monte Carlo at most). Asserted: with the
-/// default c the clustered test's bound (I_err + 3 se + 0.5% at ≥ 90% of the detectors),
-/// and with c = 0 some detector more than 1.5% beyond I_err + 3 se (so this room shows
-/// the failure the factor mends).
+/// 4ε solves link those triangles alike). With c = 4 the floor line was within 1.05% of
+/// Monte Carlo and 45 of 46 detectors within I_err + 3 se. Asserted: with the default c
+/// the clustered test's bound (I_err + 3 se + 0.5% at ≥ 90% of the detectors), and with
+/// c = 0 some detector more than 1.5% beyond I_err + 3 se (so this room shows the failure
+/// the factor mends).
 #[test]
 fn the_detector_test_refines_what_the_shadow_sees() {
     let s = boulder();

@@ -226,7 +226,8 @@ fn the_hierarchical_export_reads_back_and_factors() {
         assert!(d <= 1e-12, "{d}");
     }
 
-    // x against patches.csv of `solve --method hierarchical` with the same options.
+    // x against patches.csv of `solve --method hierarchical` with the same options
+    // (`--importance 0`, which export always uses).
     let sol = tmp("hier-solve");
     ok(
         &polarad(&[
@@ -236,6 +237,8 @@ fn the_hierarchical_export_reads_back_and_factors() {
             "hierarchical",
             "--eps",
             EPS,
+            "--importance",
+            "0",
             "--set",
             FRESNEL,
             "--solver",
@@ -262,6 +265,7 @@ fn the_hierarchical_export_reads_back_and_factors() {
         },
         &polarad::radiosity::hierarchy::HierOptions {
             eps: EPS.parse().unwrap(),
+            importance: 0.0,
             ..Default::default()
         },
         &polarad::progress::Silent,

@@ -47,7 +47,7 @@ pub struct SolveArgs {
     pub clusters: Option<String>,
     /// --method hierarchical: refine links into what detectors see up close until each
     /// may change a detector's irradiance by at most C × eps × Φ / A (Φ the emitted
-    /// flux, A the scene's area; docs/model.md eq. 64); 0 turns it off (default 8).
+    /// flux, A the scene's area; docs/model.md eq. 64); 0 turns it off (default 4).
     #[arg(long, value_name = "C", allow_hyphen_values = true)]
     pub importance: Option<f64>,
     /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.

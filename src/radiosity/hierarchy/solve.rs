@@ -2,7 +2,9 @@
 //! until no link needs refining (at most [`HierOptions::max_cycles`] cycles); then the
 //! detector gather from the leaves and the scene patches' radiosities.
 //!
-//! **Error columns.** [`solve_with_error`] solves twice, at ε and at 4ε, and reports
+//! **Error columns.** [`solve_with_error`] solves at 4ε, then refines that solve's
+//! hierarchy further to ε (one refinement, two levels: the links that pass at ε keep their
+//! blocks, so the root pairs are linked once; office at ε = 1e-3, 80.5 s → 57.5 s), and reports
 //! [`ERR_FACTOR`] · |E(ε) − E(4ε)| per detector and Stokes component as the error of
 //! E(ε) against the solve with every link at the finest level (the same leaves, the
 //! dense system of the finest mesh). It does not include the finest mesh's own
@@ -15,7 +17,7 @@ use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
 use crate::geom::region::Region;
 use crate::optics::stokes::Stokes;
-use crate::progress::{check_cancelled, CancelOnly, Progress};
+use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::assembly::{point_from_source, Accuracy, Receiver, Source};
 use crate::radiosity::solvers::{self, SolveReport};
 use crate::radiosity::{detector_direct, luminaire_clear, memory_limit, receiver_source, Options};
@@ -120,14 +122,17 @@ pub const SOURCE_LUMINAIRE_DEPTH: u32 = 2;
 /// Monte Carlo moved by less than 0.01%.
 pub const GATHER_SHADOW_DEPTH: u32 = 4;
 
-/// The default c of docs/model.md eq. 64. Measured against Monte Carlo (10⁶ walks; one
-/// session; I, mean / largest deviation; README "Refining for the detectors"): 80-triangle
-/// boulder room unclustered at ε = 1e-3, floor line +1.88% / 8.19% with c = 0, −0.06% /
-/// 1.09% with 4, +0.18% / 1.37% with 8, +0.40% / 2.23% with 16 (2.02 → 2.58 / 2.40 / 2.15 s);
-/// furniture room at ε = 1e-4, work plane −0.22% / 1.43% with 0, −0.08% / 0.53% with 4,
-/// −0.14% / 0.75% with 8 (10.4 → 15.1 / 12.4 s); the paper room (unoccluded) gains little
-/// (floor centre −0.107% → −0.087% of the continuum at ε = 1e-4, 1.3 → 2.6 s).
-pub const DEFAULT_IMPORTANCE: f64 = 8.0;
+/// The default c of docs/model.md eq. 64. Measured against Monte Carlo (10⁶ walks, 4·10⁶
+/// on the office; one session, quiet machine; I, mean / largest deviation; README
+/// "Refining for the detectors"), with the 4ε → ε levels of [`solve_with_error`]:
+/// 80-triangle boulder room unclustered at ε = 1e-3, floor line −0.15% / 1.05% with c = 4
+/// (+0.11% / 1.46% with 8, −0.20% / 0.73% with 2; +1.88% / 8.19% before eq. 64);
+/// furniture room at ε = 1e-4, work plane −0.09% / 0.59% in 9.7 s with 4 (−0.14% / 0.86%
+/// in 8.0 s with 8, −0.07% / 0.50% in 12.1 s with 2); office at ε = 1e-3, floor line
+/// +3.5% in 57.5 s with 4 (+4.0% with 8, +2.3% with 2, the same time); the unoccluded paper
+/// room gains least (floor centre at ε = 1e-5: −0.048% in 2.0 s with 0, −0.032% in
+/// 5.3 s with 4).
+pub const DEFAULT_IMPORTANCE: f64 = 4.0;
 
 impl Default for HierOptions {
     fn default() -> Self {
@@ -339,7 +344,7 @@ fn reopen<L: Sync, N>(
     *links = keep;
 }
 
-/// Refines, solves and gathers.
+/// Refines (through 4ε, [`error_levels`]), solves and gathers.
 pub fn solve(
     scene: &Scene,
     opts: &Options,
@@ -357,7 +362,32 @@ pub fn solve_cached(
     progress: &dyn Progress,
     cache: &SourceCache,
 ) -> Result<HierSolution> {
-    check_eps(h.eps)?;
+    let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress, cache)?;
+    Ok(levels.pop().expect("two levels"))
+}
+
+/// The tolerances a solve at ε refines through: 4ε (the error columns' coarse solve),
+/// then ε. [`solve`] and [`solve_with_error`] build the same hierarchy at ε.
+fn error_levels(eps: f64) -> [f64; 2] {
+    [(4.0 * eps).min(0.5), eps]
+}
+
+/// Refines, solves and gathers at each tolerance of `levels` in turn (`h.eps` is not
+/// read), each level continuing from the previous one's hierarchy, links and radiosities:
+/// the luminaire refinement runs again over the leaves, and the links that fail the
+/// oracle at the new tolerance are refined (the others are kept, blocks and all).
+/// Returns one solution per level.
+fn solve_levels(
+    scene: &Scene,
+    opts: &Options,
+    h: &HierOptions,
+    levels: &[f64],
+    progress: &dyn Progress,
+    cache: &SourceCache,
+) -> Result<Vec<HierSolution>> {
+    for &eps in levels {
+        check_eps(eps)?;
+    }
     let clustered = h.clusters.applies(scene.parts.len());
     check_parts(scene, clustered)?;
     check_depths(scene, opts, h)?;
@@ -381,7 +411,6 @@ pub fn solve_cached(
     }
     let tree = clustered.then(|| ClusterTree::build(scene, &hier));
     let total_flux = scene.total_flux();
-    let threshold = h.eps * total_flux;
     let lum_clear = luminaire_clear(scene);
     let limit = memory_limit(opts);
 
@@ -460,216 +489,235 @@ pub fn solve_cached(
         b
     };
     let roots = hier.roots.clone();
-    let start_leaves = hier.leaves();
-    fill_sources(&hier, &mut source, &start_leaves);
-    if !scene.luminaires.is_empty() {
-        let mut current = start_leaves.clone();
-        while !current.is_empty() {
-            let trial: Vec<Option<f64>> = {
-                let hh = &hier;
-                let src = &source;
-                current
-                    .par_iter()
-                    .map(|&e| {
-                        let el = &hh.elements[e];
-                        if el.depth >= hh.max_depth {
-                            return None;
-                        }
-                        let parent = src[e].expect("filled")[0];
-                        Some(
-                            el.region
-                                .split4()
-                                .iter()
-                                .map(|r| {
-                                    r.area() * (point_intensity(r.centroid(), e, hh) - parent).abs()
-                                })
-                                .sum(),
-                        )
-                    })
-                    .collect()
-            };
-            let mut next = Vec::new();
-            for (&e, misplaced) in current.iter().zip(trial) {
-                if misplaced.is_some_and(|m| m > threshold) {
-                    next.extend(hier.split(e));
-                }
-            }
-            fill_sources(&hier, &mut source, &next);
-            current = next;
-        }
-    }
-
-    // First estimate: each root's own source plus an ambient term Φ/A · ρ̄/(1 − ρ̄).
-    let area: f64 = roots.iter().map(|&e| hier.elements[e].area).sum();
-    let rho_bar = roots
-        .iter()
-        .map(|&e| ctx.material_of(&hier, e).reflectance_scalar(1.0) * hier.elements[e].area)
-        .sum::<f64>()
-        / area;
-    let ambient = total_flux / area * rho_bar / (1.0 - rho_bar).max(0.05);
-    let leaves0 = hier.leaves();
-    let leaf_est: Vec<Stokes> = leaves0
-        .iter()
-        .map(|&e| {
-            let mut s = source[e].expect("filled");
-            s[0] += ambient;
-            s
-        })
-        .collect();
-    let mut b_node = hier.pull(&leaves0, &leaf_est);
-
+    let mut b_node: Vec<Stokes> = Vec::new();
     let mut candidates: Vec<(usize, usize)> = Vec::new();
     let mut cluster_candidates: Vec<(Node, Node)> = Vec::new();
-    match &tree {
-        Some(t) if !t.clusters.is_empty() => {
-            cluster_candidates.push((Node::Cluster(0), Node::Cluster(0)));
-        }
-        _ => {
-            for &r in &roots {
-                for &s in &roots {
-                    if r != s && links::facing(&hier, r, s) {
-                        candidates.push((r, s));
-                    }
-                }
-            }
-        }
-    }
     let mut all_links: Vec<Link> = Vec::new();
     let mut all_cluster_links: Vec<ClusterLink> = Vec::new();
     let mut stats = HierStats::default();
-    let mut last: Option<(HierarchicalOperator, Vec<f64>, SolveReport)> = None;
-    for cycle in 0..h.max_cycles {
-        let t0 = Instant::now();
-        if cycle > 0 {
-            reopen(&mut all_links, &mut candidates, |l| {
-                links::needs_refinement(&ctx, &hier, l, &b_node, threshold)
-                    .then_some((l.recv, l.src))
-            });
-            if let Some(t) = &tree {
-                reopen(&mut all_cluster_links, &mut cluster_candidates, |l| {
-                    clusters::needs_refinement(&ctx, t, &hier, l, &b_node, threshold)
-                        .then_some((l.recv, l.src))
-                });
-            }
-            if candidates.is_empty() && cluster_candidates.is_empty() {
-                break;
+    let mut solutions = Vec::with_capacity(levels.len());
+    for (level, &eps) in levels.iter().enumerate() {
+        let threshold = eps * total_flux;
+        let start_leaves = hier.leaves();
+        fill_sources(&hier, &mut source, &start_leaves);
+        if !scene.luminaires.is_empty() {
+            let mut current = start_leaves.clone();
+            while !current.is_empty() {
+                let trial: Vec<Option<f64>> = {
+                    let hh = &hier;
+                    let src = &source;
+                    current
+                        .par_iter()
+                        .map(|&e| {
+                            let el = &hh.elements[e];
+                            if el.depth >= hh.max_depth {
+                                return None;
+                            }
+                            let parent = src[e].expect("filled")[0];
+                            Some(
+                                el.region
+                                    .split4()
+                                    .iter()
+                                    .map(|r| {
+                                        r.area()
+                                            * (point_intensity(r.centroid(), e, hh) - parent).abs()
+                                    })
+                                    .sum(),
+                            )
+                        })
+                        .collect()
+                };
+                let mut next = Vec::new();
+                for (&e, misplaced) in current.iter().zip(trial) {
+                    if misplaced.is_some_and(|m| m > threshold) {
+                        next.extend(hier.split(e));
+                    }
+                }
+                fill_sources(&hier, &mut source, &next);
+                current = next;
             }
         }
-        progress.begin("links", 0, "cycles");
-        if let Some(t) = &tree {
-            let (linked, pairs) = clusters::refine_pairs(
+
+        if level == 0 {
+            // First estimate: each root's own source plus an ambient term Φ/A · ρ̄/(1 − ρ̄).
+            let area: f64 = roots.iter().map(|&e| hier.elements[e].area).sum();
+            let rho_bar = roots
+                .iter()
+                .map(|&e| ctx.material_of(&hier, e).reflectance_scalar(1.0) * hier.elements[e].area)
+                .sum::<f64>()
+                / area;
+            let ambient = total_flux / area * rho_bar / (1.0 - rho_bar).max(0.05);
+            let leaves0 = hier.leaves();
+            let leaf_est: Vec<Stokes> = leaves0
+                .iter()
+                .map(|&e| {
+                    let mut s = source[e].expect("filled");
+                    s[0] += ambient;
+                    s
+                })
+                .collect();
+            b_node = hier.pull(&leaves0, &leaf_est);
+
+            match &tree {
+                Some(t) if !t.clusters.is_empty() => {
+                    cluster_candidates.push((Node::Cluster(0), Node::Cluster(0)));
+                }
+                _ => {
+                    for &r in &roots {
+                        for &s in &roots {
+                            if r != s && links::facing(&hier, r, s) {
+                                candidates.push((r, s));
+                            }
+                        }
+                    }
+                }
+            }
+        } else {
+            // Elements the luminaire refinement split start from their parent's estimate.
+            while b_node.len() < hier.len() {
+                let i = b_node.len();
+                let p = hier.elements[i].parent.expect("new elements are children");
+                b_node.push(b_node[p]);
+            }
+        }
+        let mut last: Option<(HierarchicalOperator, Vec<f64>, SolveReport)> = None;
+        for cycle in 0..h.max_cycles {
+            let t0 = Instant::now();
+            if cycle > 0 {
+                reopen(&mut all_links, &mut candidates, |l| {
+                    links::needs_refinement(&ctx, &hier, l, &b_node, threshold)
+                        .then_some((l.recv, l.src))
+                });
+                if let Some(t) = &tree {
+                    reopen(&mut all_cluster_links, &mut cluster_candidates, |l| {
+                        clusters::needs_refinement(&ctx, t, &hier, l, &b_node, threshold)
+                            .then_some((l.recv, l.src))
+                    });
+                }
+                if cycle > 0 && candidates.is_empty() && cluster_candidates.is_empty() {
+                    break;
+                }
+            }
+            progress.begin("links", 0, "cycles");
+            if let Some(t) = &tree {
+                let (linked, pairs) = clusters::refine_pairs(
+                    &ctx,
+                    t,
+                    &mut hier,
+                    std::mem::take(&mut cluster_candidates),
+                    &mut b_node,
+                    threshold,
+                );
+                all_cluster_links.extend(linked);
+                candidates.extend(pairs);
+            }
+            let pairs = links::refine_pairs(
                 &ctx,
-                t,
                 &mut hier,
-                std::mem::take(&mut cluster_candidates),
+                std::mem::take(&mut candidates),
                 &mut b_node,
                 threshold,
             );
-            all_cluster_links.extend(linked);
-            candidates.extend(pairs);
-        }
-        let pairs = links::refine_pairs(
-            &ctx,
-            &mut hier,
-            std::mem::take(&mut candidates),
-            &mut b_node,
-            threshold,
-        );
-        let need = HierarchicalOperator::bytes_for(all_links.len() + pairs.len(), hier.len())
-            + Clustering::bytes_for(all_cluster_links.len(), scene.parts.len());
-        if need > limit {
-            return Err(Error::Memory {
-                needed: need,
-                available: limit,
-                message: format!(
-                    "the hierarchy of {} elements and {} links needs {:.2} GiB, more than \
-                     the {:.2} GiB allowed; raise --eps",
-                    hier.len(),
-                    all_links.len() + pairs.len() + all_cluster_links.len(),
-                    need as f64 / (1u64 << 30) as f64,
-                    limit as f64 / (1u64 << 30) as f64
-                ),
-            });
-        }
-        // Kept links whose source the refinement split transfer its children's
-        // radiosities from now on (eq. 59).
-        links::split_new_sources(&ctx, &hier, &mut all_links);
-        all_links.extend(links::make_links(&ctx, &hier, &pairs));
-        progress.end();
-        stats.link_seconds += t0.elapsed().as_secs_f64();
-        check_cancelled(progress)?;
+            let need = HierarchicalOperator::bytes_for(all_links.len() + pairs.len(), hier.len())
+                + Clustering::bytes_for(all_cluster_links.len(), scene.parts.len());
+            if need > limit {
+                return Err(Error::Memory {
+                    needed: need,
+                    available: limit,
+                    message: format!(
+                        "the hierarchy of {} elements and {} links needs {:.2} GiB, more than \
+                         the {:.2} GiB allowed; raise --eps",
+                        hier.len(),
+                        all_links.len() + pairs.len() + all_cluster_links.len(),
+                        need as f64 / (1u64 << 30) as f64,
+                        limit as f64 / (1u64 << 30) as f64
+                    ),
+                });
+            }
+            // Kept links whose source the refinement split transfer its children's
+            // radiosities from now on (eq. 59).
+            links::split_new_sources(&ctx, &hier, &mut all_links);
+            all_links.extend(links::make_links(&ctx, &hier, &pairs));
+            progress.end();
+            stats.link_seconds += t0.elapsed().as_secs_f64();
+            check_cancelled(progress)?;
 
-        // Solve on the current leaves.
-        let clustering = tree
-            .as_ref()
-            .map(|t| Clustering::new(t.clone(), all_cluster_links.clone()));
-        let op =
-            HierarchicalOperator::with_clusters(hier, std::mem::take(&mut all_links), clustering);
-        fill_sources(&op.hierarchy, &mut source, &op.leaves);
-        let b: Vec<f64> = op
-            .leaves
+            // Solve on the current leaves.
+            let clustering = tree
+                .as_ref()
+                .map(|t| Clustering::new(t.clone(), all_cluster_links.clone()));
+            let op = HierarchicalOperator::with_clusters(
+                hier,
+                std::mem::take(&mut all_links),
+                clustering,
+            );
+            fill_sources(&op.hierarchy, &mut source, &op.leaves);
+            let b: Vec<f64> = op
+                .leaves
+                .iter()
+                .flat_map(|&e| {
+                    source[e]
+                        .expect("filled")
+                        .iter()
+                        .copied()
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            progress.begin("solve", 0, "iterations");
+            let report = solvers::solve(&op, &b, opts.solver, opts.tol, progress)?;
+            progress.end();
+            stats.solve_seconds += report.seconds;
+            stats.iterations += report.iterations;
+            stats.cycles = cycle + 1;
+            let x = op.leaf_values(&report.x);
+            b_node = op.hierarchy.pull(&op.leaves, &x);
+            all_links = op.links.clone();
+            hier = op.hierarchy.clone();
+            last = Some((op, b, report));
+        }
+        let (op, rhs, report) = last.expect("at least one cycle");
+        let leaf_radiosity = op.leaf_values(&report.x);
+        stats.elements = op.hierarchy.len();
+        stats.leaves = op.leaves.len();
+        stats.links = op.links.len();
+        stats.full_links = op
+            .links
             .iter()
-            .flat_map(|&e| {
-                source[e]
-                    .expect("filled")
-                    .iter()
-                    .copied()
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        progress.begin("solve", 0, "iterations");
-        let report = solvers::solve(&op, &b, opts.solver, opts.tol, progress)?;
-        progress.end();
-        stats.solve_seconds += report.seconds;
-        stats.iterations += report.iterations;
-        stats.cycles = cycle + 1;
-        let x = op.leaf_values(&report.x);
-        b_node = op.hierarchy.pull(&op.leaves, &x);
-        all_links = op.links.clone();
-        hier = op.hierarchy.clone();
-        last = Some((op, b, report));
-    }
-    let (op, rhs, report) = last.expect("at least one cycle");
-    let leaf_radiosity = op.leaf_values(&report.x);
-    stats.elements = op.hierarchy.len();
-    stats.leaves = op.leaves.len();
-    stats.links = op.links.len();
-    stats.full_links = op
-        .links
-        .iter()
-        .filter(|l| matches!(l.block, links::Block::Full(_)))
-        .count();
-    if let Some(c) = &op.clustering {
-        stats.clusters = c.tree.clusters.len();
-        stats.cluster_links = c.links.len();
-    }
-    stats.memory_bytes = crate::radiosity::Operator::memory_bytes(&op);
+            .filter(|l| matches!(l.block, links::Block::Full(_)))
+            .count();
+        if let Some(c) = &op.clustering {
+            stats.clusters = c.tree.clusters.len();
+            stats.cluster_links = c.links.len();
+        }
+        stats.memory_bytes = crate::radiosity::Operator::memory_bytes(&op);
 
-    let t1 = Instant::now();
-    progress.begin("gather", scene.detectors.len() as u64, "detectors");
-    let gather_tol = h.gather_factor * h.eps * total_flux / scene.total_area();
-    let (detectors, gather_bound, gather_transfers) =
-        gather(scene, &op, &leaf_radiosity, opts, gather_tol, progress);
-    progress.end();
-    check_cancelled(progress)?;
-    let gather_seconds = t1.elapsed().as_secs_f64();
-    let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
-    scene.check_finite(&patch_radiosity, "patch", "the solved radiosity")?;
-    scene.check_finite(&detectors, "detector", "the solved irradiance")?;
-    Ok(HierSolution {
-        operator: op,
-        leaf_radiosity,
-        patch_radiosity,
-        detectors,
-        rhs,
-        report,
-        stats,
-        gather_seconds,
-        gather_bound,
-        gather_transfers,
-        gather_factor: h.gather_factor,
-        importance: h.importance,
-    })
+        let t1 = Instant::now();
+        progress.begin("gather", scene.detectors.len() as u64, "detectors");
+        let gather_tol = h.gather_factor * eps * total_flux / scene.total_area();
+        let (detectors, gather_bound, gather_transfers) =
+            gather(scene, &op, &leaf_radiosity, opts, gather_tol, progress);
+        progress.end();
+        check_cancelled(progress)?;
+        let gather_seconds = t1.elapsed().as_secs_f64();
+        let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
+        scene.check_finite(&patch_radiosity, "patch", "the solved radiosity")?;
+        scene.check_finite(&detectors, "detector", "the solved irradiance")?;
+        solutions.push(HierSolution {
+            operator: op,
+            leaf_radiosity,
+            patch_radiosity,
+            detectors,
+            rhs,
+            report,
+            stats: stats.clone(),
+            gather_seconds,
+            gather_bound,
+            gather_transfers,
+            gather_factor: h.gather_factor,
+            importance: h.importance,
+        });
+    }
+    Ok(solutions)
 }
 
 /// E at every detector (docs/model.md eq. 53): E_lum + Σ G_d,e B_e over a cut of the
@@ -818,26 +866,20 @@ pub fn patch_means(scene: &Scene, op: &HierarchicalOperator, b: &[Stokes]) -> Ve
 /// factor 2 covers p ≥ 0.29.
 pub const ERR_FACTOR: f64 = 2.0;
 
-/// [`solve`] at ε, and again at 4ε for the error columns: returns the solution at ε and
-/// |E(ε) − E(4ε)| per detector.
+/// [`solve`] at 4ε, refined on to ε (see the module documentation): returns the solution
+/// at ε, the error columns, and the solution at 4ε.
 pub fn solve_with_error(
     scene: &Scene,
     opts: &Options,
     h: &HierOptions,
     progress: &dyn Progress,
 ) -> Result<(HierSolution, Vec<Stokes>, HierSolution)> {
+    // The 4ε solve first; the ε solve refines its hierarchy further (the links that pass
+    // at ε keep their blocks), instead of linking again from the root pairs.
     let cache = SourceCache::default();
-    let fine = solve_cached(scene, opts, h, progress, &cache)?;
-    let coarse = solve_cached(
-        scene,
-        opts,
-        &HierOptions {
-            eps: (4.0 * h.eps).min(0.5),
-            ..*h
-        },
-        &CancelOnly(progress),
-        &cache,
-    )?;
+    let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress, &cache)?;
+    let fine = levels.pop().expect("two levels");
+    let coarse = levels.pop().expect("two levels");
     // The cut of the fine gather (eq. 53) is added: it is not in E(ε) − E(4ε) when both
     // gathers cut alike.
     let err = fine
