@@ -343,14 +343,26 @@ pub fn detector_factor(ctx: &Context, h: &Hierarchy, r: usize) -> f64 {
     }
 }
 
+/// [`detector_factor`] of every element, `known` extended to the elements added since
+/// (elements are only ever appended, so a factor never changes once computed).
+pub fn detector_factors(ctx: &Context, h: &Hierarchy, mut known: Vec<f64>) -> Vec<f64> {
+    let new: Vec<f64> = (known.len()..h.len())
+        .into_par_iter()
+        .map(|e| detector_factor(ctx, h, e))
+        .collect();
+    known.extend(new);
+    known
+}
+
 /// The oracle (see the module documentation). `b_node` is the current radiosity
-/// estimate of every element.
+/// estimate of every element, `factors` its [`detector_factor`] (eq. 64).
 fn decide(
     ctx: &Context,
     h: &Hierarchy,
     r: usize,
     s: usize,
     b_node: &[Stokes],
+    factors: &[f64],
     threshold: f64,
 ) -> Decision {
     let (er, es) = (&h.elements[r], &h.elements[s]);
@@ -394,7 +406,7 @@ fn decide(
     // Kernel variation (RenderPark's |ρ ΔK B|) and source variation; the whole transfer is
     // added below where the visibility is partial.
     let err_smooth = scale * (g_max - g_min) + er.area * g_mean * db;
-    let threshold = threshold * detector_factor(ctx, h, r);
+    let threshold = threshold * factors[r];
     let can_r = er.depth < h.max_depth;
     let can_s = es.depth < h.max_depth;
     // The visibility term only adds to the error, so a pair already over the threshold
@@ -429,13 +441,16 @@ pub fn refine_pairs(
     threshold: f64,
 ) -> Vec<(usize, usize, f64)> {
     let mut linked = Vec::new();
+    let mut factors = Vec::new();
     while !candidates.is_empty() {
+        factors = detector_factors(ctx, h, factors);
         let decisions: Vec<Decision> = {
             let hh: &Hierarchy = h;
             let bn: &[Stokes] = b_node;
+            let fs: &[f64] = &factors;
             candidates
                 .par_iter()
-                .map(|&(r, s)| decide(ctx, hh, r, s, bn, threshold))
+                .map(|&(r, s)| decide(ctx, hh, r, s, bn, fs, threshold))
                 .collect()
         };
         let mut next = Vec::new();
@@ -479,16 +494,18 @@ pub(super) fn split_with_estimate(
     c
 }
 
-/// Whether the existing link still passes the oracle with the estimates `b_node`.
+/// Whether the existing link still passes the oracle with the estimates `b_node`
+/// (`factors` from [`detector_factors`]).
 pub fn needs_refinement(
     ctx: &Context,
     h: &Hierarchy,
     l: &Link,
     b_node: &[Stokes],
+    factors: &[f64],
     threshold: f64,
 ) -> bool {
     !matches!(
-        decide(ctx, h, l.recv, l.src, b_node, threshold),
+        decide(ctx, h, l.recv, l.src, b_node, factors, threshold),
         Decision::Link { .. }
     )
 }

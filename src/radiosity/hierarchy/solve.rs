@@ -495,6 +495,7 @@ fn solve_levels(
     let mut all_links: Vec<Link> = Vec::new();
     let mut all_cluster_links: Vec<ClusterLink> = Vec::new();
     let mut stats = HierStats::default();
+    let mut factors: Vec<f64> = Vec::new();
     let mut solutions = Vec::with_capacity(levels.len());
     for (level, &eps) in levels.iter().enumerate() {
         let threshold = eps * total_flux;
@@ -583,9 +584,13 @@ fn solve_levels(
         let mut last: Option<(HierarchicalOperator, Vec<f64>, SolveReport)> = None;
         for cycle in 0..h.max_cycles {
             let t0 = Instant::now();
+            // A level after the first starts by solving on the previous level's links
+            // with the leaves of its own luminaire refinement; its cycles 1, 2, … reopen
+            // the links that fail at its tolerance with those radiosities.
             if cycle > 0 {
+                factors = links::detector_factors(&ctx, &hier, factors);
                 reopen(&mut all_links, &mut candidates, |l| {
-                    links::needs_refinement(&ctx, &hier, l, &b_node, threshold)
+                    links::needs_refinement(&ctx, &hier, l, &b_node, &factors, threshold)
                         .then_some((l.recv, l.src))
                 });
                 if let Some(t) = &tree {
@@ -594,7 +599,7 @@ fn solve_levels(
                             .then_some((l.recv, l.src))
                     });
                 }
-                if cycle > 0 && candidates.is_empty() && cluster_candidates.is_empty() {
+                if candidates.is_empty() && cluster_candidates.is_empty() {
                     break;
                 }
             }
