@@ -496,6 +496,10 @@ fn solve_levels(
     let mut all_cluster_links: Vec<ClusterLink> = Vec::new();
     let mut stats = HierStats::default();
     let mut factors: Vec<f64> = Vec::new();
+    // The luminaire refinement's trial value of each element once computed: a later
+    // level compares it with its own threshold instead of evaluating it again (on the
+    // 20 480-triangle room that second pass over 87 000 leaves took about 20 s).
+    let mut lum_trial: Vec<Option<f64>> = Vec::new();
     let mut solutions = Vec::with_capacity(levels.len());
     for (level, &eps) in levels.iter().enumerate() {
         let threshold = eps * total_flux;
@@ -504,15 +508,20 @@ fn solve_levels(
         if !scene.luminaires.is_empty() {
             let mut current = start_leaves.clone();
             while !current.is_empty() {
+                lum_trial.resize(hier.len(), None);
                 let trial: Vec<Option<f64>> = {
                     let hh = &hier;
                     let src = &source;
+                    let known = &lum_trial;
                     current
                         .par_iter()
                         .map(|&e| {
                             let el = &hh.elements[e];
                             if el.depth >= hh.max_depth {
                                 return None;
+                            }
+                            if known[e].is_some() {
+                                return known[e];
                             }
                             let parent = src[e].expect("filled")[0];
                             Some(
@@ -530,6 +539,7 @@ fn solve_levels(
                 };
                 let mut next = Vec::new();
                 for (&e, misplaced) in current.iter().zip(trial) {
+                    lum_trial[e] = misplaced;
                     if misplaced.is_some_and(|m| m > threshold) {
                         next.extend(hier.split(e));
                     }
