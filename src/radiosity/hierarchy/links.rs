@@ -185,6 +185,8 @@ pub struct Context<'a> {
     /// Per part, the detectors strictly in front of its plane (the only ones eq. 64
     /// reads for its elements).
     pub front_detectors: Vec<Vec<usize>>,
+    /// The scene's area A of eq. 64.
+    pub total_area: f64,
 }
 
 impl<'a> Context<'a> {
@@ -228,6 +230,7 @@ impl<'a> Context<'a> {
             facing_visibility: false,
             importance,
             front_detectors,
+            total_area: scene.total_area(),
         }
     }
 
@@ -335,7 +338,7 @@ pub fn detector_factor(ctx: &Context, h: &Hierarchy, r: usize) -> f64 {
             k_max = k_max.max(cos_r * cos_d / (std::f64::consts::PI * dd * dd));
         }
     }
-    let eta = ctx.scene.total_area() * k_max;
+    let eta = ctx.total_area * k_max;
     if eta <= ctx.importance {
         1.0
     } else {

@@ -25,8 +25,6 @@ use crate::scene::Scene;
 use crate::transport::{Response, SurfacePoint};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// The knobs of the hierarchical method.
@@ -263,67 +261,6 @@ fn check_parts(scene: &Scene, clustered: bool) -> Result<()> {
     Ok(())
 }
 
-/// The luminaire source terms of the elements integrated so far, by part and region (bit
-/// for bit). A source term depends on nothing else, so the ε and 4ε solves of
-/// [`solve_with_error`], which split the same parts into many of the same elements, share
-/// them: the cached value is the value the integral gives, and the solution is the same
-/// with or without the cache.
-#[derive(Default)]
-pub struct SourceCache(Mutex<HashMap<(usize, [u64; 14]), Stokes>>);
-
-impl SourceCache {
-    fn get(&self, key: &(usize, [u64; 14])) -> Option<Stokes> {
-        self.0.lock().expect("source cache").get(key).copied()
-    }
-
-    fn insert(&self, key: (usize, [u64; 14]), value: Stokes) {
-        self.0.lock().expect("source cache").insert(key, value);
-    }
-}
-
-/// A region's defining numbers, bit for bit (with its kind first).
-fn region_key(r: &Region) -> [u64; 14] {
-    let mut k = [0u64; 14];
-    let mut put = |at: usize, v: DVec3| {
-        k[at] = v.x.to_bits();
-        k[at + 1] = v.y.to_bits();
-        k[at + 2] = v.z.to_bits();
-    };
-    match *r {
-        Region::Parallelogram { origin, e1, e2 } => {
-            put(1, origin);
-            put(4, e1);
-            put(7, e2);
-            k[0] = 1;
-        }
-        Region::Triangle { v0, e1, e2 } => {
-            put(1, v0);
-            put(4, e1);
-            put(7, e2);
-            k[0] = 2;
-        }
-        Region::Sector {
-            center,
-            u,
-            v,
-            r0,
-            r1,
-            th0,
-            th1,
-        } => {
-            put(1, center);
-            put(4, u);
-            put(7, v);
-            k[0] = 3;
-            k[10] = r0.to_bits();
-            k[11] = r1.to_bits();
-            k[12] = th0.to_bits();
-            k[13] = th1.to_bits();
-        }
-    }
-    k
-}
-
 /// Moves the links for which `reopened` gives a pair (evaluated in parallel, applied in
 /// link order) from `links` to the candidate pairs of the next refinement.
 fn reopen<L: Sync, N>(
@@ -351,18 +288,7 @@ pub fn solve(
     h: &HierOptions,
     progress: &dyn Progress,
 ) -> Result<HierSolution> {
-    solve_cached(scene, opts, h, progress, &SourceCache::default())
-}
-
-/// [`solve`], reading and filling `cache` for the elements' source terms.
-pub fn solve_cached(
-    scene: &Scene,
-    opts: &Options,
-    h: &HierOptions,
-    progress: &dyn Progress,
-    cache: &SourceCache,
-) -> Result<HierSolution> {
-    let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress, cache)?;
+    let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress)?;
     Ok(levels.pop().expect("two levels"))
 }
 
@@ -383,7 +309,6 @@ fn solve_levels(
     h: &HierOptions,
     levels: &[f64],
     progress: &dyn Progress,
-    cache: &SourceCache,
 ) -> Result<Vec<HierSolution>> {
     for &eps in levels {
         check_eps(eps)?;
@@ -419,12 +344,9 @@ fn solve_levels(
         luminaire_shadow_depth: SOURCE_LUMINAIRE_DEPTH.min(opts.accuracy.luminaire_shadow_depth),
         ..opts.accuracy
     };
-    // Source term per element (computed for leaves as they appear).
+    // Source term per element (computed once, for leaves as they appear; the levels share
+    // them through `source`).
     let source_of = |region: Region, part: usize, e_for_frames: usize, hier: &Hierarchy| {
-        let key = (part, region_key(&region));
-        if let Some(v) = cache.get(&key) {
-            return v;
-        }
         let on = [part];
         let recv = Receiver {
             region,
@@ -433,9 +355,7 @@ fn solve_levels(
             on: &on,
             material: ctx.material_of(hier, e_for_frames),
         };
-        let v = receiver_source(scene, &recv, part, opts.polarization, &sacc, &lum_clear);
-        cache.insert(key, v);
-        v
+        receiver_source(scene, &recv, part, opts.polarization, &sacc, &lum_clear)
     };
     let mut source: Vec<Option<Stokes>> = Vec::new();
     let fill_sources = |hier: &Hierarchy, source: &mut Vec<Option<Stokes>>, wanted: &[usize]| {
@@ -498,7 +418,7 @@ fn solve_levels(
     let mut factors: Vec<f64> = Vec::new();
     // The luminaire refinement's trial value of each element once computed: a later
     // level compares it with its own threshold instead of evaluating it again (on the
-    // 20 480-triangle room that second pass over 87 000 leaves took about 20 s).
+    // 20 480-triangle room the second pass over 87 000 leaves took about 7 of 118 s).
     let mut lum_trial: Vec<Option<f64>> = Vec::new();
     let mut solutions = Vec::with_capacity(levels.len());
     for (level, &eps) in levels.iter().enumerate() {
@@ -891,8 +811,7 @@ pub fn solve_with_error(
 ) -> Result<(HierSolution, Vec<Stokes>, HierSolution)> {
     // The 4ε solve first; the ε solve refines its hierarchy further (the links that pass
     // at ε keep their blocks), instead of linking again from the root pairs.
-    let cache = SourceCache::default();
-    let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress, &cache)?;
+    let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress)?;
     let fine = levels.pop().expect("two levels");
     let coarse = levels.pop().expect("two levels");
     // The cut of the fine gather (eq. 53) is added: it is not in E(ε) − E(4ε) when both
