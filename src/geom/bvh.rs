@@ -1,6 +1,7 @@
 //! Geometry queries over the scene's planar parts: closest hit along a ray and
-//! visibility between two points, with an obvhs BVH (f32 boxes) and exact f64
-//! intersection tests against the parts themselves.
+//! visibility between two points, with an obvhs compressed wide BVH (CWBVH: 8-wide nodes
+//! with quantized f32 boxes, at most 3 parts per leaf) and exact f64 intersection tests
+//! against the parts themselves.
 //!
 //! A point never is shadowed by the part it lies on: callers pass, for each end of a
 //! query, the parts that end lies on, and those are skipped.
@@ -13,7 +14,7 @@ use crate::geom::cover;
 use crate::geom::region::Region;
 use glam::{DVec3, Vec3A};
 use obvhs::aabb::Aabb;
-use obvhs::bvh2::Bvh2;
+use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
 use obvhs::{Boundable, BvhBuildParams};
 use std::borrow::Cow;
@@ -23,7 +24,7 @@ use std::time::Duration;
 pub const SEGMENT_EPS: f64 = 1e-9;
 
 pub struct Geometry {
-    bvh: Bvh2,
+    bvh: CwBvh,
     /// Parts in BVH order, with their original index.
     prims: Vec<(Region, usize)>,
     /// The plane (unit normal n, offset n · x) of each part in BVH order: a segment whose
@@ -115,9 +116,9 @@ impl Geometry {
             .map(|(a, b)| PaddedBox(Aabb::new(f32v(*a - pad), f32v(*b + pad))))
             .collect();
         let bvh = if boxes.is_empty() {
-            Bvh2::default()
+            CwBvh::default()
         } else {
-            obvhs::bvh2::builder::build_bvh2(
+            obvhs::cwbvh::builder::build_cwbvh(
                 &boxes,
                 BvhBuildParams::medium_build(),
                 &mut Duration::default(),
