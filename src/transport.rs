@@ -219,6 +219,26 @@ pub fn intensity_transfer(response: Response, cos_i: f64, k: f64) -> f64 {
     }
 }
 
+/// T·(1, 0, 0, 0)ᵀ: the first column of [`transfer`] (Forward), what arrives of
+/// unpolarized light along a link of kernel `k` and incidence cosine `cos_i`:
+/// ρ_r(θi)·(1, 0, 0, 0)ᵀ·k for a surface, (k, 0, 0, 0) for a detector in any frame
+/// (docs/model.md eq. 65: R(φ) leaves (1, 0, 0, 0) alone, so neither needs the frames).
+/// In scalar transport only the first entry is kept.
+#[inline]
+pub fn unpolarized_transfer(
+    response: Response,
+    polarization: Polarization,
+    cos_i: f64,
+    k: f64,
+) -> Stokes {
+    match (response, polarization) {
+        (_, Polarization::Scalar) | (Response::Detector | Response::DetectorIn(_), _) => {
+            Stokes::new(intensity_transfer(response, cos_i, k), 0.0, 0.0, 0.0)
+        }
+        (Response::Surface(m), Polarization::Polarized) => m.reflection_of_unpolarized(cos_i) * k,
+    }
+}
+
 /// The transfer block into `response` (Θ not included): T = ρ_r(θi)·R(φ)·k for a surface
 /// (eq. 19), R(φ)·k for a detector (eq. 22); transposed in the adjoint direction.
 #[inline]
@@ -371,6 +391,60 @@ mod tests {
         assert!((l.rotation.cos2 - want.cos2).abs() < 1e-12);
         assert!((l.rotation.sin2 - want.sin2).abs() < 1e-12);
         assert!(frame.tangent.dot(a).abs() < 1e-15);
+    }
+
+    /// Eq. 65: the first column of T is ρ(θi)·(1, 0, 0, 0)ᵀ·k whatever the frames, for a
+    /// polarizing surface, a plain one and a detector. Tolerance 1e-15 relative: both
+    /// sides are the same few products (the full block adds zero products of the
+    /// rotation entries to the first column).
+    #[test]
+    fn unpolarized_transfer_is_the_first_column_of_the_transfer() {
+        let polarizing = Material::new("m", 0.4, 0.6, 1.5, 0.0);
+        let plain = Material::new("p", 0.7, 0.0, 1.5, 0.0);
+        let recv = point([0.1, 0.2, 0.0], [0.0, 0.0, 1.0]);
+        let mut tested = 0;
+        for (i, src_at) in [[0.7, -0.3, 0.9], [-0.4, 0.5, 0.3], [0.2, 0.9, 1.7]]
+            .into_iter()
+            .enumerate()
+        {
+            let src = point(src_at, [0.2 * i as f64, 0.1, -1.0]);
+            let l = link(&recv, &src).expect("the points face each other");
+            // A rotation far from the identity, so that dropping it could show.
+            assert!(l.rotation.sin2.abs() > 1e-3, "{:?}", l.rotation);
+            for resp in [
+                Response::Surface(&polarizing),
+                Response::Surface(&plain),
+                Response::Detector,
+            ] {
+                for pol in [Polarization::Polarized, Polarization::Scalar] {
+                    let full = transfer(resp, pol, Direction::Forward, &l);
+                    let col = unpolarized_transfer(resp, pol, l.cos_incidence, l.kernel);
+                    for r in 0..4 {
+                        let want = full[(r, 0)];
+                        assert!(
+                            (col[r] - want).abs() <= 1e-15 * full[(0, 0)].abs(),
+                            "row {r}: {} vs {want}",
+                            col[r]
+                        );
+                    }
+                    tested += 1;
+                }
+            }
+            // The polarizing surface does polarize: the Q entry is not zero.
+            let col = unpolarized_transfer(
+                Response::Surface(&polarizing),
+                Polarization::Polarized,
+                l.cos_incidence,
+                l.kernel,
+            );
+            assert!(col[1].abs() > 1e-6 * col[0], "{col:?}");
+        }
+        assert_eq!(tested, 18);
+        assert!(!polarizing.radiates_unpolarized());
+        assert!(plain.radiates_unpolarized());
+        let mut glowing = plain.clone();
+        glowing.exitance = Stokes::new(1.0, 0.1, 0.0, 0.0);
+        assert!(!glowing.radiates_unpolarized());
     }
 
     #[test]

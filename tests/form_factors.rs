@@ -39,6 +39,7 @@ fn form_factor(recv: Region, src: Region) -> f64 {
         normal: src.normal(),
         tangent: src.tangent(),
         on: &[],
+        unpolarized: false,
     };
     region_from_source(
         &r,
@@ -64,6 +65,7 @@ fn point_factor(p: DVec3, n: DVec3, src: Region) -> f64 {
         normal: src.normal(),
         tangent: src.tangent(),
         on: &[],
+        unpolarized: false,
     };
     point_from_source(
         &recv,

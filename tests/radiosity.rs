@@ -247,6 +247,7 @@ fn partly_occluded_source() {
         normal: l.normal,
         tangent: l.tangent,
         on: &l.on_parts,
+        unpolarized: false,
     };
     let f = point_from_source(
         &recv,
@@ -297,6 +298,7 @@ fn a_narrow_shadow_between_the_test_points_is_found() {
         normal: l.normal,
         tangent: l.tangent,
         on: &l.on_parts,
+        unpolarized: false,
     };
     let factor = |acc: &Accuracy| {
         point_from_source(
@@ -522,4 +524,80 @@ fn meshed_sphere_approaches_the_integrating_sphere() {
     // The inscribed polyhedron converges to the sphere: the error must fall with refinement.
     assert!(errors[1] < errors[0], "{errors:?}");
     assert!(errors[1] < 0.05, "{errors:?}");
+}
+
+/// docs/model.md eq. 65: the block integral out of a source marked `unpolarized` is the
+/// first column of the full block, the other columns left zero; here for Fresnel walls
+/// (a = 0.5) of the paper room, between patches of two walls at right angles (whose frame
+/// rotations are far from the identity) and of facing walls, with and without the
+/// visibility test. Tolerance 1e-13 relative: both integrals visit the same cells and
+/// points (the pole splits do not depend on the mode) and sum the same products, the
+/// full block's first column adding only the zero products of its rotation entries.
+#[test]
+fn first_column_integral_is_the_full_blocks_first_column() {
+    use polarad::radiosity::assembly::{region_from_source, Receiver};
+    let s = paper(&["materials.wall.fresnel_fraction=0.5", "mesh.divisions=4"]);
+    let material = &s.materials[s.patches[0].material];
+    assert!(!material.is_depolarizing());
+    let acc = Accuracy::default();
+    let mut tested = 0;
+    let mut off_column = 0.0f64;
+    for (i, j) in [(0usize, 20usize), (0, 37), (5, 60), (17, 90)] {
+        let (pi, pj) = (&s.patches[i], &s.patches[j]);
+        if pi.part == pj.part {
+            continue;
+        }
+        let (on_i, on_j) = ([pi.part], [pj.part]);
+        let recv = Receiver {
+            region: pi.region,
+            normal: pi.normal,
+            tangent: pi.tangent,
+            on: &on_i,
+            material,
+        };
+        for check in [false, true] {
+            let full_src = Source::patch(pj, &on_j);
+            let col_src = Source {
+                unpolarized: true,
+                ..full_src
+            };
+            let full = region_from_source(
+                &recv,
+                Polarization::Polarized,
+                &full_src,
+                &s.geometry,
+                check,
+                &acc,
+            );
+            let col = region_from_source(
+                &recv,
+                Polarization::Polarized,
+                &col_src,
+                &s.geometry,
+                check,
+                &acc,
+            );
+            if full[(0, 0)] == 0.0 {
+                continue;
+            }
+            for r in 0..4 {
+                assert!(
+                    (col[(r, 0)] - full[(r, 0)]).abs() <= 1e-13 * full[(0, 0)],
+                    "patches {i} <- {j}, row {r}: {} vs {}",
+                    col[(r, 0)],
+                    full[(r, 0)]
+                );
+                for c in 1..4 {
+                    assert_eq!(col[(r, c)], 0.0);
+                    off_column = off_column.max(full[(r, c)].abs() / full[(0, 0)]);
+                }
+            }
+            assert!(full[(1, 0)].abs() > 1e-4 * full[(0, 0)], "{full}");
+            tested += 1;
+        }
+    }
+    assert!(tested >= 6, "only {tested} pairs");
+    // The full blocks do carry Q and U columns: leaving them out is only right for an
+    // unpolarized source.
+    assert!(off_column > 1e-3, "largest off-column entry {off_column}");
 }

@@ -314,11 +314,12 @@ fn run_hierarchical(
         );
     }
     println!(
-        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4), {} cycles, {:.1} MiB; solver {}: {} iterations, residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
+        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4, {} first column), {} cycles, {:.1} MiB; solver {}: {} iterations, residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
         sol.stats.elements,
         sol.stats.leaves,
         sol.stats.links,
         sol.stats.full_links,
+        sol.stats.column_links,
         sol.stats.cycles,
         sol.stats.memory_bytes as f64 / (1u64 << 20) as f64,
         solver.name(),

@@ -157,6 +157,29 @@ impl Material {
         )
     }
 
+    /// ρ(θi)·R(φ)·(1, 0, 0, 0)ᵀ for any rotation R(φ): what the material reflects of
+    /// unpolarized light arriving at cos θi = `cos_i`, the first column of
+    /// [`Material::reflection_rotated`], (w_F A + w_L, w_F B, 0, 0) (docs/model.md eq. 65:
+    /// R(φ) leaves (1, 0, 0, 0) alone, so no frame is needed).
+    #[inline]
+    pub fn reflection_of_unpolarized(&self, cos_i: f64) -> Stokes {
+        let (w_f, w_l) = self.mix_weights();
+        if w_f <= 0.0 {
+            return Stokes::new(w_l, 0.0, 0.0, 0.0);
+        }
+        let e = self.fresnel_entries(cos_i);
+        Stokes::new(e.a * w_f + w_l, e.b * w_f, 0.0, 0.0)
+    }
+
+    /// Whether the light this material sends out is always unpolarized: it depolarizes
+    /// what it reflects ([`Material::is_depolarizing`]) and emits Q = U = V = 0. A source
+    /// of such a material radiates (I, 0, 0, 0), so only the first column of a transfer
+    /// from it ever acts (docs/model.md eq. 65).
+    #[inline]
+    pub fn radiates_unpolarized(&self) -> bool {
+        self.is_depolarizing() && self.exitance.iter().skip(1).all(|&x| x == 0.0)
+    }
+
     /// The polarization-blind variant: ρ11 = a·A(θi) + (1 − a)·ρ_d (eq. 17).
     pub fn reflectance_scalar(&self, cos_i: f64) -> f64 {
         let (w_f, w_l) = self.mix_weights();

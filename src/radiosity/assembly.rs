@@ -15,10 +15,11 @@
 use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
 use crate::optics::material::Material;
-use crate::optics::stokes::Mueller;
+use crate::optics::stokes::{Mueller, Stokes};
 pub use crate::transport::Response;
 use crate::transport::{
-    intensity_transfer, kernel, transfer, Direction, Polarization, SurfacePoint,
+    intensity_transfer, kernel, transfer, unpolarized_transfer, Direction, Polarization,
+    SurfacePoint,
 };
 use glam::DVec3;
 
@@ -30,6 +31,15 @@ pub struct Source<'a> {
     pub tangent: DVec3,
     /// Parts the source lies on (empty for luminaires, which block nothing).
     pub on: &'a [usize],
+    /// Whether the source radiates unpolarized light only (Q = U = V = 0 wherever it
+    /// sends, e.g. a Lambertian element, [`Material::radiates_unpolarized`]): then the
+    /// integrals form only the first column of each block (docs/model.md eq. 65) and
+    /// leave the other three zero, which is exact for every Stokes vector the source can
+    /// send but not a general 4×4 block. The dense method keeps `false` (its sweep basis
+    /// and its exported matrix need every column); the hierarchical method sets it.
+    ///
+    /// [`Material::radiates_unpolarized`]: crate::optics::material::Material::radiates_unpolarized
+    pub unpolarized: bool,
 }
 
 impl<'a> Source<'a> {
@@ -40,6 +50,7 @@ impl<'a> Source<'a> {
             normal: l.normal,
             tangent: l.tangent,
             on: &l.on_parts,
+            unpolarized: false,
         }
     }
 
@@ -50,6 +61,7 @@ impl<'a> Source<'a> {
             normal: p.normal,
             tangent: p.tangent,
             on,
+            unpolarized: false,
         }
     }
 }
@@ -500,6 +512,22 @@ fn inner(
             acc00 += intensity_transfer(response, cos_i, k) * w;
         });
         sum[(0, 0)] += acc00;
+    } else if src.unpolarized {
+        // Only (1, 0, 0, 0) leaves the source: the first column T·(1, 0, 0, 0)ᵀ, with no
+        // frames (eq. 65).
+        let mut col = Stokes::zeros();
+        region.for_each_gauss(order, |p, w| {
+            let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
+                return;
+            };
+            if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
+                return;
+            }
+            col += unpolarized_transfer(response, polarization, cos_i, k) * w;
+        });
+        for i in 0..4 {
+            sum[(i, 0)] += col[i];
+        }
     } else {
         region.for_each_gauss(order, |p, w| {
             let Some(l) = response.link(recv, &source_point(p)) else {

@@ -362,18 +362,10 @@ pub fn hierarchical_factors(op: &HierarchicalOperator) -> HierarchicalFactors {
         for i in 0..4 {
             for l in into {
                 for (s, w) in link_columns(op, l) {
-                    match l.block {
-                        Block::Intensity(k) => {
-                            if i == 0 && w * k != 0.0 {
-                                links.push(4 * r, 4 * s, w * k);
-                            }
-                        }
-                        Block::Full(m) => {
-                            for j in 0..4 {
-                                if w * m[(i, j)] != 0.0 {
-                                    links.push(4 * r + i, 4 * s + j, w * m[(i, j)]);
-                                }
-                            }
+                    for j in 0..4 {
+                        let v = w * l.block.entry(i, j);
+                        if v != 0.0 {
+                            links.push(4 * r + i, 4 * s + j, v);
                         }
                     }
                 }
@@ -420,6 +412,11 @@ pub fn hierarchical_leaf_matrix(op: &HierarchicalOperator) -> Exported {
                         let w = ws * wl;
                         match l.block {
                             Block::Intensity(v) => rows[4 * j] += w * v,
+                            Block::Column(v) => {
+                                for r in 0..4 {
+                                    rows[r * n + 4 * j] += w * v[r];
+                                }
+                            }
                             Block::Full(m) => {
                                 for r in 0..4 {
                                     for c in 0..4 {

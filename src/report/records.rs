@@ -196,6 +196,7 @@ impl SolveSummary {
                 leaves: st.leaves,
                 links: st.links,
                 full_links: st.full_links,
+                column_links: st.column_links,
                 cycles: st.cycles,
                 memory_bytes: st.memory_bytes,
                 coarse_eps: (4.0 * eps).min(0.5),
@@ -249,8 +250,12 @@ pub struct HierarchicalRecord {
     pub elements: usize,
     pub leaves: usize,
     pub links: usize,
-    /// Links carrying a full 4×4 block (the others carry the intensity only).
+    /// Links carrying a full 4×4 block (the others carry its first column or the
+    /// intensity only).
     pub full_links: usize,
+    /// Links carrying the first column of their block only (docs/model.md eq. 65).
+    #[serde(default)]
+    pub column_links: usize,
     /// Refine → solve cycles.
     pub cycles: usize,
     /// Bytes of the elements and links (the estimate of the memory check).

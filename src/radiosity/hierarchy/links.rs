@@ -65,6 +65,9 @@ use rayon::prelude::*;
 pub enum Block {
     /// K₀₀ only (depolarizing receiver, or scalar transport).
     Intensity(f64),
+    /// The first column K·(1, 0, 0, 0)ᵀ (polarizing receiver, source that radiates
+    /// unpolarized light only: its Q, U, V are zero, docs/model.md eq. 65).
+    Column(Stokes),
     /// The full 4×4 block.
     Full(Mueller),
 }
@@ -74,7 +77,60 @@ impl Block {
     pub fn apply(&self, b: &Stokes) -> Stokes {
         match self {
             Block::Intensity(k) => Stokes::new(k * b[0], 0.0, 0.0, 0.0),
+            Block::Column(c) => c * b[0],
             Block::Full(m) => m * b,
+        }
+    }
+
+    /// K₀₀, the intensity transfer.
+    #[inline]
+    pub fn intensity(&self) -> f64 {
+        match self {
+            Block::Intensity(k) => *k,
+            Block::Column(c) => c[0],
+            Block::Full(m) => m[(0, 0)],
+        }
+    }
+
+    /// Entry (i, j) of the 4×4 block (zero outside what the variant holds).
+    #[inline]
+    pub fn entry(&self, i: usize, j: usize) -> f64 {
+        match self {
+            Block::Intensity(k) => {
+                if i == 0 && j == 0 {
+                    *k
+                } else {
+                    0.0
+                }
+            }
+            Block::Column(c) => {
+                if j == 0 {
+                    c[i]
+                } else {
+                    0.0
+                }
+            }
+            Block::Full(m) => m[(i, j)],
+        }
+    }
+
+    /// Whether every entry is zero.
+    pub fn is_zero(&self) -> bool {
+        match self {
+            Block::Intensity(k) => *k == 0.0,
+            Block::Column(c) => c.iter().all(|x| *x == 0.0),
+            Block::Full(m) => m.iter().all(|x| *x == 0.0),
+        }
+    }
+
+    /// The sum of two blocks, in the wider of their two forms.
+    pub fn sum(&self, other: &Block) -> Block {
+        match (self, other) {
+            (Block::Intensity(a), Block::Intensity(b)) => Block::Intensity(a + b),
+            (Block::Full(_), _) | (_, Block::Full(_)) => Block::Full(Mueller::from_fn(|i, j| {
+                self.entry(i, j) + other.entry(i, j)
+            })),
+            _ => Block::Column(Stokes::from_fn(|i, _| self.entry(i, 0) + other.entry(i, 0))),
         }
     }
 }
@@ -520,11 +576,7 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
         .par_iter()
         .filter_map(|&(r, s, visibility)| {
             let (block, split, slope) = split_block(ctx, h, r, s, visibility);
-            let zero = match block {
-                Block::Intensity(k) => k == 0.0,
-                Block::Full(m) => m.iter().all(|x| *x == 0.0),
-            };
-            (!zero).then_some(Link {
+            (!block.is_zero()).then_some(Link {
                 recv: r,
                 src: s,
                 block,
@@ -566,29 +618,14 @@ pub fn split_block(
         return (block(ctx, h, r, s, visibility), None, [0.0; 3]);
     };
     let parts = children.map(|c| block(ctx, h, r, c, visibility));
-    let intensity = |b: &Block| match b {
-        Block::Intensity(k) => *k,
-        Block::Full(m) => m[(0, 0)],
-    };
-    let total: f64 = parts.iter().map(intensity).sum();
-    // A child covered whole gives Intensity(0) even into a polarizing receiver: the sum is
-    // full when any child's block is.
-    let sum = if parts.iter().any(|b| matches!(b, Block::Full(_))) {
-        Block::Full(parts.iter().fold(Mueller::zeros(), |acc, b| match b {
-            Block::Full(m) => acc + m,
-            Block::Intensity(k) => {
-                let mut m = Mueller::zeros();
-                m[(0, 0)] = *k;
-                acc + m
-            }
-        }))
-    } else {
-        Block::Intensity(total)
-    };
+    let total: f64 = parts.iter().map(Block::intensity).sum();
+    // A child covered whole gives Intensity(0) even into a polarizing receiver: the sum
+    // takes the widest of the children's forms.
+    let sum = parts[1..].iter().fold(parts[0], |acc, b| acc.sum(b));
     if total <= 0.0 {
         return (sum, None, [0.0; 3]);
     }
-    let beta = parts.map(|b| intensity(&b) / total);
+    let beta = parts.map(|b| b.intensity() / total);
     (sum, Some(beta), slope(h, s, &children, &beta))
 }
 
@@ -660,6 +697,7 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) 
         normal: h.normal(s),
         tangent: h.tangent(s),
         on: &son,
+        unpolarized: ctx.material_of(h, s).radiates_unpolarized(),
     };
     let check = visibility < 1.0 && !ctx.geometry().parts_clear(er.part, es.part);
     // A source partly covered by a solid radiates its mean radiosity (which counts the
@@ -683,6 +721,8 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) 
     ) * uncover;
     if Response::Surface(material).intensity_only(ctx.polarization) {
         Block::Intensity(k[(0, 0)])
+    } else if src.unpolarized {
+        Block::Column(k.column(0).into_owned())
     } else {
         Block::Full(k)
     }

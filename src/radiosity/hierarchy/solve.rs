@@ -153,8 +153,12 @@ pub struct HierStats {
     pub elements: usize,
     pub leaves: usize,
     pub links: usize,
-    /// Links carrying a full 4×4 block (the others carry the intensity only).
+    /// Links carrying a full 4×4 block (the others carry its first column or the
+    /// intensity only).
     pub full_links: usize,
+    /// Links carrying the first column of their block (polarizing receiver, unpolarized
+    /// source: docs/model.md eq. 65).
+    pub column_links: usize,
     pub cycles: usize,
     pub memory_bytes: u64,
     /// Clusters and links with a cluster at an end (0 for an unclustered solve).
@@ -620,6 +624,11 @@ fn solve_levels(
             .iter()
             .filter(|l| matches!(l.block, links::Block::Full(_)))
             .count();
+        stats.column_links = op
+            .links
+            .iter()
+            .filter(|l| matches!(l.block, links::Block::Column(_)))
+            .count();
         if let Some(c) = &op.clustering {
             stats.clusters = c.tree.clusters.len();
             stats.cluster_links = c.links.len();
@@ -690,6 +699,12 @@ fn gather(
         max_shadow_depth: GATHER_SHADOW_DEPTH.min(opts.accuracy.max_shadow_depth),
         ..opts.accuracy
     };
+    // Per part: whether it radiates unpolarized light only (first columns, eq. 65).
+    let unpolarized: Vec<bool> = scene
+        .parts
+        .iter()
+        .map(|p| scene.materials[scene.surfaces[p.surface].material].radiates_unpolarized())
+        .collect();
     let per: Vec<(Stokes, f64, u64)> = scene
         .detectors
         .par_iter()
@@ -713,6 +728,7 @@ fn gather(
                     .collect()
             };
             let response = Response::DetectorIn(scene.frame_of(d));
+            let unpolarized = &unpolarized;
             let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
             let (mut bound, mut transfers) = (0.0, 0u64);
             // Depth first, children in order: the same cut and the same sum order for
@@ -741,6 +757,7 @@ fn gather(
                     normal: hier.normal(el),
                     tangent: hier.tangent(el),
                     on: &on,
+                    unpolarized: unpolarized[part],
                 };
                 // The element's mean radiosity leaves its exposed part only (eq. 57).
                 let uncover = links::uncover_factor(geom, &on, &element.region, element.area);
