@@ -609,8 +609,16 @@ fn solve_levels(
                         .collect::<Vec<_>>()
                 })
                 .collect();
+            // From the radiosities so far (the last solve's, pulled, with new elements
+            // starting from their parents'; at the first solve the estimate above): the
+            // solver only removes the residual the refinement left.
+            let x0: Vec<f64> = op
+                .leaves
+                .iter()
+                .flat_map(|&e| b_node[e].iter().copied().collect::<Vec<_>>())
+                .collect();
             progress.begin("solve", 0, "iterations");
-            let report = solvers::solve(&op, &b, opts.solver, opts.tol, progress)?;
+            let report = solvers::solve_from(&op, &b, &x0, opts.solver, opts.tol, progress)?;
             progress.end();
             stats.solve_seconds += report.seconds;
             stats.iterations += report.iterations;

@@ -239,6 +239,55 @@ pub fn solve(
     solve_with_options(op, b, kind, tol, &SolverOptions::default(), progress)
 }
 
+/// [`solve`] from a first guess `x0` (defect correction): solves A δ = r₀ = b − A x₀ to
+/// the relative tolerance tol·‖b‖/‖r₀‖, so that x = x₀ + δ has ‖b − A x‖ ≤ tol·‖b‖ as
+/// [`solve`] asks, and returns x with its residual relative to b; the history is
+/// rescaled to ‖b‖. When x₀ already meets `tol` no iteration is run. A good guess (the
+/// previous cycle's radiosities in a hierarchical solve) saves the iterations that would
+/// bring the residual down to ‖r₀‖/‖b‖ from 1.
+pub fn solve_from(
+    op: &dyn Operator,
+    b: &[f64],
+    x0: &[f64],
+    kind: SolverKind,
+    tol: f64,
+    progress: &dyn Progress,
+) -> Result<SolveReport> {
+    assert_eq!(x0.len(), b.len(), "the first guess has the wrong length");
+    let t0 = Instant::now();
+    let r0 = residual(op, b, x0);
+    let (bn, rn) = (norm(b), norm(&r0));
+    if bn == 0.0 || !(rn.is_finite() && x0.iter().all(|x| x.is_finite())) {
+        return solve(op, b, kind, tol, progress);
+    }
+    if rn <= tol * bn {
+        let residual = rn / bn;
+        return Ok(SolveReport {
+            x: x0.to_vec(),
+            solver: kind,
+            iterations: 0,
+            residual,
+            seconds: t0.elapsed().as_secs_f64(),
+            history: vec![residual],
+            history_seconds: vec![t0.elapsed().as_secs_f64()],
+        });
+    }
+    let mut report = solve(op, &r0, kind, tol * bn / rn, progress)?;
+    for (x, d) in report.x.iter_mut().zip(x0) {
+        *x += d;
+    }
+    report.residual = relative_residual(op, b, &report.x);
+    let scale = rn / bn;
+    for h in &mut report.history {
+        *h *= scale;
+    }
+    if let Some(last) = report.history.last_mut() {
+        *last = report.residual;
+    }
+    report.seconds = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
+
 /// [`solve`] with the solvers' tunable parameters `opts` (GMRES restart, SOR ω).
 pub fn solve_with_options(
     op: &dyn Operator,
