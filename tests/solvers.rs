@@ -495,3 +495,48 @@ fn solver_names_parse_back() {
     let e = SolverKind::parse("cg").unwrap_err();
     assert!(e.to_string().contains("lu, jacobi, gauss-seidel, bicgstab"));
 }
+
+/// `solve_from` (defect correction from a first guess) meets the same tolerance relative
+/// to b as a solve from scratch, with fewer iterations from a guess near the answer and
+/// none from the answer itself; the solution agrees with LU to the tolerance's reach
+/// (1e-9: the residual tolerance 1e-10 times the condition number of I − K, about 2 here,
+/// with margin).
+#[test]
+fn solving_from_a_first_guess_meets_the_same_tolerance() {
+    let scene = small_paper_room();
+    let sys = assemble(&scene, Polarization::Polarized, &Accuracy::default());
+    let op = sys.operator();
+    let reference = solvers::solve(op, sys.rhs(), SolverKind::Lu, 1e-13, &Silent).unwrap();
+    for kind in [SolverKind::Jacobi, SolverKind::Bicgstab] {
+        let cold = solvers::solve(op, sys.rhs(), kind, 1e-10, &Silent).unwrap();
+        // A guess 1% off the answer, unevenly.
+        let guess: Vec<f64> = reference
+            .x
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x * (1.0 + 0.01 * ((i % 7) as f64 - 3.0) / 3.0))
+            .collect();
+        let warm = solvers::solve_from(op, sys.rhs(), &guess, kind, 1e-10, &Silent).unwrap();
+        assert!(warm.residual <= 1e-10, "{}: {}", kind.name(), warm.residual);
+        assert_eq!(warm.residual, sys.relative_residual(&warm.x));
+        assert!(max_rel_diff(&warm.x, &reference.x) < 1e-9);
+        // Jacobi gains an iteration per factor ρ(K) ≈ 0.5 of the first residual; BiCGStab
+        // needs only 5 here from scratch, so it may need as many from the guess.
+        let fewer = match kind {
+            SolverKind::Jacobi => warm.iterations + 3 <= cold.iterations,
+            _ => warm.iterations <= cold.iterations,
+        };
+        assert!(
+            fewer,
+            "{}: {} iterations from the guess, {} from scratch",
+            kind.name(),
+            warm.iterations,
+            cold.iterations
+        );
+        assert_eq!(*warm.history.last().unwrap(), warm.residual);
+        // From the answer itself: nothing to do.
+        let done = solvers::solve_from(op, sys.rhs(), &reference.x, kind, 1e-10, &Silent).unwrap();
+        assert_eq!(done.iterations, 0);
+        assert_eq!(done.x, reference.x);
+    }
+}

@@ -314,7 +314,7 @@ fn run_hierarchical(
         );
     }
     println!(
-        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4, {} first column), {} cycles, {:.1} MiB; solver {}: {} iterations, residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
+        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4, {} first column), {} cycles, {:.1} MiB; solver {}: {} iterations in the last solve ({} in all, each solve starting from the radiosities so far), residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
         sol.stats.elements,
         sol.stats.leaves,
         sol.stats.links,
@@ -324,6 +324,7 @@ fn run_hierarchical(
         sol.stats.memory_bytes as f64 / (1u64 << 20) as f64,
         solver.name(),
         sol.report.iterations,
+        sol.stats.iterations,
         sol.report.residual,
         sol.stats.link_seconds,
         sol.stats.solve_seconds,

@@ -197,6 +197,7 @@ impl SolveSummary {
                 links: st.links,
                 full_links: st.full_links,
                 column_links: st.column_links,
+                all_iterations: st.iterations,
                 cycles: st.cycles,
                 memory_bytes: st.memory_bytes,
                 coarse_eps: (4.0 * eps).min(0.5),
@@ -256,6 +257,10 @@ pub struct HierarchicalRecord {
     /// Links carrying the first column of their block only (docs/model.md eq. 65).
     #[serde(default)]
     pub column_links: usize,
+    /// Iterations of all the refine → solve cycles' solves together (`iterations` is the
+    /// last solve's; each solve starts from the radiosities so far).
+    #[serde(default)]
+    pub all_iterations: usize,
     /// Refine → solve cycles.
     pub cycles: usize,
     /// Bytes of the elements and links (the estimate of the memory check).

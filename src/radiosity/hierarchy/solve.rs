@@ -173,6 +173,7 @@ pub struct HierStats {
     pub cluster_links: usize,
     pub link_seconds: f64,
     pub solve_seconds: f64,
+    /// Iterations of all the solves so far.
     pub iterations: usize,
 }
 
