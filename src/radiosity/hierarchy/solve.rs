@@ -81,21 +81,14 @@ impl ClusterMode {
 }
 
 impl HierOptions {
-    /// The default link rules: source-side splitting to depth 6, the receiver not split
-    /// (order 6 where it is near the source), shadow edges to depth [`LINK_SHADOW_DEPTH`];
-    /// a link integrated with visibility gets at most [`links::SHADOWED_CELLS_PER_BLOCK`]
-    /// source cells. The receiver was split once with order 4 there (64 points instead of
-    /// 36 on a triangle); measured in one session against 10⁶ Monte Carlo walks, the
-    /// furniture room's detector-set means moved by at most 0.003% (floor line −0.239% →
-    /// −0.240%) for 11% less CPU time, and the 20 480-triangle room's detectors by less
-    /// than 0.0005% for 12% less (its 4×4 link integrals: 53.8 → 20 million source
-    /// cells). Not splitting with order 4 (16 points) was faster still but moved the
-    /// furniture room's means by 0.05%.
+    /// The default link rules: source-side splitting to depth 6, receiver-side to depth 1
+    /// with order 4 there, shadow edges to depth [`LINK_SHADOW_DEPTH`]; a link integrated
+    /// with visibility gets at most [`links::SHADOWED_CELLS_PER_BLOCK`] source cells.
     pub fn default_link_accuracy() -> Accuracy {
         Accuracy {
             max_inner_depth: 6,
-            max_outer_depth: 0,
-            outer_leaf_order: 6,
+            max_outer_depth: 1,
+            outer_leaf_order: 4,
             max_shadow_depth: LINK_SHADOW_DEPTH,
             min_shadow_depth: 0,
             ..Accuracy::default()
