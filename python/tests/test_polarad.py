@@ -310,7 +310,11 @@ def test_exception_hierarchy():
 def test_ctrl_c_stops_a_long_mc():
     code = textwrap.dedent(
         f"""
-        import sys, polarad
+        import signal, sys, polarad
+        # A child started from a shell's background job inherits SIGINT ignored (and then
+        # Python installs no handler): take the default handler, so the test does not
+        # depend on how it was launched.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         s = polarad.Scene.load({str(PAPER)!r}, set={COARSE!r})
         print("ready", flush=True)
         try:
@@ -341,7 +345,11 @@ def test_ctrl_c_stops_a_dense_assembly():
     # 2400 patches with Fresnel walls: the assembly alone takes ~30 s on two cores, so SIGINT lands in it.
     code = textwrap.dedent(
         f"""
-        import sys, polarad
+        import signal, sys, polarad
+        # A child started from a shell's background job inherits SIGINT ignored (and then
+        # Python installs no handler): take the default handler, so the test does not
+        # depend on how it was launched.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         s = polarad.Scene.load({str(PAPER)!r}, set={{"mesh.divisions": 20, "materials.wall.fresnel_fraction": 0.5}})
         phases = []
         def cb(phase, done, total, status):
