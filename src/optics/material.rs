@@ -139,15 +139,12 @@ impl Material {
     #[inline]
     #[rustfmt::skip]
     pub fn reflection_rotated(&self, cos_i: f64, rotation: &Rotator) -> Mueller {
-        let (w_f, w_l) = self.mix_weights();
-        if w_f <= 0.0 {
+        let Some((a, b, c, s, w_l)) = self.mixed_entries(cos_i) else {
             // ρ_d·E11·R(φ) = ρ_d·E11.
             let mut m = Mueller::zeros();
-            m[(0, 0)] = w_l;
+            m[(0, 0)] = self.mix_weights().1;
             return m;
-        }
-        let e = self.fresnel_entries(cos_i);
-        let (a, b, c, s) = (e.a * w_f, e.b * w_f, e.c * w_f, e.s * w_f);
+        };
         let (rc, rs) = (rotation.cos2, rotation.sin2);
         Mueller::new(
             a + w_l, b * rc, b * rs, 0.0, //
@@ -163,12 +160,22 @@ impl Material {
     /// R(φ) leaves (1, 0, 0, 0) alone, so no frame is needed).
     #[inline]
     pub fn reflection_of_unpolarized(&self, cos_i: f64) -> Stokes {
+        match self.mixed_entries(cos_i) {
+            Some((a, b, _, _, w_l)) => Stokes::new(a + w_l, b, 0.0, 0.0),
+            None => Stokes::new(self.mix_weights().1, 0.0, 0.0, 0.0),
+        }
+    }
+
+    /// The Fresnel entries weighted by w_F, (w_F A, w_F B, w_F C, w_F S), and w_L, at cos θi
+    /// = `cos_i` (eq. 16 with eq. 14); `None` without a Fresnel part (w_F = 0).
+    #[inline]
+    fn mixed_entries(&self, cos_i: f64) -> Option<(f64, f64, f64, f64, f64)> {
         let (w_f, w_l) = self.mix_weights();
         if w_f <= 0.0 {
-            return Stokes::new(w_l, 0.0, 0.0, 0.0);
+            return None;
         }
         let e = self.fresnel_entries(cos_i);
-        Stokes::new(e.a * w_f + w_l, e.b * w_f, 0.0, 0.0)
+        Some((e.a * w_f, e.b * w_f, e.c * w_f, e.s * w_f, w_l))
     }
 
     /// Whether the light this material sends out is always unpolarized: it depolarizes

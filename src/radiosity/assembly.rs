@@ -18,8 +18,7 @@ use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Stokes};
 pub use crate::transport::Response;
 use crate::transport::{
-    intensity_transfer, kernel, transfer, unpolarized_transfer, Direction, Polarization,
-    SurfacePoint,
+    kernel, transfer, unpolarized_transfer, Direction, Polarization, SurfacePoint,
 };
 use glam::DVec3;
 
@@ -499,22 +498,10 @@ fn inner(
         tangent: src.tangent,
         on: src.on,
     };
-    // Where only the intensity can travel, frames are not needed.
-    if response.intensity_only(polarization) {
-        let mut acc00 = 0.0;
-        region.for_each_gauss(order, |p, w| {
-            let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
-                return;
-            };
-            if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
-                return;
-            }
-            acc00 += intensity_transfer(response, cos_i, k) * w;
-        });
-        sum[(0, 0)] += acc00;
-    } else if src.unpolarized {
-        // Only (1, 0, 0, 0) leaves the source: the first column T·(1, 0, 0, 0)ᵀ, with no
-        // frames (eq. 65).
+    // Where only the intensity can travel into the receiver, or only (1, 0, 0, 0) leaves
+    // the source, the first column T·(1, 0, 0, 0)ᵀ is all that is formed, with no frames
+    // (eq. 65; for an intensity-only receiver it is (ρ11 k, 0, 0, 0)).
+    if response.intensity_only(polarization) || src.unpolarized {
         let mut col = Stokes::zeros();
         region.for_each_gauss(order, |p, w| {
             let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {

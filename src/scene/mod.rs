@@ -126,6 +126,11 @@ pub struct Scene {
 pub const STEADY_STATE_RAYS: usize = 4096;
 
 impl Scene {
+    /// The material of part `p` (its surface's).
+    pub fn part_material(&self, p: usize) -> &Material {
+        &self.materials[self.surfaces[self.parts[p].surface].material]
+    }
+
     /// Reads, overrides (`PATH=VALUE` pairs) and validates a scene file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
         let text = std::fs::read_to_string(path).map_err(|e| {

@@ -99,11 +99,9 @@ impl ClusterTree {
     /// along the longest axis of their box (ties by part index).
     pub fn build(scene: &Scene, h: &Hierarchy) -> ClusterTree {
         let n = scene.parts.len();
-        let albedo: Vec<f64> = scene
-            .parts
-            .iter()
+        let albedo: Vec<f64> = (0..n)
             .map(|p| {
-                let m = &scene.materials[scene.surfaces[p.surface].material];
+                let m = scene.part_material(p);
                 gauss_legendre(16)
                     .iter()
                     .map(|&(mu, w)| 2.0 * w * mu * m.reflectance_scalar(mu))

@@ -63,6 +63,16 @@ impl HierarchicalOperator {
         x.chunks_exact(4).map(Stokes::from_column_slice).collect()
     }
 
+    /// The flat unknown vector holding `value_of(e)` for each leaf element e, in leaf
+    /// order (the inverse of [`HierarchicalOperator::leaf_values`]).
+    pub fn leaf_vector(&self, value_of: impl Fn(usize) -> Stokes) -> Vec<f64> {
+        let mut v = Vec::with_capacity(4 * self.leaves.len());
+        for &e in &self.leaves {
+            v.extend(value_of(e).iter());
+        }
+        v
+    }
+
     /// K_h x per leaf: pull, gather, push.
     pub fn transport(&self, x: &[f64]) -> Vec<Stokes> {
         let b = self.hierarchy.pull(&self.leaves, &self.leaf_values(x));

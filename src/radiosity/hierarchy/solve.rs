@@ -592,25 +592,11 @@ fn solve_levels(
                 clustering,
             );
             fill_sources(&op.hierarchy, &mut source, &op.leaves);
-            let b: Vec<f64> = op
-                .leaves
-                .iter()
-                .flat_map(|&e| {
-                    source[e]
-                        .expect("filled")
-                        .iter()
-                        .copied()
-                        .collect::<Vec<_>>()
-                })
-                .collect();
+            let b = op.leaf_vector(|e| source[e].expect("filled"));
             // From the radiosities so far (the last solve's, pulled, with new elements
             // starting from their parents'; at the first solve the estimate above): the
             // solver only removes the residual the refinement left.
-            let x0: Vec<f64> = op
-                .leaves
-                .iter()
-                .flat_map(|&e| b_node[e].iter().copied().collect::<Vec<_>>())
-                .collect();
+            let x0 = op.leaf_vector(|e| b_node[e]);
             progress.begin("solve", 0, "iterations");
             let report = solvers::solve_from(&op, &b, &x0, opts.solver, opts.tol, progress)?;
             progress.end();
@@ -709,10 +695,8 @@ fn gather(
         ..opts.accuracy
     };
     // Per part: whether it radiates unpolarized light only (first columns, eq. 65).
-    let unpolarized: Vec<bool> = scene
-        .parts
-        .iter()
-        .map(|p| scene.materials[scene.surfaces[p.surface].material].radiates_unpolarized())
+    let unpolarized: Vec<bool> = (0..scene.parts.len())
+        .map(|p| scene.part_material(p).radiates_unpolarized())
         .collect();
     let per: Vec<(Stokes, f64, u64)> = scene
         .detectors
@@ -737,7 +721,6 @@ fn gather(
                     .collect()
             };
             let response = Response::DetectorIn(scene.frame_of(d));
-            let unpolarized = &unpolarized;
             let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
             let (mut bound, mut transfers) = (0.0, 0u64);
             // Depth first, children in order: the same cut and the same sum order for

@@ -254,6 +254,7 @@ pub fn solve_from(
     progress: &dyn Progress,
 ) -> Result<SolveReport> {
     assert_eq!(x0.len(), b.len(), "the first guess has the wrong length");
+    check_tol(tol)?;
     let t0 = Instant::now();
     let r0 = residual(op, b, x0);
     let (bn, rn) = (norm(b), norm(&r0));
@@ -305,11 +306,7 @@ pub fn solve_with_options(
         b.len(),
         op.nrows()
     );
-    if !(tol > 0.0 && tol.is_finite()) {
-        return Err(Error::input(format!(
-            "the solver tolerance must be a positive number, not {tol}"
-        )));
-    }
+    check_tol(tol)?;
     let t0 = Instant::now();
     let solver = kind.solver();
     let Solved {
@@ -340,6 +337,17 @@ pub fn solve_with_options(
         history,
         history_seconds,
     })
+}
+
+/// A solver tolerance must be a positive finite number.
+fn check_tol(tol: f64) -> Result<()> {
+    if tol > 0.0 && tol.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::input(format!(
+            "the solver tolerance must be a positive number, not {tol}"
+        )))
+    }
 }
 
 /// r = b − A x.
