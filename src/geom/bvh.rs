@@ -12,7 +12,7 @@
 
 use crate::geom::cover;
 use crate::geom::region::Region;
-use glam::{DVec3, Vec3A};
+use glam::{DVec3, UVec2, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
@@ -39,6 +39,8 @@ pub struct Geometry {
     all_clear: bool,
     /// Tolerance of the plane-side tests (SIDE_EPS × the scene's size).
     eps: f64,
+    /// How far the f32 boxes of the BVH reach beyond the parts' own bounds.
+    pad: f64,
     /// covers[p]: the faces of solids lying back to back on part p, as polygons
     /// counter-clockwise about p's normal (see [`Geometry::set_solid_faces`]).
     covers: Vec<Vec<Vec<DVec3>>>,
@@ -49,6 +51,65 @@ pub const CLEAR_TABLE_MAX_PARTS: usize = 128;
 
 /// Up to this many parts, rays test every part instead of traversing the BVH.
 pub const BRUTE_FORCE_PARTS: usize = 8;
+
+/// At most this many occluders are listed by [`Geometry::occluders`]: beyond them rays
+/// walk the BVH.
+pub const SHAFT_CANDIDATES: usize = 24;
+
+/// At most this many candidate parts are examined by [`Geometry::occluders`]: beyond them
+/// it gives up (every part may block), so that a shaft across a mesh costs no more than a
+/// few rays.
+pub const SHAFT_EXAMINED: usize = 64;
+
+const EVERY_PART: usize = usize::MAX;
+
+/// The parts that may block the segments between two regions ([`Geometry::occluders`]):
+/// none, a short list, or every part.
+#[derive(Clone, Copy)]
+pub struct Occluders<'g> {
+    geometry: &'g Geometry,
+    /// How many of `ids` are listed, or `EVERY_PART`.
+    len: usize,
+    /// The listed parts, by their index in BVH order.
+    ids: [u32; SHAFT_CANDIDATES],
+}
+
+impl Occluders<'_> {
+    /// Nothing can block: Θ = 1 between the two regions.
+    #[inline]
+    pub fn none(&self) -> bool {
+        self.len == 0
+    }
+
+    /// How many parts are listed, or None for every part.
+    pub fn listed(&self) -> Option<usize> {
+        (self.len != EVERY_PART).then_some(self.len)
+    }
+
+    /// Θ between `p` and `q` ([`Geometry::visible`]), testing only the listed parts:
+    /// the same answer for every segment between points of the two regions that lie in
+    /// front of each other (tests/shaft.rs).
+    #[inline]
+    pub fn visible(&self, p: DVec3, p_on: &[usize], q: DVec3, q_on: &[usize]) -> bool {
+        if self.len == EVERY_PART {
+            return self.geometry.visible(p, p_on, q, q_on);
+        }
+        let g = self.geometry;
+        let d = q - p;
+        let len = d.length();
+        if len == 0.0 {
+            return true;
+        }
+        let dir = d / len;
+        let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
+        !self.ids[..self.len].iter().any(|&id| {
+            let part = g.prims[id as usize].1;
+            g.crosses(id as usize, p, q, dir, t0, t1)
+                && !p_on.contains(&part)
+                && !q_on.contains(&part)
+        })
+    }
+}
 
 /// Tolerance, relative to the scene size, of the plane-side tests.
 const SIDE_EPS: f64 = 1e-9;
@@ -148,6 +209,7 @@ impl Geometry {
             clear: Vec::new(),
             all_clear: false,
             eps: SIDE_EPS * mag,
+            pad,
             covers: vec![Vec::new(); parts.len()],
         };
         let n = parts.len();
@@ -318,6 +380,135 @@ impl Geometry {
         })
     }
 
+    /// The parts that may block a segment between a point of region `a` (unit normal
+    /// `na`, lying on the parts `a_on`) and a point of region `b` (normal `nb`, on `b_on`)
+    /// that each lies in front of the other's end: the shaft culling of Haines and
+    /// Wallace (1994) with the shaft's bounding box. A part that meets such a segment
+    /// meets the convex hull of a ∪ b, so only the parts whose boxes overlap the box of
+    /// a ∪ b are candidates (found through the BVH); a candidate cannot block when both
+    /// regions lie on one side of its plane, or when it lies wholly behind the plane of
+    /// either end (the segment leaves each end towards its front). The others are the
+    /// occluders; past [`SHAFT_CANDIDATES`] candidates the answer is every part (rays then
+    /// walk the BVH). A point is a region of zero size ([`point_region`]).
+    ///
+    /// This is what lets the integrals of large scenes skip rays, or test them against a
+    /// few parts instead of the BVH: the part-pair table ([`Geometry::parts_clear`])
+    /// exists only for scenes of up to [`CLEAR_TABLE_MAX_PARTS`] parts, while a small
+    /// element or a point sees a luminaire, say, past a few candidates at most.
+    #[allow(clippy::too_many_arguments)]
+    pub fn occluders(
+        &self,
+        a: &Region,
+        na: DVec3,
+        a_on: &[usize],
+        b: &Region,
+        nb: DVec3,
+        b_on: &[usize],
+    ) -> Occluders<'_> {
+        let mut occ = Occluders {
+            geometry: self,
+            len: 0,
+            ids: [0; SHAFT_CANDIDATES],
+        };
+        if self.all_clear {
+            if !(self.set_part_clear(a, na, a_on, usize::MAX)
+                && self.set_part_clear(b, nb, b_on, usize::MAX))
+            {
+                occ.len = EVERY_PART;
+            }
+            return occ;
+        }
+        if self.prims.is_empty() {
+            return occ;
+        }
+        let eps = self.eps;
+        let (oa, ob) = (a.anchor(), b.anchor());
+        let may_block = |id: usize| {
+            let (region, part) = &self.prims[id];
+            if a_on.contains(part) || b_on.contains(part) {
+                return false;
+            }
+            let (nc, c) = self.planes[id];
+            let oc = nc * c;
+            let (l1, h1) = a.plane_extent(oc, nc);
+            let (l2, h2) = b.plane_extent(oc, nc);
+            let (l, h) = (l1.min(l2), h1.max(h2));
+            if l >= -eps || h <= eps {
+                return false;
+            }
+            region.plane_extent(oa, na).1 > eps && region.plane_extent(ob, nb).1 > eps
+        };
+        let mut examined = 0usize;
+        let mut take = |id: usize, occ: &mut Occluders| {
+            examined += 1;
+            if examined > SHAFT_EXAMINED {
+                occ.len = EVERY_PART;
+                return false;
+            }
+            if may_block(id) {
+                if occ.len == SHAFT_CANDIDATES {
+                    occ.len = EVERY_PART;
+                    return false;
+                }
+                occ.ids[occ.len] = id as u32;
+                occ.len += 1;
+            }
+            true
+        };
+        if self.prims.len() <= BRUTE_FORCE_PARTS {
+            for id in 0..self.prims.len() {
+                if !take(id, &mut occ) {
+                    break;
+                }
+            }
+            return occ;
+        }
+        let (a0, a1) = a.bounds();
+        let (b0, b1) = b.bounds();
+        let aabb = Aabb::new(f32v(a0.min(b0) - self.pad), f32v(a1.max(b1) + self.pad));
+        let mut state = self.bvh.new_traversal(Vec3A::X);
+        let mut node;
+        'walk: {
+            obvhs::traverse!(
+                self.bvh,
+                node,
+                state,
+                node.intersect_aabb(&aabb, state.oct_inv4),
+                {
+                    if !take(state.primitive_id as usize, &mut occ) {
+                        break 'walk;
+                    }
+                }
+            );
+        }
+        occ
+    }
+
+    /// Every part as an occluder: rays walk the BVH ([`Occluders::visible`] is then
+    /// [`Geometry::visible`]).
+    pub fn every_part(&self) -> Occluders<'_> {
+        Occluders {
+            geometry: self,
+            len: EVERY_PART,
+            ids: [0; SHAFT_CANDIDATES],
+        }
+    }
+
+    /// Θ = 1 between every point of `a` and every point of `b` in front of it
+    /// ([`Geometry::occluders`] finds none).
+    #[allow(clippy::too_many_arguments)]
+    pub fn shaft_clear(
+        &self,
+        a: &Region,
+        na: DVec3,
+        a_on: &[usize],
+        b: &Region,
+        nb: DVec3,
+        b_on: &[usize],
+    ) -> bool {
+        self.occluders(a, na, a_on, b, nb, b_on).none()
+    }
+
     /// [`Geometry::set_part_clear`] for a single point.
     pub fn point_part_clear(&self, p: DVec3, n: DVec3, on: &[usize], b: usize) -> bool {
         self.set_part_clear(&point_region(p), n, on, b)
@@ -377,6 +568,19 @@ impl Geometry {
         })
     }
 
+    /// Whether the segment from `p` to `q` (unit direction `dir`) crosses part `id` (in
+    /// BVH order) at a distance in (t0, t1).
+    #[inline]
+    fn crosses(&self, id: usize, p: DVec3, q: DVec3, dir: DVec3, t0: f64, t1: f64) -> bool {
+        let (n, c) = self.planes[id];
+        // Both ends strictly on one side of the part's plane: no crossing (the cheap
+        // test that rejects most parts, the room's walls above all).
+        if (n.dot(p) - c) * (n.dot(q) - c) > 0.0 {
+            return false;
+        }
+        matches!(self.prims[id].0.intersect(p, dir), Some(t) if t > t0 && t < t1)
+    }
+
     /// Θ: whether nothing lies between `p` and `q` (parts in `p_on`/`q_on` are skipped).
     pub fn visible(&self, p: DVec3, p_on: &[usize], q: DVec3, q_on: &[usize]) -> bool {
         self.visible_unless(p, q, |part| p_on.contains(&part) || q_on.contains(&part))
@@ -396,14 +600,8 @@ impl Geometry {
         let dir = d / len;
         let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
         let blocks = |id: usize| {
-            let (region, part) = &self.prims[id];
-            let (n, c) = self.planes[id];
-            // Both ends strictly on one side of the part's plane: no crossing (the cheap
-            // test that rejects most parts, the room's walls above all).
-            if (n.dot(p) - c) * (n.dot(q) - c) > 0.0 {
-                return false;
-            }
-            !skip(*part) && matches!(region.intersect(p, dir), Some(t) if t > t0 && t < t1)
+            let part = self.prims[id].1;
+            self.crosses(id, p, q, dir, t0, t1) && !skip(part)
         };
         if self.prims.len() <= BRUTE_FORCE_PARTS {
             return !(0..self.prims.len()).any(blocks);

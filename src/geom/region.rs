@@ -505,11 +505,11 @@ impl Region {
 
     /// (min, max) of the signed distance (p − o)·n over the region's points.
     pub fn plane_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {
-        let pts: Vec<DVec3> = match *self {
+        let (pts, k) = match *self {
             Region::Parallelogram { origin, e1, e2 } => {
-                vec![origin, origin + e1, origin + e2, origin + e1 + e2]
+                ([origin, origin + e1, origin + e2, origin + e1 + e2], 4)
             }
-            Region::Triangle { v0, e1, e2 } => vec![v0, v0 + e1, v0 + e2],
+            Region::Triangle { v0, e1, e2 } => ([v0, v0 + e1, v0 + e2, v0], 3),
             Region::Sector {
                 center, u, v, r1, ..
             } => {
@@ -521,8 +521,8 @@ impl Region {
         };
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
-        for p in pts {
-            let x = (p - o).dot(n);
+        for p in &pts[..k] {
+            let x = (*p - o).dot(n);
             lo = lo.min(x);
             hi = hi.max(x);
         }
@@ -602,11 +602,11 @@ impl Region {
 
     /// Axis-aligned bounds (min, max).
     pub fn bounds(&self) -> (DVec3, DVec3) {
-        let pts: Vec<DVec3> = match *self {
+        let (pts, k) = match *self {
             Region::Parallelogram { origin, e1, e2 } => {
-                vec![origin, origin + e1, origin + e2, origin + e1 + e2]
+                ([origin, origin + e1, origin + e2, origin + e1 + e2], 4)
             }
-            Region::Triangle { v0, e1, e2 } => vec![v0, v0 + e1, v0 + e2],
+            Region::Triangle { v0, e1, e2 } => ([v0, v0 + e1, v0 + e2, v0], 3),
             Region::Sector {
                 center, u, v, r1, ..
             } => {
@@ -617,12 +617,12 @@ impl Region {
                     (1.0 - n.y * n.y).max(0.0).sqrt(),
                     (1.0 - n.z * n.z).max(0.0).sqrt(),
                 ) * r1;
-                vec![center - ext, center + ext]
+                return (center - ext, center + ext);
             }
         };
         let mut lo = pts[0];
         let mut hi = pts[0];
-        for p in &pts[1..] {
+        for p in &pts[1..k] {
             lo = lo.min(*p);
             hi = hi.max(*p);
         }

@@ -12,7 +12,7 @@
 //! the thresholds below keep it near 1e-6 per piece (measured against ORACLES.md in the
 //! tests: C-14 touching squares to ~1e-5).
 
-use crate::geom::bvh::Geometry;
+use crate::geom::bvh::{point_region, Geometry, Occluders};
 use crate::geom::region::Region;
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Stokes};
@@ -294,13 +294,28 @@ pub fn point_from_source_counted(
     acc: &Accuracy,
     work: &mut Work,
 ) -> Mueller {
+    // What may stand between the point and the source: nothing (no rays), a few parts
+    // (rays test those), or every part (rays walk the BVH).
+    let occ = if check_visibility {
+        geometry.occluders(
+            &point_region(recv.position),
+            recv.normal,
+            recv.on,
+            &src.region,
+            src.normal,
+            src.on,
+        )
+    } else {
+        geometry.every_part()
+    };
+    let check_visibility = check_visibility && !occ.none();
     let (m, cut) = point_within(
         recv,
         response,
         polarization,
         src,
         &geometry.exposed(src.on, &src.region),
-        geometry,
+        &occ,
         check_visibility,
         acc,
         acc.max_cells_per_point,
@@ -328,7 +343,7 @@ fn point_within(
     polarization: Polarization,
     src: &Source,
     exposed: &[Region],
-    geometry: &Geometry,
+    occ: &Occluders,
     check_visibility: bool,
     acc: &Accuracy,
     allowance: u64,
@@ -345,7 +360,7 @@ fn point_within(
         let split = if !check_visibility {
             0
         } else if acc.shadow_probe > acc.min_shadow_depth
-            && probe_hides(recv, src, piece, geometry, acc.shadow_probe)
+            && probe_hides(recv, src, piece, occ, acc.shadow_probe)
         {
             acc.shadow_probe
         } else {
@@ -357,7 +372,7 @@ fn point_within(
             polarization,
             src,
             piece,
-            geometry,
+            occ,
             check_visibility,
             acc,
             max_depth,
@@ -380,7 +395,7 @@ fn probe_hides(
     recv: &SurfacePoint,
     src: &Source,
     region: &Region,
-    geometry: &Geometry,
+    occ: &Occluders,
     p: u32,
 ) -> bool {
     let m = 1usize << p.min(8);
@@ -390,7 +405,7 @@ fn probe_hides(
             let q = region.point(a as f64 * step, b as f64 * step);
             let facing =
                 src.normal.dot(recv.position - q) > 0.0 && recv.normal.dot(q - recv.position) > 0.0;
-            facing && !geometry.visible(recv.position, recv.on, q, src.on)
+            facing && !occ.visible(recv.position, recv.on, q, src.on)
         })
     })
 }
@@ -402,7 +417,7 @@ fn inner(
     polarization: Polarization,
     src: &Source,
     region: &Region,
-    geometry: &Geometry,
+    occ: &Occluders,
     check_visibility: bool,
     acc: &Accuracy,
     max_depth: u32,
@@ -436,7 +451,7 @@ fn inner(
                 polarization,
                 src,
                 &sub,
-                geometry,
+                occ,
                 check_visibility,
                 acc,
                 max_depth,
@@ -468,7 +483,7 @@ fn inner(
         // point would otherwise go unnoticed.
         let (mut seen, mut hidden) = (false, false);
         let mut test = |p: DVec3| {
-            if geometry.visible(recv.position, recv.on, p, src.on) {
+            if occ.visible(recv.position, recv.on, p, src.on) {
                 seen = true;
             } else {
                 hidden = true;
@@ -507,7 +522,7 @@ fn inner(
             let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
                 return;
             };
-            if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
+            if check_points && !occ.visible(recv.position, recv.on, p, src.on) {
                 return;
             }
             col += unpolarized_transfer(response, polarization, cos_i, k) * w;
@@ -520,7 +535,7 @@ fn inner(
             let Some(l) = response.link(recv, &source_point(p)) else {
                 return;
             };
-            if check_points && !geometry.visible(recv.position, recv.on, p, src.on) {
+            if check_points && !occ.visible(recv.position, recv.on, p, src.on) {
                 return;
             }
             *sum += transfer(response, polarization, Direction::Forward, &l) * w;
@@ -619,6 +634,21 @@ pub fn region_from_source_counted(
     if hi <= 1e-12 * scale || hi2 <= 1e-12 * scale {
         return Mueller::zeros();
     }
+    // What may stand between the two regions: nothing (Θ = 1 throughout, no rays), a
+    // few parts (every receiver point's rays test those), or every part.
+    let occ = if check_visibility {
+        geometry.occluders(
+            &recv.region,
+            recv.normal,
+            recv.on,
+            &src.region,
+            src.normal,
+            src.on,
+        )
+    } else {
+        geometry.every_part()
+    };
+    let check_visibility = check_visibility && !occ.none();
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
     // Over the receiver's exposed part only (Θ = 0 where a solid covers it, eq. 52), but
@@ -649,7 +679,7 @@ pub fn region_from_source_counted(
             polarization,
             src,
             &src_exposed,
-            geometry,
+            &occ,
             check_visibility,
             acc,
             allowance,

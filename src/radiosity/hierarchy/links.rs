@@ -343,6 +343,12 @@ fn visibility(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> f64 {
     const Q: [(f64, f64); 4] = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)];
     let (ron, son) = ([er.part], [es.part]);
     let (nr, ns) = (h.normal(r), h.normal(s));
+    let occ = ctx
+        .geometry()
+        .occluders(&er.region, nr, &ron, &es.region, ns, &son);
+    if occ.none() {
+        return 1.0;
+    }
     let (mut seen, mut facing) = (0usize, 0usize);
     for &(s1, t1) in &Q {
         let p = er.region.point(s1, t1);
@@ -355,7 +361,7 @@ fn visibility(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> f64 {
                 continue;
             }
             facing += 1;
-            if ctx.geometry().visible(p, &ron, q, &son) {
+            if occ.visible(p, &ron, q, &son) {
                 seen += 1;
             }
         }
