@@ -14,6 +14,7 @@ use crate::geom::cover;
 use crate::geom::region::Region;
 use glam::{DVec3, UVec2, Vec3A};
 use obvhs::aabb::Aabb;
+use obvhs::cwbvh::node::{extract_byte64, CwBvhNode};
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::Ray;
 use obvhs::{Boundable, BvhBuildParams};
@@ -41,6 +42,8 @@ pub struct Geometry {
     eps: f64,
     /// How far the f32 boxes of the BVH reach beyond the parts' own bounds.
     pad: f64,
+    /// The bounding ball (centre, radius) of each part in BVH order.
+    balls: Vec<(DVec3, f64)>,
     /// covers[p]: the faces of solids lying back to back on part p, as polygons
     /// counter-clockwise about p's normal (see [`Geometry::set_solid_faces`]).
     covers: Vec<Vec<Vec<DVec3>>>,
@@ -62,6 +65,28 @@ pub const SHAFT_CANDIDATES: usize = 24;
 pub const SHAFT_EXAMINED: usize = 64;
 
 const EVERY_PART: usize = usize::MAX;
+
+/// The hit mask of a node's children whose boxes meet `aabb` and whose bounding balls may
+/// meet `hull` (obvhs's `CwBvhNode::intersect_aabb` with the hull test added).
+#[inline]
+fn hull_hits(node: &CwBvhNode, aabb: &Aabb, hull: &BallHull, oct_inv4: u32) -> u32 {
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let mut mask = 0;
+    for child in 0..8 {
+        if node.is_child_empty(child) {
+            continue;
+        }
+        let b = node.child_aabb(child);
+        if !b.intersect_aabb(aabb) {
+            continue;
+        }
+        let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+        if hull.may_meet((lo + hi) * 0.5, (hi - lo).length() * 0.5) {
+            mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
+        }
+    }
+    mask
+}
 
 /// The parts that may block the segments between two regions ([`Geometry::occluders`]):
 /// none, a short list, or every part.
@@ -147,6 +172,71 @@ pub fn point_region(p: DVec3) -> Region {
     }
 }
 
+/// The ball about a region's bounding box (centre, half its diagonal).
+fn bounding_ball(r: &Region) -> (DVec3, f64) {
+    let (lo, hi) = r.bounds();
+    ((lo + hi) * 0.5, (hi - lo).length() * 0.5)
+}
+
+/// The convex hull of two balls (centres a and b, radii ra and rb): the union of the balls
+/// about (1 − t)·a + t·b of radius (1 − t)·ra + t·rb, t ∈ [0, 1] (a convex combination of
+/// a point of each ball lies in the ball of its t). Every segment between two regions lies
+/// in the hull of their bounding balls: the shaft of [`Geometry::occluders`].
+#[derive(Clone, Copy, Debug)]
+struct BallHull {
+    a: DVec3,
+    /// Unit axis a → b (zero when the centres coincide).
+    axis: DVec3,
+    len: f64,
+    ra: f64,
+    rb: f64,
+    /// k / √(1 − k²), k = (rb − ra)/len, where |k| < 1 (else NaN: one ball holds the other).
+    slope: f64,
+}
+
+impl BallHull {
+    fn new(a: DVec3, ra: f64, b: DVec3, rb: f64) -> BallHull {
+        let d = b - a;
+        let len = d.length();
+        let axis = if len > 0.0 { d / len } else { DVec3::ZERO };
+        let k = if len > 0.0 { (rb - ra) / len } else { f64::NAN };
+        let slope = if k.abs() < 1.0 {
+            k / (1.0 - k * k).sqrt()
+        } else {
+            f64::NAN
+        };
+        BallHull {
+            a,
+            axis,
+            len,
+            ra,
+            rb,
+            slope,
+        }
+    }
+
+    /// Whether the ball about `x` of radius `r` may meet the hull: the least over t of
+    /// f(t) = |x − c(t)| − r(t) is at most r. f is convex; its stationary point is
+    /// t = (s + h·k/√(1 − k²))/len (s, h the distances of x along and off the axis), so
+    /// the least is at that t clamped to [0, 1], or at an end when |k| ≥ 1.
+    #[inline]
+    fn may_meet(&self, x: DVec3, r: f64) -> bool {
+        let w = x - self.a;
+        let s = w.dot(self.axis);
+        let h2 = (w.length_squared() - s * s).max(0.0);
+        let f = |t: f64| {
+            let z = s - t * self.len;
+            (z * z + h2).sqrt() - (self.ra + t * (self.rb - self.ra))
+        };
+        let mut least = f(0.0).min(f(1.0));
+        if self.slope.is_finite() {
+            let t = ((s + self.slope * h2.sqrt()) / self.len).clamp(0.0, 1.0);
+            least = least.min(f(t));
+        }
+        least <= r
+    }
+}
+
 fn f32v(v: DVec3) -> Vec3A {
     Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
 }
@@ -200,6 +290,11 @@ impl Geometry {
                 (n, n.dot(r.anchor()))
             })
             .collect();
+        let balls = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| bounding_ball(&parts[i as usize]))
+            .collect();
         let plain: Vec<(DVec3, Region)> = parts.iter().map(|r| (r.normal(), *r)).collect();
         let mut g = Geometry {
             bvh,
@@ -210,6 +305,7 @@ impl Geometry {
             all_clear: false,
             eps: SIDE_EPS * mag,
             pad,
+            balls,
             covers: vec![Vec::new(); parts.len()],
         };
         let n = parts.len();
@@ -382,14 +478,16 @@ impl Geometry {
 
     /// The parts that may block a segment between a point of region `a` (unit normal
     /// `na`, lying on the parts `a_on`) and a point of region `b` (normal `nb`, on `b_on`)
-    /// that each lies in front of the other's end: the shaft culling of Haines and
-    /// Wallace (1994) with the shaft's bounding box. A part that meets such a segment
-    /// meets the convex hull of a ∪ b, so only the parts whose boxes overlap the box of
-    /// a ∪ b are candidates (found through the BVH); a candidate cannot block when both
-    /// regions lie on one side of its plane, or when it lies wholly behind the plane of
-    /// either end (the segment leaves each end towards its front). The others are the
-    /// occluders; past [`SHAFT_CANDIDATES`] candidates the answer is every part (rays then
-    /// walk the BVH). A point is a region of zero size ([`point_region`]).
+    /// that each lies in front of the other's end: shaft culling after Haines and Wallace
+    /// (1994). A part that meets such a segment meets the convex hull of a ∪ b, which lies
+    /// in the box of a ∪ b and in the hull of their bounding balls (`BallHull`); the
+    /// BVH is walked through the nodes that meet both, and its parts that meet both are
+    /// candidates. A candidate cannot block when both regions lie on one side of its
+    /// plane, or when it lies wholly behind the plane of either end (the segment leaves
+    /// each end towards its front). The others are the occluders; past
+    /// [`SHAFT_EXAMINED`] candidates or [`SHAFT_CANDIDATES`] occluders the answer is
+    /// every part (rays then walk the BVH). A point is a region of zero size
+    /// ([`point_region`]).
     ///
     /// This is what lets the integrals of large scenes skip rays, or test them against a
     /// few parts instead of the BVH: the part-pair table ([`Geometry::parts_clear`])
@@ -423,6 +521,9 @@ impl Geometry {
         }
         let eps = self.eps;
         let (oa, ob) = (a.anchor(), b.anchor());
+        let (ca, ra) = bounding_ball(a);
+        let (cb, rb) = bounding_ball(b);
+        let hull = BallHull::new(ca, ra + self.pad, cb, rb + self.pad);
         let may_block = |id: usize| {
             let (region, part) = &self.prims[id];
             if a_on.contains(part) || b_on.contains(part) {
@@ -440,6 +541,10 @@ impl Geometry {
         };
         let mut examined = 0usize;
         let mut take = |id: usize, occ: &mut Occluders| {
+            let (c, r) = self.balls[id];
+            if !hull.may_meet(c, r) {
+                return true;
+            }
             examined += 1;
             if examined > SHAFT_EXAMINED {
                 occ.len = EVERY_PART;
@@ -473,7 +578,7 @@ impl Geometry {
                 self.bvh,
                 node,
                 state,
-                node.intersect_aabb(&aabb, state.oct_inv4),
+                hull_hits(node, &aabb, &hull, state.oct_inv4),
                 {
                     if !take(state.primitive_id as usize, &mut occ) {
                         break 'walk;
@@ -609,5 +714,73 @@ impl Geometry {
         let ray = Ray::new(f32v(p), f32v(dir), 0.0, (len * (1.0 + 1e-5)) as f32);
         self.bvh
             .ray_traverse_miss(ray, |_, id| if blocks(id) { 0.0 } else { f32::INFINITY })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rng(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn in_ball(seed: &mut u64, c: DVec3, r: f64) -> DVec3 {
+        loop {
+            let v = DVec3::new(rng(seed), rng(seed), rng(seed)) * 2.0 - 1.0;
+            if v.length_squared() <= 1.0 {
+                return c + v * r;
+            }
+        }
+    }
+
+    /// Every convex combination of a point of each ball meets the hull (the hull test is
+    /// conservative), and balls clearly outside it do not (so it culls), against a scan
+    /// of f(t) = |x − c(t)| − r(t) over 10⁴ steps of t: |f'| ≤ len + |rb − ra| < 13
+    /// here, so the scan's least is within 13 · 10⁻⁴ / 2 < 10⁻² of the true least, the
+    /// margin used on the culled side.
+    #[test]
+    fn the_ball_hull_holds_every_segment_between_the_balls() {
+        let mut seed = 5u64;
+        let (mut outside, mut inside) = (0, 0);
+        for case in 0..400 {
+            let a = DVec3::new(rng(&mut seed), rng(&mut seed), rng(&mut seed)) * 4.0;
+            let b = DVec3::new(rng(&mut seed), rng(&mut seed), rng(&mut seed)) * 4.0;
+            // Some pairs where one ball holds the other (|k| ≥ 1), and points (r = 0).
+            let ra = if case % 7 == 0 { 0.0 } else { rng(&mut seed) };
+            let rb = if case % 11 == 0 {
+                6.0
+            } else {
+                rng(&mut seed) * 2.0
+            };
+            let hull = BallHull::new(a, ra, b, rb);
+            for _ in 0..20 {
+                let p = in_ball(&mut seed, a, ra);
+                let q = in_ball(&mut seed, b, rb);
+                let t = rng(&mut seed);
+                assert!(hull.may_meet(p + (q - p) * t, 0.0), "case {case}");
+                inside += 1;
+            }
+            for _ in 0..20 {
+                let x = DVec3::new(rng(&mut seed), rng(&mut seed), rng(&mut seed)) * 12.0 - 4.0;
+                let r = rng(&mut seed) * 0.3;
+                let scan = (0..=10_000)
+                    .map(|i| {
+                        let t = i as f64 / 10_000.0;
+                        x.distance(a + (b - a) * t) - (ra + t * (rb - ra))
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                if scan > r + 1e-2 {
+                    assert!(!hull.may_meet(x, r), "case {case}: culled nothing at {x:?}");
+                    outside += 1;
+                } else if scan < r - 1e-9 {
+                    assert!(hull.may_meet(x, r), "case {case}: {x:?} meets the hull");
+                }
+            }
+        }
+        assert!(outside > 1000 && inside == 8000, "{outside} {inside}");
     }
 }
