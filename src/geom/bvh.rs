@@ -219,21 +219,22 @@ impl BallHull {
     /// f(t) = |x − c(t)| − r(t) is at most r. f is convex; its stationary point is
     /// t = (s + h·k/√(1 − k²))/len (s, h the distances of x along and off the axis), so
     /// the least is at that t clamped to [0, 1], or at an end when |k| ≥ 1.
+    /// Each f(t) ≤ r is tested squared, |x − c(t)|² ≤ (r + r(t))², so that only the
+    /// stationary point takes a square root.
     #[inline]
     fn may_meet(&self, x: DVec3, r: f64) -> bool {
         let w = x - self.a;
         let s = w.dot(self.axis);
         let h2 = (w.length_squared() - s * s).max(0.0);
-        let f = |t: f64| {
+        let within = |t: f64| {
             let z = s - t * self.len;
-            (z * z + h2).sqrt() - (self.ra + t * (self.rb - self.ra))
+            let reach = r + self.ra + t * (self.rb - self.ra);
+            z * z + h2 <= reach * reach
         };
-        let mut least = f(0.0).min(f(1.0));
-        if self.slope.is_finite() {
-            let t = ((s + self.slope * h2.sqrt()) / self.len).clamp(0.0, 1.0);
-            least = least.min(f(t));
+        if within(0.0) || within(1.0) {
+            return true;
         }
-        least <= r
+        self.slope.is_finite() && within(((s + self.slope * h2.sqrt()) / self.len).clamp(0.0, 1.0))
     }
 }
 
@@ -587,6 +588,16 @@ impl Geometry {
             );
         }
         occ
+    }
+
+    /// No occluder: Θ = 1 (for a pair known clear by other means, e.g.
+    /// [`Geometry::set_part_clear`]).
+    pub fn no_occluders(&self) -> Occluders<'_> {
+        Occluders {
+            geometry: self,
+            len: 0,
+            ids: [0; SHAFT_CANDIDATES],
+        }
     }
 
     /// Every part as an occluder: rays walk the BVH ([`Occluders::visible`] is then

@@ -309,13 +309,64 @@ pub fn point_from_source_counted(
         geometry.every_part()
     };
     let check_visibility = check_visibility && !occ.none();
+    point_among_counted(
+        recv,
+        response,
+        polarization,
+        src,
+        geometry,
+        &occ,
+        check_visibility,
+        acc,
+        work,
+    )
+}
+
+/// [`point_from_source`] with the occluders found already for a region that holds the
+/// receiving point ([`Geometry::occluders`] of that region and the source: a superset of
+/// the point's own), Θ tested against them unless they are none. The luminaire
+/// refinement's trial points share their element's this way.
+pub fn point_from_source_among(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    occ: &Occluders,
+    acc: &Accuracy,
+) -> Mueller {
+    point_among_counted(
+        recv,
+        response,
+        polarization,
+        src,
+        geometry,
+        occ,
+        !occ.none(),
+        acc,
+        &mut Work::default(),
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn point_among_counted(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    occ: &Occluders,
+    check_visibility: bool,
+    acc: &Accuracy,
+    work: &mut Work,
+) -> Mueller {
     let (m, cut) = point_within(
         recv,
         response,
         polarization,
         src,
         &geometry.exposed(src.on, &src.region),
-        &occ,
+        occ,
         check_visibility,
         acc,
         acc.max_cells_per_point,

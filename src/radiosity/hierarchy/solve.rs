@@ -15,10 +15,13 @@ use super::elements::Hierarchy;
 use super::links::{self, Context, Link};
 use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
+use crate::geom::bvh::Occluders;
 use crate::geom::region::Region;
 use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress};
-use crate::radiosity::assembly::{point_from_source, Accuracy, Receiver, Source};
+use crate::radiosity::assembly::{
+    point_from_source, point_from_source_among, Accuracy, Receiver, Source,
+};
 use crate::radiosity::solvers::{self, SolveReport};
 use crate::radiosity::{detector_direct, luminaire_clear, memory_limit, receiver_source, Options};
 use crate::scene::Scene;
@@ -388,7 +391,31 @@ fn solve_levels(
     // centroid (one point per luminaire instead of the child's whole receiver rule: the
     // trial of every element costs what its own source term cost, about 1/16; the
     // children that are made get their source terms from the region rule).
-    let point_intensity = |p: DVec3, e: usize, hier: &Hierarchy| {
+    // The occluders between element e and each luminaire (none where the part sees it
+    // whole), shared by the trial points inside e.
+    let lum_occluders = |e: usize, hier: &Hierarchy| -> Vec<Occluders> {
+        let el = &hier.elements[e];
+        scene
+            .luminaires
+            .iter()
+            .enumerate()
+            .map(|(li, l)| {
+                if lum_clear[li][el.part] {
+                    scene.geometry.no_occluders()
+                } else {
+                    scene.geometry.occluders(
+                        &el.region,
+                        hier.normal(e),
+                        &[el.part],
+                        &l.region,
+                        l.normal,
+                        &l.on_parts,
+                    )
+                }
+            })
+            .collect()
+    };
+    let point_intensity = |p: DVec3, e: usize, hier: &Hierarchy, occ: &[Occluders]| {
         let part = hier.elements[e].part;
         let on = [part];
         let recv = SurfacePoint {
@@ -399,14 +426,14 @@ fn solve_levels(
         };
         let material = ctx.material_of(hier, e);
         let mut b = material.exitance[0];
-        for (li, l) in scene.luminaires.iter().enumerate() {
-            let k = point_from_source(
+        for (l, occ) in scene.luminaires.iter().zip(occ) {
+            let k = point_from_source_among(
                 &recv,
                 Response::Surface(material),
                 opts.polarization,
                 &Source::luminaire(l),
                 &scene.geometry,
-                !lum_clear[li][part],
+                occ,
                 &sacc.for_luminaires(),
             );
             b += (k * l.exitance())[0];
@@ -449,13 +476,15 @@ fn solve_levels(
                                 return known[e];
                             }
                             let parent = src[e].expect("filled")[0];
+                            let occ = lum_occluders(e, hh);
                             Some(
                                 el.region
                                     .split4()
                                     .iter()
                                     .map(|r| {
                                         r.area()
-                                            * (point_intensity(r.centroid(), e, hh) - parent).abs()
+                                            * (point_intensity(r.centroid(), e, hh, &occ) - parent)
+                                                .abs()
                                     })
                                     .sum(),
                             )
