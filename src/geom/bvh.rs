@@ -57,12 +57,12 @@ pub const BRUTE_FORCE_PARTS: usize = 8;
 
 /// At most this many occluders are listed by [`Geometry::occluders`]: beyond them rays
 /// walk the BVH.
-pub const SHAFT_CANDIDATES: usize = 24;
+pub const SHAFT_CANDIDATES: usize = 40;
 
 /// At most this many candidate parts are examined by [`Geometry::occluders`]: beyond them
 /// it gives up (every part may block), so that a shaft across a mesh costs no more than a
 /// few rays.
-pub const SHAFT_EXAMINED: usize = 64;
+pub const SHAFT_EXAMINED: usize = 160;
 
 const EVERY_PART: usize = usize::MAX;
 
