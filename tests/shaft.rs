@@ -138,10 +138,10 @@ fn occluders_agree_with_the_bvh_next_to_a_mesh() {
     assert!(t.clear_shafts > 100 && t.listed_shafts > 100, "{t:?}");
 }
 
-/// A point under a table sees the lamp past the table top only: the top is listed,
-/// and a wall far off is not (it cannot block), so the list is short.
+/// The furniture stands between the floor and the lamp, so the floor's shaft to the lamp
+/// is not clear (a shaft test that dropped every candidate would call it clear).
 #[test]
-fn a_table_top_is_an_occluder_and_a_far_wall_is_not() {
+fn the_floors_shaft_to_the_lamp_is_not_clear() {
     let scene = load(bundled("furniture_room.toml"));
     let g = &scene.geometry;
     let floor = (0..scene.parts.len())

@@ -120,13 +120,9 @@ impl Occluders<'_> {
             return self.geometry.visible(p, p_on, q, q_on);
         }
         let g = self.geometry;
-        let d = q - p;
-        let len = d.length();
-        if len == 0.0 {
+        let Some((dir, _, t0, t1)) = segment(p, q) else {
             return true;
-        }
-        let dir = d / len;
-        let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
+        };
         !self.ids[..self.len].iter().any(|&id| {
             let part = g.prims[id as usize].1;
             g.crosses(id as usize, p, q, dir, t0, t1)
@@ -170,6 +166,16 @@ pub fn point_region(p: DVec3) -> Region {
         e1: DVec3::ZERO,
         e2: DVec3::ZERO,
     }
+}
+
+/// The unit direction and length of the segment p → q and the range (t0, t1) of distances
+/// along it within which a crossing blocks it ([`SEGMENT_EPS`] of its length kept clear at
+/// both ends), or None for a segment of zero length (nothing blocks it).
+#[inline]
+fn segment(p: DVec3, q: DVec3) -> Option<(DVec3, f64, f64, f64)> {
+    let d = q - p;
+    let len = d.length();
+    (len != 0.0).then(|| (d / len, len, SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len))
 }
 
 /// The ball about a region's bounding box (centre, half its diagonal).
@@ -430,17 +436,22 @@ impl Geometry {
         !self.clear.is_empty() && self.clear[a * n + b]
     }
 
+    /// Whether `set` lies inside the convex enclosure that the parts form (in front of
+    /// every part's plane): nothing then blocks a segment from it to any part
+    /// (`all_clear` scenes only).
+    fn inside_enclosure(&self, set: &Region) -> bool {
+        self.parts
+            .iter()
+            .all(|(nc, rc)| set.plane_extent(rc.anchor(), *nc).0 >= -self.eps)
+    }
+
     /// Θ = 1 between every point of `set` (normal `n`, lying on the parts `on`; a
     /// luminaire, or a detector as a zero-size triangle) and every point of part b in
     /// front of it. Checked against every part: meant for set-up work.
     pub fn set_part_clear(&self, set: &Region, n: DVec3, on: &[usize], b: usize) -> bool {
         let eps = self.eps;
         if self.all_clear {
-            // Inside a convex enclosure nothing blocks a set that lies inside it.
-            return self
-                .parts
-                .iter()
-                .all(|(nc, rc)| set.plane_extent(rc.anchor(), *nc).0 >= -eps);
+            return self.inside_enclosure(set);
         }
         if self.parts.len() > 4 * CLEAR_TABLE_MAX_PARTS {
             return false;
@@ -510,9 +521,7 @@ impl Geometry {
             ids: [0; SHAFT_CANDIDATES],
         };
         if self.all_clear {
-            if !(self.set_part_clear(a, na, a_on, usize::MAX)
-                && self.set_part_clear(b, nb, b_on, usize::MAX))
-            {
+            if !(self.inside_enclosure(a) && self.inside_enclosure(b)) {
                 occ.len = EVERY_PART;
             }
             return occ;
@@ -610,21 +619,6 @@ impl Geometry {
         }
     }
 
-    /// Θ = 1 between every point of `a` and every point of `b` in front of it
-    /// ([`Geometry::occluders`] finds none).
-    #[allow(clippy::too_many_arguments)]
-    pub fn shaft_clear(
-        &self,
-        a: &Region,
-        na: DVec3,
-        a_on: &[usize],
-        b: &Region,
-        nb: DVec3,
-        b_on: &[usize],
-    ) -> bool {
-        self.occluders(a, na, a_on, b, nb, b_on).none()
-    }
-
     /// [`Geometry::set_part_clear`] for a single point.
     pub fn point_part_clear(&self, p: DVec3, n: DVec3, on: &[usize], b: usize) -> bool {
         self.set_part_clear(&point_region(p), n, on, b)
@@ -708,13 +702,9 @@ impl Geometry {
         if self.prims.is_empty() {
             return true;
         }
-        let d = q - p;
-        let len = d.length();
-        if len == 0.0 {
+        let Some((dir, len, t0, t1)) = segment(p, q) else {
             return true;
-        }
-        let dir = d / len;
-        let (t0, t1) = (SEGMENT_EPS * len, (1.0 - SEGMENT_EPS) * len);
+        };
         let blocks = |id: usize| {
             let part = self.prims[id].1;
             self.crosses(id, p, q, dir, t0, t1) && !skip(part)

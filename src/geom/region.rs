@@ -503,21 +503,32 @@ impl Region {
         }
     }
 
+    /// The corners of a parallelogram (4) or a triangle (3, the array's last entry
+    /// unused), without allocating; None for a disk sector.
+    #[inline]
+    fn corners(&self) -> Option<([DVec3; 4], usize)> {
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => {
+                Some(([origin, origin + e1, origin + e2, origin + e1 + e2], 4))
+            }
+            Region::Triangle { v0, e1, e2 } => Some(([v0, v0 + e1, v0 + e2, v0], 3)),
+            Region::Sector { .. } => None,
+        }
+    }
+
     /// (min, max) of the signed distance (p − o)·n over the region's points.
     pub fn plane_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {
-        let (pts, k) = match *self {
-            Region::Parallelogram { origin, e1, e2 } => {
-                ([origin, origin + e1, origin + e2, origin + e1 + e2], 4)
-            }
-            Region::Triangle { v0, e1, e2 } => ([v0, v0 + e1, v0 + e2, v0], 3),
-            Region::Sector {
+        let Some((pts, k)) = self.corners() else {
+            let Region::Sector {
                 center, u, v, r1, ..
-            } => {
-                let m = u.cross(v);
-                let reach = (n - m * n.dot(m)).length() * r1;
-                let c = (center - o).dot(n);
-                return (c - reach, c + reach);
-            }
+            } = *self
+            else {
+                unreachable!("only sectors have no corners")
+            };
+            let m = u.cross(v);
+            let reach = (n - m * n.dot(m)).length() * r1;
+            let c = (center - o).dot(n);
+            return (c - reach, c + reach);
         };
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
@@ -602,23 +613,21 @@ impl Region {
 
     /// Axis-aligned bounds (min, max).
     pub fn bounds(&self) -> (DVec3, DVec3) {
-        let (pts, k) = match *self {
-            Region::Parallelogram { origin, e1, e2 } => {
-                ([origin, origin + e1, origin + e2, origin + e1 + e2], 4)
-            }
-            Region::Triangle { v0, e1, e2 } => ([v0, v0 + e1, v0 + e2, v0], 3),
-            Region::Sector {
+        let Some((pts, k)) = self.corners() else {
+            let Region::Sector {
                 center, u, v, r1, ..
-            } => {
-                // The whole disk's box (a slight over-estimate for a sector).
-                let n = u.cross(v);
-                let ext = DVec3::new(
-                    (1.0 - n.x * n.x).max(0.0).sqrt(),
-                    (1.0 - n.y * n.y).max(0.0).sqrt(),
-                    (1.0 - n.z * n.z).max(0.0).sqrt(),
-                ) * r1;
-                return (center - ext, center + ext);
-            }
+            } = *self
+            else {
+                unreachable!("only sectors have no corners")
+            };
+            // The whole disk's box (a slight over-estimate for a sector).
+            let n = u.cross(v);
+            let ext = DVec3::new(
+                (1.0 - n.x * n.x).max(0.0).sqrt(),
+                (1.0 - n.y * n.y).max(0.0).sqrt(),
+                (1.0 - n.z * n.z).max(0.0).sqrt(),
+            ) * r1;
+            return (center - ext, center + ext);
         };
         let mut lo = pts[0];
         let mut hi = pts[0];

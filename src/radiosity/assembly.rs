@@ -294,21 +294,14 @@ pub fn point_from_source_counted(
     acc: &Accuracy,
     work: &mut Work,
 ) -> Mueller {
-    // What may stand between the point and the source: nothing (no rays), a few parts
-    // (rays test those), or every part (rays walk the BVH).
-    let occ = if check_visibility {
-        geometry.occluders(
-            &point_region(recv.position),
-            recv.normal,
-            recv.on,
-            &src.region,
-            src.normal,
-            src.on,
-        )
-    } else {
-        geometry.every_part()
-    };
-    let check_visibility = check_visibility && !occ.none();
+    let (occ, check_visibility) = shaft(
+        geometry,
+        check_visibility,
+        &point_region(recv.position),
+        recv.normal,
+        recv.on,
+        src,
+    );
     point_among_counted(
         recv,
         response,
@@ -374,6 +367,26 @@ fn point_among_counted(
     );
     work.record(cut.exhausted, cut.unresolved, m[(0, 0)]);
     m
+}
+
+/// What may stand between a receiving region (a point as a region of zero size) and the
+/// source when Θ is in doubt (`check_visibility`), and whether rays are still needed:
+/// nothing (Θ = 1 throughout, no rays), a few parts (every ray of the integral tests
+/// those), or every part (rays walk the BVH).
+fn shaft<'g>(
+    geometry: &'g Geometry,
+    check_visibility: bool,
+    region: &Region,
+    normal: DVec3,
+    on: &[usize],
+    src: &Source,
+) -> (Occluders<'g>, bool) {
+    if !check_visibility {
+        return (geometry.every_part(), false);
+    }
+    let occ = geometry.occluders(region, normal, on, &src.region, src.normal, src.on);
+    let check = !occ.none();
+    (occ, check)
 }
 
 /// What a budget cut short in one point's integral.
@@ -685,21 +698,14 @@ pub fn region_from_source_counted(
     if hi <= 1e-12 * scale || hi2 <= 1e-12 * scale {
         return Mueller::zeros();
     }
-    // What may stand between the two regions: nothing (Θ = 1 throughout, no rays), a
-    // few parts (every receiver point's rays test those), or every part.
-    let occ = if check_visibility {
-        geometry.occluders(
-            &recv.region,
-            recv.normal,
-            recv.on,
-            &src.region,
-            src.normal,
-            src.on,
-        )
-    } else {
-        geometry.every_part()
-    };
-    let check_visibility = check_visibility && !occ.none();
+    let (occ, check_visibility) = shaft(
+        geometry,
+        check_visibility,
+        &recv.region,
+        recv.normal,
+        recv.on,
+        src,
+    );
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
     // Over the receiver's exposed part only (Θ = 0 where a solid covers it, eq. 52), but
