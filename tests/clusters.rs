@@ -4,7 +4,8 @@
 
 use polarad::optics::stokes::Stokes;
 use polarad::progress::Silent;
-use polarad::radiosity::hierarchy::clusters::{ClusterTree, Node};
+use polarad::radiosity::hierarchy::clusters::{ClusterTree, Clustering, Node};
+use polarad::radiosity::hierarchy::operator::HierarchicalOperator;
 use polarad::radiosity::hierarchy::{self, ClusterMode, HierOptions, Hierarchy};
 use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{Operator, Options};
@@ -112,6 +113,45 @@ fn clustered_rows_match_the_clustered_apply() {
             );
         }
     }
+}
+
+/// The factor table (clusters.rs `FactorTable`) holds the terms the application would
+/// compute, in its order: the operator applied from the table gives the same vector to
+/// the bit as the operator that computes the factors (the solution's own, whose table was
+/// dropped after the solve), and the table fits the bound the memory check uses.
+#[test]
+fn the_factor_table_applies_the_links_to_the_bit() {
+    let s = boulder();
+    let sol = hierarchy::solve(&s, &opts(), &clustered(1e-3), &Silent).unwrap();
+    let op = &sol.operator;
+    let c = op.clustering.as_ref().expect("clustered");
+    assert_eq!(c.table_bytes_used(), 0, "the solution keeps no table");
+    let tabled = Clustering::new(c.tree.clone(), c.links.clone(), &op.hierarchy, u64::MAX);
+    let used = tabled.table_bytes_used();
+    assert!(
+        used > 0 && used <= tabled.table_bytes(),
+        "{used} > {}",
+        tabled.table_bytes()
+    );
+    // No budget, no table.
+    let untabled = Clustering::new(c.tree.clone(), c.links.clone(), &op.hierarchy, 0);
+    assert_eq!(untabled.table_bytes_used(), 0);
+    let with =
+        HierarchicalOperator::with_clusters(op.hierarchy.clone(), op.links.clone(), Some(tabled));
+    let n = op.nrows();
+    let x: Vec<f64> = (0..n)
+        .map(|i| 1.0 + ((i * 7919) % 101) as f64 / 101.0)
+        .collect();
+    let (mut y0, mut y1) = (vec![0.0; n], vec![0.0; n]);
+    op.apply(&x, &mut y0);
+    with.apply(&x, &mut y1);
+    assert!(y0 == y1, "the table changes the application");
+    // The cluster links do carry something here (the comparison is not of zeros).
+    let without_clusters =
+        HierarchicalOperator::with_clusters(op.hierarchy.clone(), op.links.clone(), None);
+    let mut y2 = vec![0.0; n];
+    without_clusters.apply(&x, &mut y2);
+    assert!(y2 != y0);
 }
 
 /// Cluster links are made in parallel and collected in order: the same links and

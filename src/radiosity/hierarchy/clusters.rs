@@ -24,7 +24,8 @@
 //! oracle therefore counts a cluster link's whole transfer (estimated between the ends'
 //! centres) as its error, and accepts it only below ε·Φ, with the ends' bounding spheres
 //! apart; everything nearer is split down to elements, which link as before. Applying a
-//! link costs the number of parts of its ends.
+//! link costs the number of parts of its ends; the geometric factors of those terms are
+//! computed once per operator into a table (`FactorTable`), where the memory allows.
 //!
 //! **Invariants.** Clusters are stored parent first (a forward pass pushes, a reverse
 //! pass pulls); the members of cluster c are the contiguous parts `order[start..end]`;
@@ -254,31 +255,6 @@ impl ClusterTree {
             on: &[],
         };
         kernel(&point(x, nx), &point(xs, ns)).map_or(0.0, |(k, _)| a * k)
-    }
-
-    /// The irradiance at `x` (normal `nx`) from the parts of cluster `c`, each a point at
-    /// its centroid with its root's radiosity `b_of` (eq. 60 with each member's own
-    /// distance and cosines).
-    fn cluster_irradiance(
-        &self,
-        h: &Hierarchy,
-        c: usize,
-        b_of: &dyn Fn(usize) -> f64,
-        x: DVec3,
-        nx: DVec3,
-    ) -> f64 {
-        self.members(c)
-            .iter()
-            .map(|&p| {
-                let f =
-                    Self::point_factor(self.centroid[p], self.normal[p], self.part_area[p], x, nx);
-                if f == 0.0 {
-                    0.0
-                } else {
-                    f * b_of(h.roots[p])
-                }
-            })
-            .sum()
     }
 
     fn center(&self, h: &Hierarchy, n: Node) -> DVec3 {
@@ -637,52 +613,200 @@ pub struct Clustering {
     /// `links[into_cluster[c]..into_cluster[c + 1]]`.
     pub links: Vec<ClusterLink>,
     into_cluster: Vec<usize>,
+    /// The factors of every application, computed once ([`FactorTable`]); `None` where
+    /// they did not fit the memory allowed.
+    table: Option<FactorTable>,
+}
+
+/// The geometric factors of the cluster links (eqs. 60–63), fixed while the links are:
+/// per link, the terms (element, f) of [`Clustering::link_terms`]; per part, the terms
+/// (link, f) of [`Clustering::part_terms`]. Applying the links from the table is a
+/// sparse product instead of a kernel evaluation per term: on the 20 480-triangle room
+/// 17 million terms at each of the solves' ~110 iterations. The terms are the ones the
+/// application would compute, in the same order, so the sums are the same to the bit.
+#[derive(Clone, Debug)]
+struct FactorTable {
+    link_start: Vec<usize>,
+    link_element: Vec<u32>,
+    link_factor: Vec<f64>,
+    part_start: Vec<usize>,
+    part_link: Vec<u32>,
+    part_factor: Vec<f64>,
+}
+
+impl FactorTable {
+    fn build(c: &Clustering, h: &Hierarchy) -> FactorTable {
+        // Two passes over the rows in parallel: the number of terms of each, then the
+        // terms into their places; so the table is allocated once at its size, and is the
+        // same whatever the thread count.
+        fn flatten(
+            rows: usize,
+            row: impl Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
+        ) -> (Vec<usize>, Vec<u32>, Vec<f64>) {
+            let counts: Vec<usize> = (0..rows)
+                .into_par_iter()
+                .map(|i| {
+                    let mut n = 0;
+                    row(i, &mut |_, _| n += 1);
+                    n
+                })
+                .collect();
+            let mut start = Vec::with_capacity(rows + 1);
+            start.push(0);
+            for n in &counts {
+                start.push(start.last().expect("not empty") + n);
+            }
+            let total = start[rows];
+            let (mut index, mut factor) = (vec![0u32; total], vec![0.0f64; total]);
+            let mut slices = Vec::with_capacity(rows);
+            let (mut is, mut fs) = (&mut index[..], &mut factor[..]);
+            for &n in &counts {
+                let (i0, i1) = std::mem::take(&mut is).split_at_mut(n);
+                let (f0, f1) = std::mem::take(&mut fs).split_at_mut(n);
+                slices.push((i0, f0));
+                (is, fs) = (i1, f1);
+            }
+            slices
+                .into_par_iter()
+                .enumerate()
+                .for_each(|(i, (is, fs))| {
+                    let mut k = 0;
+                    row(i, &mut |j, f| {
+                        is[k] = j;
+                        fs[k] = f;
+                        k += 1;
+                    });
+                });
+            (start, index, factor)
+        }
+        let links = (c.links.len(), |j: usize, t: &mut dyn FnMut(u32, f64)| {
+            c.link_terms(h, &c.links[j], |e, f| t(e as u32, f))
+        });
+        let parts = (
+            c.tree.order.len(),
+            |p: usize, t: &mut dyn FnMut(u32, f64)| c.part_terms(h, p, |j, f| t(j as u32, f)),
+        );
+        let (link_start, link_element, link_factor) = flatten(links.0, links.1);
+        let (part_start, part_link, part_factor) = flatten(parts.0, parts.1);
+        FactorTable {
+            link_start,
+            link_element,
+            link_factor,
+            part_start,
+            part_link,
+            part_factor,
+        }
+    }
+
+    /// Bytes of a table of `terms` terms over `rows` rows.
+    fn bytes_for(terms: usize, rows: usize) -> u64 {
+        (terms * (std::mem::size_of::<u32>() + std::mem::size_of::<f64>())
+            + (rows + 2) * std::mem::size_of::<usize>()) as u64
+    }
+
+    fn bytes(&self) -> u64 {
+        Self::bytes_for(
+            self.link_factor.len() + self.part_factor.len(),
+            self.link_start.len() + self.part_start.len() - 2,
+        )
+    }
 }
 
 impl Clustering {
-    pub fn new(tree: ClusterTree, mut links: Vec<ClusterLink>) -> Clustering {
+    /// The clustered part of the operator with the links `links`; its factor table
+    /// ([`Clustering::table_bytes`]) is built when it needs at most `table_budget` bytes,
+    /// and the factors are computed at every application otherwise (the same numbers).
+    pub fn new(
+        tree: ClusterTree,
+        mut links: Vec<ClusterLink>,
+        h: &Hierarchy,
+        table_budget: u64,
+    ) -> Clustering {
         links.sort_by_key(|l| (l.recv, l.src));
         let into_cluster = (0..=tree.clusters.len())
             .map(|c| links.partition_point(|l| l.recv < Node::Cluster(c)))
             .collect();
-        Clustering {
+        let mut c = Clustering {
             tree,
             links,
             into_cluster,
+            table: None,
+        };
+        // The table's indices are u32.
+        let indexable = h.len() <= u32::MAX as usize && c.links.len() <= u32::MAX as usize;
+        if indexable && c.table_bytes() <= table_budget {
+            c.table = Some(FactorTable::build(&c, h));
         }
+        c
     }
 
     fn links_into_cluster(&self, c: usize) -> &[ClusterLink] {
         &self.links[self.into_cluster[c]..self.into_cluster[c + 1]]
     }
 
-    /// What link l delivers (before its factor k): into an element, the irradiance at its
-    /// centroid; into a cluster with a cluster source, the irradiance at the receiver's
-    /// centre at normal incidence (its members then take their own cosine toward the
-    /// source's centre); into a cluster with an element source, the element's radiosity
-    /// (its members then take their own point factor, `ClusterTree::point_factor`).
-    fn link_value(&self, h: &Hierarchy, l: &ClusterLink, b_of: &dyn Fn(usize) -> f64) -> f64 {
+    /// An upper bound on the bytes of the factor table: one term per member of each
+    /// link's source cluster and one per link into each cluster above each part.
+    pub fn table_bytes(&self) -> u64 {
+        let sources: usize = self
+            .links
+            .iter()
+            .map(|l| match l.src {
+                Node::Cluster(c) => self.tree.members(c).len(),
+                Node::Element(_) => 1,
+            })
+            .sum();
+        let parts: usize = (0..self.tree.order.len())
+            .map(|p| {
+                let mut n = 0;
+                let mut c = self.tree.parent_of_part[p];
+                while let Some(ci) = c {
+                    n += self.links_into_cluster(ci).len();
+                    c = self.tree.clusters[ci].parent;
+                }
+                n
+            })
+            .sum();
+        FactorTable::bytes_for(sources + parts, self.links.len() + self.tree.order.len())
+    }
+
+    /// The terms (element, f) of what link l delivers before its factor k, Σ f·B_I(element)
+    /// over the terms with f ≠ 0: into an element, the irradiance at its centroid; into a
+    /// cluster with a cluster source, the irradiance at the receiver's centre at normal
+    /// incidence (its members then take their own cosine toward the source's centre); into
+    /// a cluster with an element source, the element's radiosity (f = 1; its members then
+    /// take their own point factor, `ClusterTree::point_factor`). Each term of a cluster
+    /// source is one member, at its root element.
+    fn link_terms(&self, h: &Hierarchy, l: &ClusterLink, mut term: impl FnMut(usize, f64)) {
         let tree = &self.tree;
-        match (l.recv, l.src) {
+        let (x, nx, c) = match (l.recv, l.src) {
             (Node::Element(r), Node::Cluster(c)) => {
-                let x = h.elements[r].region.centroid();
-                tree.cluster_irradiance(h, c, b_of, x, h.normal(r))
+                (h.elements[r].region.centroid(), h.normal(r), c)
             }
             (Node::Cluster(a), Node::Cluster(c)) => {
                 let x = tree.clusters[a].center;
-                let toward = (tree.clusters[c].center - x).normalize_or_zero();
-                tree.cluster_irradiance(h, c, b_of, x, toward)
+                (x, (tree.clusters[c].center - x).normalize_or_zero(), c)
             }
-            (_, Node::Element(e)) => b_of(e),
+            (_, Node::Element(e)) => return term(e, 1.0),
+        };
+        for &p in tree.members(c) {
+            let f = ClusterTree::point_factor(
+                tree.centroid[p],
+                tree.normal[p],
+                tree.part_area[p],
+                x,
+                nx,
+            );
+            if f != 0.0 {
+                term(h.roots[p], f);
+            }
         }
     }
 
-    /// ρ_h E part `p` gets through the links into the clusters above it (eqs. 61–62),
-    /// `value_of(j)` what link j delivers ([`Clustering::link_value`] times its k).
-    fn reflected_into_part(&self, h: &Hierarchy, p: usize, value_of: &dyn Fn(usize) -> f64) -> f64 {
+    /// The terms (link j, f) of the irradiance part `p` gets through the links into the
+    /// clusters above it, Σ f·(what link j delivers, times its k) (eqs. 61–62), f > 0.
+    fn part_terms(&self, h: &Hierarchy, p: usize, mut term: impl FnMut(usize, f64)) {
         let tree = &self.tree;
         let (x, n) = (tree.centroid[p], tree.normal[p]);
-        let mut e = 0.0;
         let mut c = tree.parent_of_part[p];
         while let Some(ci) = c {
             let start = self.into_cluster[ci];
@@ -698,12 +822,44 @@ impl Clustering {
                     }
                 };
                 if f > 0.0 {
-                    e += value_of(start + j) * f;
+                    term(start + j, f);
                 }
             }
             c = tree.clusters[ci].parent;
         }
-        tree.albedo[p] * e
+    }
+
+    /// What link j delivers before its factor k ([`Clustering::link_terms`]), from the
+    /// table when there is one.
+    fn link_value(&self, h: &Hierarchy, j: usize, b_of: &dyn Fn(usize) -> f64) -> f64 {
+        let mut v = 0.0;
+        match &self.table {
+            Some(t) => {
+                let r = t.link_start[j]..t.link_start[j + 1];
+                for (&e, &f) in t.link_element[r.clone()].iter().zip(&t.link_factor[r]) {
+                    v += f * b_of(e as usize);
+                }
+            }
+            None => self.link_terms(h, &self.links[j], |e, f| v += f * b_of(e)),
+        }
+        v
+    }
+
+    /// ρ_h E part `p` gets through the links into the clusters above it (eqs. 61–62,
+    /// [`Clustering::part_terms`]), `value_of(j)` what link j delivers
+    /// ([`Clustering::link_value`] times its k).
+    fn reflected_into_part(&self, h: &Hierarchy, p: usize, value_of: &dyn Fn(usize) -> f64) -> f64 {
+        let mut e = 0.0;
+        match &self.table {
+            Some(t) => {
+                let r = t.part_start[p]..t.part_start[p + 1];
+                for (&j, &f) in t.part_link[r.clone()].iter().zip(&t.part_factor[r]) {
+                    e += value_of(j as usize) * f;
+                }
+            }
+            None => self.part_terms(h, p, |j, f| e += value_of(j) * f),
+        }
+        self.tree.albedo[p] * e
     }
 
     /// Adds the cluster links' transfer to `g` (what every element gathered, before the
@@ -715,7 +871,8 @@ impl Clustering {
         let values: Vec<f64> = self
             .links
             .par_iter()
-            .map(|l| l.k * self.link_value(h, l, &b_of))
+            .enumerate()
+            .map(|(j, l)| l.k * self.link_value(h, j, &b_of))
             .collect();
         for (l, v) in self.links.iter().zip(&values) {
             if let Node::Element(e) = l.recv {
@@ -739,24 +896,29 @@ impl Clustering {
         let mut e = Some(leaf);
         let mut root = leaf;
         while let Some(el) = e {
-            for l in self.links_into(Node::Element(el)) {
-                s += l.k * self.link_value(h, l, b_of);
+            let n = Node::Element(el);
+            let lo = self.links.partition_point(|l| l.recv < n);
+            let hi = self.links.partition_point(|l| l.recv <= n);
+            for j in lo..hi {
+                s += self.links[j].k * self.link_value(h, j, b_of);
             }
             root = el;
             e = h.elements[el].parent;
         }
         let part = h.elements[root].part;
-        let value_of = |j: usize| {
-            let l = &self.links[j];
-            l.k * self.link_value(h, l, b_of)
-        };
+        let value_of = |j: usize| self.links[j].k * self.link_value(h, j, b_of);
         s + self.reflected_into_part(h, part, &value_of)
     }
 
-    fn links_into(&self, n: Node) -> &[ClusterLink] {
-        let lo = self.links.partition_point(|l| l.recv < n);
-        let hi = self.links.partition_point(|l| l.recv <= n);
-        &self.links[lo..hi]
+    /// Drops the factor table (the links are applied as before, computing the factors):
+    /// for an operator kept after its solve.
+    pub fn drop_table(&mut self) {
+        self.table = None;
+    }
+
+    /// Bytes of the factor table (0 without one).
+    pub fn table_bytes_used(&self) -> u64 {
+        self.table.as_ref().map_or(0, FactorTable::bytes)
     }
 
     /// Bytes of the tree and the links, for the memory estimate.

@@ -202,7 +202,7 @@ impl Operator for HierarchicalOperator {
     fn memory_bytes(&self) -> u64 {
         Self::bytes_for(self.links.len(), self.hierarchy.len())
             + self.clustering.as_ref().map_or(0, |c| {
-                Clustering::bytes_for(c.links.len(), c.tree.order.len())
+                Clustering::bytes_for(c.links.len(), c.tree.order.len()) + c.table_bytes_used()
             })
     }
 }

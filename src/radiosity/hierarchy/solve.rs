@@ -611,10 +611,19 @@ fn solve_levels(
             stats.link_seconds += t0.elapsed().as_secs_f64();
             check_cancelled(progress)?;
 
-            // Solve on the current leaves.
-            let clustering = tree
-                .as_ref()
-                .map(|t| Clustering::new(t.clone(), all_cluster_links.clone()));
+            // Solve on the current leaves. The last cycle's factor table goes first: it is
+            // not applied again, and two need not be held at once.
+            if let Some(c) = last.as_mut().and_then(|l| l.0.clustering.as_mut()) {
+                c.drop_table();
+            }
+            let clustering = tree.as_ref().map(|t| {
+                Clustering::new(
+                    t.clone(),
+                    all_cluster_links.clone(),
+                    &hier,
+                    limit.saturating_sub(need),
+                )
+            });
             let op = HierarchicalOperator::with_clusters(
                 hier,
                 std::mem::take(&mut all_links),
@@ -638,7 +647,7 @@ fn solve_levels(
             hier = op.hierarchy.clone();
             last = Some((op, b, report));
         }
-        let (op, rhs, report) = last.expect("at least one cycle");
+        let (mut op, rhs, report) = last.expect("at least one cycle");
         let leaf_radiosity = op.leaf_values(&report.x);
         stats.elements = op.hierarchy.len();
         stats.leaves = op.leaves.len();
@@ -668,6 +677,10 @@ fn solve_levels(
         check_cancelled(progress)?;
         let gather_seconds = t1.elapsed().as_secs_f64();
         let patch_radiosity = patch_means(scene, &op, &leaf_radiosity);
+        // The solution keeps its operator, not the table the solver applied it with.
+        if let Some(c) = op.clustering.as_mut() {
+            c.drop_table();
+        }
         scene.check_finite(&patch_radiosity, "patch", "the solved radiosity")?;
         scene.check_finite(&detectors, "detector", "the solved irradiance")?;
         solutions.push(HierSolution {
