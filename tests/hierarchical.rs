@@ -635,3 +635,53 @@ fn block_rows_read_split_links_as_apply_does() {
         }
     }
 }
+
+/// Faint links (links.rs `FAINT`): a link the oracle estimates below FAINT of its
+/// threshold is integrated by one Gauss rule per end. The documented claim is that its
+/// error stays below FAINT·ε·Φ of transferred flux. Every faint link of a clustered solve
+/// is integrated again by the link rules, and its flux error A_r·|ΔK₀₀|·B_s,I (B_s the
+/// solved radiosity) must stay within that budget. The fraction is raised so that these
+/// small scenes have faint links (at FAINT = 1e-5 their parts are too far apart or too
+/// bright); the claim is the same for any fraction. The budget is not met by construction
+/// (the oracle estimates ρF at 25 point pairs), so the test can fail: on the furniture
+/// room, the pairs whose 25 estimates are all 0, if made faint, err by up to 7·10⁴ times
+/// their budget.
+#[test]
+fn faint_links_err_by_less_than_their_budget() {
+    use polarad::radiosity::hierarchy::links::{split_block, Context, FAINT};
+    let check = |path: &str, faint: f64, at_least: usize| {
+        let s = Scene::load(Path::new(path), &[]).unwrap();
+        let eps = 1e-4;
+        let h = HierOptions {
+            eps,
+            clusters: hierarchy::ClusterMode::On,
+            faint,
+            ..Default::default()
+        };
+        assert!(FAINT < h.faint);
+        let sol = hierarchy::solve(&s, &opts(), &h, &Silent).unwrap();
+        let op = &sol.operator;
+        let hier = &op.hierarchy;
+        let b = hier.pull(&op.leaves, &sol.leaf_radiosity);
+        let ctx = Context::new(&s, opts().polarization, &h.link_accuracy, h.importance).clustered();
+        let budget = h.faint * eps * s.total_flux();
+        let (mut n, mut worst) = (0, 0.0f64);
+        for l in op.links.iter().filter(|l| l.faint) {
+            let (full, _, _) = split_block(&ctx, hier, l.recv, l.src, l.visibility, false);
+            let err = hier.elements[l.recv].area
+                * (full.intensity() - l.block.intensity()).abs()
+                * b[l.src][0].abs();
+            worst = worst.max(err / budget);
+            n += 1;
+        }
+        assert!(n >= at_least, "{path}: {n} faint links");
+        assert!(
+            worst <= 1.0,
+            "{path}: a faint link errs by {worst} of its budget"
+        );
+    };
+    // Measured: 156 faint links, the worst at 0.072 of its budget.
+    check("tests/fixtures/boulder80_room.toml", 1e-2, 100);
+    // Measured: 6 faint links, the worst at 0.0015.
+    check("scenes/furniture_room.toml", 1e-3, 1);
+}

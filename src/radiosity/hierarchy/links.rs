@@ -151,6 +151,9 @@ pub struct Link {
     /// With `split`: the relative slope G of the transfer across the source (eq. 58,
     /// 1/m, in the source's plane), fitted to the β_c; zero without a split.
     pub slope: [f64; 3],
+    /// Whether the oracle estimated the link's transfer below [`FAINT`] of its threshold,
+    /// so that its block is integrated by the faint rules ([`Context::faint_accuracy`]).
+    pub faint: bool,
 }
 
 impl Link {
@@ -197,10 +200,21 @@ pub struct Refinement {
     pub eps: f64,
 }
 
+/// A pair the oracle linked, before its block is integrated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pair {
+    pub recv: usize,
+    pub src: usize,
+    /// The estimated visibility fraction ([`Link::visibility`]).
+    pub visibility: f64,
+    /// [`Link::faint`].
+    pub faint: bool,
+}
+
 /// The oracle's decision for a candidate pair.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Decision {
-    Link { visibility: f64 },
+    Link { visibility: f64, faint: bool },
     SplitRecv,
     SplitSrc,
 }
@@ -222,6 +236,30 @@ pub const SHADOWED_CELLS_PER_BLOCK: u64 = 1024;
 /// and +0.036% (0.095%).
 pub const CLUSTERED_SHADOWED_CELLS: u64 = 256;
 
+/// A link whose largest estimated transfer A_r·max ρF·|B_s,I| (the oracle's 5 × 5 point
+/// pairs, [`decide`]) is below this fraction of its threshold (ε·Φ, times eq. 64's
+/// factor) is *faint*: its block is integrated by [`Context::faint_accuracy`], one Gauss
+/// rule over each end with no adaptive splitting, instead of the link rules (whose cells
+/// resolve the kernel of touching elements to ~1e-6). Even an error of the size of its
+/// whole transfer stays below FAINT·ε·Φ.
+///
+/// On the 20 480-triangle room the links between adjacent, almost coplanar triangles of
+/// the mesh carry almost nothing (60 000 of its 64 000 touching pairs less than 1e-5 of
+/// their threshold) and took 60% of the linking's source cells: faint, the linking took
+/// 19–20 s instead of 41–44 s, the detectors moved by less than 5e-7. The fraction must be
+/// small because faint links are many and the one-rule integral underestimates a peaked
+/// kernel (Gauss rules do), so their errors add up: with 1e-3 the office at ε = 1e-3 moved
+/// by −0.08% on its floor line, with 1e-5 by less than 1e-8, for the same time on the
+/// boulder room. A pair whose 25 estimates are all 0 is never faint: then the estimate says
+/// nothing (on the furniture room such pairs, integrated by one rule, moved the detectors
+/// by −0.06%).
+pub const FAINT: f64 = 1e-5;
+
+/// Gauss order on the receiving end of a faint link ([`FAINT`]): 3 × 3 points (a
+/// sector wider than a right angle takes one rule per quarter). The source end takes the
+/// order of its distance/size ratio, or 6 where the rules would split it.
+pub const FAINT_ORDER: usize = 3;
+
 /// Everything the oracle and the block integrals read.
 pub struct Context<'a> {
     pub scene: &'a Scene,
@@ -231,6 +269,10 @@ pub struct Context<'a> {
     /// `accuracy` with the refinement budget of a link integrated with visibility
     /// ([`SHADOWED_CELLS_PER_BLOCK`]).
     pub shadowed_accuracy: Accuracy,
+    /// The rules of a faint link ([`FAINT`]): no splitting on either end, order
+    /// [`FAINT_ORDER`] on the receiver, and Θ tested at every Gauss point when
+    /// visibility is in doubt (no shadow-edge cells, no probe).
+    pub faint_accuracy: Accuracy,
     /// Material of each part.
     pub part_material: Vec<usize>,
     /// Whether the 16 visibility rays of a pair count its mutually facing point pairs
@@ -243,6 +285,8 @@ pub struct Context<'a> {
     pub front_detectors: Vec<Vec<usize>>,
     /// The scene's area A of eq. 64.
     pub total_area: f64,
+    /// [`FAINT`] (0: no link is faint).
+    pub faint: f64,
 }
 
 impl<'a> Context<'a> {
@@ -282,11 +326,21 @@ impl<'a> Context<'a> {
                     .min(SHADOWED_CELLS_PER_BLOCK / 4),
                 ..*accuracy
             },
+            faint_accuracy: Accuracy {
+                max_inner_depth: 0,
+                max_outer_depth: 0,
+                outer_leaf_order: FAINT_ORDER,
+                max_shadow_depth: 0,
+                min_shadow_depth: 0,
+                shadow_probe: 0,
+                ..*accuracy
+            },
             part_material,
             facing_visibility: false,
             importance,
             front_detectors,
             total_area: scene.total_area(),
+            faint: FAINT,
         }
     }
 
@@ -485,7 +539,12 @@ fn decide(
         let err =
             scale * ((g_max - g_min) + if partial { g_mean } else { 0.0 }) + er.area * g_mean * db;
         if err <= threshold || (!can_r && !can_s) {
-            return Decision::Link { visibility: vis };
+            return Decision::Link {
+                visibility: vis,
+                // Only where the estimate says something: all 25 kernels zero (points
+                // that miss each other's hemispheres) or no radiosity yet is no estimate.
+                faint: g_max > 0.0 && scale > 0.0 && scale * g_max < ctx.faint * threshold,
+            };
         }
     }
     if can_r && (er.area >= es.area || !can_s) {
@@ -504,7 +563,7 @@ pub fn refine_pairs(
     mut candidates: Vec<(usize, usize)>,
     b_node: &mut Vec<Stokes>,
     threshold: f64,
-) -> Vec<(usize, usize, f64)> {
+) -> Vec<Pair> {
     let mut linked = Vec::new();
     let mut factors = Vec::new();
     while !candidates.is_empty() {
@@ -521,7 +580,12 @@ pub fn refine_pairs(
         let mut next = Vec::new();
         for (&(r, s), d) in candidates.iter().zip(decisions) {
             match d {
-                Decision::Link { visibility } => linked.push((r, s, visibility)),
+                Decision::Link { visibility, faint } => linked.push(Pair {
+                    recv: r,
+                    src: s,
+                    visibility,
+                    faint,
+                }),
                 Decision::SplitRecv => {
                     for c in split_with_estimate(h, b_node, r) {
                         if facing(h, c, s) {
@@ -577,18 +641,19 @@ pub fn needs_refinement(
 
 /// The block of each linked pair (in parallel, collected in order); zero blocks are
 /// dropped.
-pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -> Vec<Link> {
+pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[Pair]) -> Vec<Link> {
     pairs
         .par_iter()
-        .filter_map(|&(r, s, visibility)| {
-            let (block, split, slope) = split_block(ctx, h, r, s, visibility);
+        .filter_map(|p| {
+            let (block, split, slope) = split_block(ctx, h, p.recv, p.src, p.visibility, p.faint);
             (!block.is_zero()).then_some(Link {
-                recv: r,
-                src: s,
+                recv: p.recv,
+                src: p.src,
                 block,
-                visibility,
+                visibility: p.visibility,
                 split,
                 slope,
+                faint: p.faint,
             })
         })
         .collect()
@@ -599,7 +664,7 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[(usize, usize, f64)]) -
 pub fn split_new_sources(ctx: &Context, h: &Hierarchy, links: &mut [Link]) {
     links.par_iter_mut().for_each(|l| {
         if l.split.is_none() && h.elements[l.src].children.is_some() {
-            let (block, split, slope) = split_block(ctx, h, l.recv, l.src, l.visibility);
+            let (block, split, slope) = split_block(ctx, h, l.recv, l.src, l.visibility, l.faint);
             l.block = block;
             l.split = split;
             l.slope = slope;
@@ -619,11 +684,12 @@ pub fn split_block(
     r: usize,
     s: usize,
     visibility: f64,
+    faint: bool,
 ) -> (Block, Option<[f64; 4]>, [f64; 3]) {
     let Some(children) = h.elements[s].children else {
-        return (block(ctx, h, r, s, visibility), None, [0.0; 3]);
+        return (block(ctx, h, r, s, visibility, faint), None, [0.0; 3]);
     };
-    let parts = children.map(|c| block(ctx, h, r, c, visibility));
+    let parts = children.map(|c| block(ctx, h, r, c, visibility, faint));
     let total: f64 = parts.iter().map(Block::intensity).sum();
     // A child covered whole gives Intensity(0) even into a polarizing receiver: the sum
     // takes the widest of the children's forms.
@@ -687,7 +753,14 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 /// at ε = 1e-3, not understood: README). The oracle
 /// counts a partial link's whole transfer as its error, so penumbrae are refined by
 /// splitting elements, not by the integral.
-pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) -> Block {
+pub fn block(
+    ctx: &Context,
+    h: &Hierarchy,
+    r: usize,
+    s: usize,
+    visibility: f64,
+    faint: bool,
+) -> Block {
     let (er, es) = (&h.elements[r], &h.elements[s]);
     let (ron, son) = ([er.part], [es.part]);
     let material = ctx.material_of(h, r);
@@ -712,7 +785,9 @@ pub fn block(ctx: &Context, h: &Hierarchy, r: usize, s: usize, visibility: f64) 
     if uncover == 0.0 {
         return Block::Intensity(0.0); // all covered: dropped by `make_links`
     }
-    let accuracy = if check {
+    let accuracy = if faint {
+        &ctx.faint_accuracy
+    } else if check {
         &ctx.shadowed_accuracy
     } else {
         ctx.accuracy

@@ -54,6 +54,9 @@ pub struct HierOptions {
     pub gather_factor: f64,
     /// Whether parts are grouped into clusters ([`super::clusters`]).
     pub clusters: ClusterMode,
+    /// [`links::FAINT`]: links estimated below this fraction of their threshold are
+    /// integrated by one Gauss rule per end; 0 integrates every link by the link rules.
+    pub faint: f64,
     /// c of docs/model.md eq. 64: a link may change a detector's irradiance by at most
     /// c · ε · Φ / A (A the scene's area), besides carrying at most ε · Φ
     /// ([`links::detector_factor`]); 0 turns the detector test off.
@@ -146,6 +149,7 @@ impl Default for HierOptions {
             gather_factor: 1.0,
             clusters: ClusterMode::Auto,
             importance: DEFAULT_IMPORTANCE,
+            faint: links::FAINT,
         }
     }
 }
@@ -324,7 +328,8 @@ fn solve_levels(
     let clustered = h.clusters.applies(scene.parts.len());
     check_parts(scene, clustered)?;
     check_depths(scene, opts, h)?;
-    let ctx = Context::new(scene, opts.polarization, &h.link_accuracy, h.importance);
+    let mut ctx = Context::new(scene, opts.polarization, &h.link_accuracy, h.importance);
+    ctx.faint = h.faint;
     let ctx = if clustered { ctx.clustered() } else { ctx };
     let mut hier = Hierarchy::new(scene, h.max_depth);
     // Clustered, the up-front split stops at the size of the largest part's min-depth
