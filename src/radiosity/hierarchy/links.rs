@@ -474,7 +474,9 @@ pub fn detector_factors(ctx: &Context, h: &Hierarchy, mut known: Vec<f64>) -> Ve
 }
 
 /// The oracle (see the module documentation). `b_node` is the current radiosity
-/// estimate of every element, `factors` its [`detector_factor`] (eq. 64).
+/// estimate of every element, `factors` its [`detector_factor`] (eq. 64); a kept link
+/// passes its `known_visibility` instead of casting the 16 rays again.
+#[allow(clippy::too_many_arguments)]
 fn decide(
     ctx: &Context,
     h: &Hierarchy,
@@ -483,6 +485,7 @@ fn decide(
     b_node: &[Stokes],
     factors: &[f64],
     threshold: f64,
+    known_visibility: Option<f64>,
 ) -> Decision {
     let (er, es) = (&h.elements[r], &h.elements[s]);
     // Point-to-element form factor estimates F(p → s) = cos_p cos_q A_s / (π d² + A_s)
@@ -532,7 +535,8 @@ fn decide(
     // without it is split without casting its 16 rays (the same decision either way).
     let split_anyway = err_smooth > threshold && (can_r || can_s);
     if !split_anyway {
-        let vis = visibility(ctx, h, r, s);
+        // A kept link's pair has the visibility it was linked with (the same rays).
+        let vis = known_visibility.unwrap_or_else(|| visibility(ctx, h, r, s));
         let partial = vis > 0.0 && vis < 1.0;
         // As err_smooth with the partial term inside the product: never below err_smooth
         // (rounding is monotonic), the formula the links were always decided by.
@@ -574,7 +578,7 @@ pub fn refine_pairs(
             let fs: &[f64] = &factors;
             candidates
                 .par_iter()
-                .map(|&(r, s)| decide(ctx, hh, r, s, bn, fs, threshold))
+                .map(|&(r, s)| decide(ctx, hh, r, s, bn, fs, threshold, None))
                 .collect()
         };
         let mut next = Vec::new();
@@ -634,7 +638,16 @@ pub fn needs_refinement(
     threshold: f64,
 ) -> bool {
     !matches!(
-        decide(ctx, h, l.recv, l.src, b_node, factors, threshold),
+        decide(
+            ctx,
+            h,
+            l.recv,
+            l.src,
+            b_node,
+            factors,
+            threshold,
+            Some(l.visibility)
+        ),
         Decision::Link { .. }
     )
 }
