@@ -17,7 +17,7 @@ use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
 use crate::geom::bvh::Occluders;
 use crate::geom::region::Region;
-use crate::optics::stokes::Stokes;
+use crate::optics::stokes::{Mueller, Stokes};
 use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::assembly::{
     point_from_source, point_from_source_among, Accuracy, Receiver, Source,
@@ -458,6 +458,7 @@ fn solve_levels(
     // 20 480-triangle room the second pass over 87 000 leaves took about 7 of 118 s).
     let mut lum_trial: Vec<Option<f64>> = Vec::new();
     let mut solutions = Vec::with_capacity(levels.len());
+    let mut gather_cache = vec![GatherCache::default(); scene.detectors.len()];
     for (level, &eps) in levels.iter().enumerate() {
         let threshold = eps * total_flux;
         let start_leaves = hier.leaves();
@@ -676,8 +677,15 @@ fn solve_levels(
         let t1 = Instant::now();
         progress.begin("gather", scene.detectors.len() as u64, "detectors");
         let gather_tol = h.gather_factor * eps * total_flux / scene.total_area();
-        let (detectors, gather_bound, gather_transfers) =
-            gather(scene, &op, &leaf_radiosity, opts, gather_tol, progress);
+        let (detectors, gather_bound, gather_transfers) = gather(
+            scene,
+            &op,
+            &leaf_radiosity,
+            opts,
+            gather_tol,
+            &mut gather_cache,
+            progress,
+        );
         progress.end();
         check_cancelled(progress)?;
         let gather_seconds = t1.elapsed().as_secs_f64();
@@ -720,6 +728,7 @@ fn gather(
     b: &[Stokes],
     opts: &Options,
     tol: f64,
+    cache: &mut [GatherCache],
     progress: &dyn Progress,
 ) -> (Vec<Stokes>, Vec<f64>, u64) {
     let geom = &scene.geometry;
@@ -745,10 +754,12 @@ fn gather(
     let unpolarized: Vec<bool> = (0..scene.parts.len())
         .map(|p| scene.part_material(p).radiates_unpolarized())
         .collect();
+    let per_detector = GATHER_CACHE_ENTRIES / scene.detectors.len().max(1);
     let per: Vec<(Stokes, f64, u64)> = scene
         .detectors
         .par_iter()
-        .map(|d| {
+        .zip(cache.par_iter_mut())
+        .map(|(d, cache)| {
             if progress.cancelled() {
                 return (Stokes::zeros(), 0.0, 0); // discarded: solve returns Error::Cancelled
             }
@@ -768,7 +779,9 @@ fn gather(
                     .collect()
             };
             let response = Response::DetectorIn(scene.frame_of(d));
-            let mut e = detector_direct(scene, d, opts.polarization, &opts.accuracy);
+            let mut e = *cache.direct.get_or_insert_with(|| {
+                detector_direct(scene, d, opts.polarization, &opts.accuracy)
+            });
             let (mut bound, mut transfers) = (0.0, 0u64);
             // Depth first, children in order: the same cut and the same sum order for
             // any thread count.
@@ -790,28 +803,38 @@ fn gather(
                         continue;
                     }
                 }
-                let on = [part];
-                let src = Source {
-                    region: element.region,
-                    normal: hier.normal(el),
-                    tangent: hier.tangent(el),
-                    on: &on,
-                    unpolarized: unpolarized[part],
+                let g = match cache.transfers.get(&el) {
+                    Some(g) => *g,
+                    None => {
+                        let on = [part];
+                        let src = Source {
+                            region: element.region,
+                            normal: hier.normal(el),
+                            tangent: hier.tangent(el),
+                            on: &on,
+                            unpolarized: unpolarized[part],
+                        };
+                        // The element's mean radiosity leaves its exposed part only (eq. 57).
+                        let uncover =
+                            links::uncover_factor(geom, &on, &element.region, element.area);
+                        if uncover == 0.0 {
+                            continue;
+                        }
+                        let g = point_from_source(
+                            &recv,
+                            response,
+                            opts.polarization,
+                            &src,
+                            geom,
+                            !clear[part],
+                            &gacc,
+                        ) * uncover;
+                        if cache.transfers.len() < per_detector {
+                            cache.transfers.insert(el, g);
+                        }
+                        g
+                    }
                 };
-                // The element's mean radiosity leaves its exposed part only (eq. 57).
-                let uncover = links::uncover_factor(geom, &on, &element.region, element.area);
-                if uncover == 0.0 {
-                    continue;
-                }
-                let g = point_from_source(
-                    &recv,
-                    response,
-                    opts.polarization,
-                    &src,
-                    geom,
-                    !clear[part],
-                    &gacc,
-                ) * uncover;
                 transfers += 1;
                 bound += spread[el] * g[(0, 0)].abs();
                 e += g * b_node[el];
@@ -824,6 +847,21 @@ fn gather(
     let bound = per.iter().map(|x| x.1).collect();
     (per.into_iter().map(|x| x.0).collect(), bound, transfers)
 }
+
+/// What one detector's gather computed at a level, for the next: the luminaires' direct
+/// term and the transfer G_d,e of each element it gathered from. Both are functions of
+/// the geometry alone (elements are only ever appended, never changed), so a level that
+/// gathers from the same element reads the same numbers instead of integrating again.
+#[derive(Clone, Debug, Default)]
+struct GatherCache {
+    direct: Option<Stokes>,
+    transfers: std::collections::HashMap<usize, Mueller>,
+}
+
+/// The most transfers the gather caches keep over all detectors (about 150 bytes each:
+/// at most ~600 MB); beyond it the further transfers are integrated at every level. The
+/// 20 480-triangle room's two levels gather about 10⁶ transfers each.
+const GATHER_CACHE_ENTRIES: usize = 1 << 22;
 
 /// Per scene patch, the mean of the leaves over it, by 4 × 4 midpoint samples of the
 /// patch (each located in its part's tree): the area-weighted average of the leaves
@@ -880,4 +918,58 @@ pub fn solve_with_error(
         .map(|((a, b), g)| (a - b).abs() * ERR_FACTOR + Stokes::repeat(*g))
         .collect();
     Ok((fine, err, coarse))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::Silent;
+
+    /// The gather caches (`GatherCache`) hold functions of the geometry only: a gather
+    /// that reads the transfers a coarser cut cached gives the same detectors, bounds and
+    /// counts to the bit as one that integrates them all afresh. It can fail: a cache keyed
+    /// by anything less than the element (its part, say) hands one element another's G.
+    #[test]
+    fn a_gather_from_cached_transfers_is_the_same_to_the_bit() {
+        let scene = Scene::load(
+            std::path::Path::new("tests/fixtures/boulder80_room.toml"),
+            &[],
+        )
+        .unwrap();
+        let opts = Options {
+            solver: crate::radiosity::solvers::SolverKind::Jacobi,
+            ..Default::default()
+        };
+        let h = HierOptions {
+            eps: 1e-3,
+            ..Default::default()
+        };
+        let sol = solve(&scene, &opts, &h, &Silent).unwrap();
+        let tol = h.gather_factor * h.eps * scene.total_flux() / scene.total_area();
+        let run = |tol: f64, cache: &mut [GatherCache]| {
+            gather(
+                &scene,
+                &sol.operator,
+                &sol.leaf_radiosity,
+                &opts,
+                tol,
+                cache,
+                &Silent,
+            )
+        };
+        let fresh = run(
+            tol,
+            &mut vec![GatherCache::default(); scene.detectors.len()],
+        );
+        let mut cache = vec![GatherCache::default(); scene.detectors.len()];
+        let coarse = run(16.0 * tol, &mut cache);
+        let cached: usize = cache.iter().map(|c| c.transfers.len()).sum();
+        assert!(cached > 100, "{cached} transfers cached");
+        // The coarser cut is another sum: the comparison is not of two equal runs.
+        assert!(coarse.0 != fresh.0);
+        let again = run(tol, &mut cache);
+        assert!(again.0 == fresh.0, "detectors differ");
+        assert!(again.1 == fresh.1, "bounds differ");
+        assert_eq!(again.2, fresh.2);
+    }
 }
