@@ -626,79 +626,91 @@ pub struct Clustering {
 /// application would compute, in the same order, so the sums are the same to the bit.
 #[derive(Clone, Debug)]
 struct FactorTable {
-    link_start: Vec<usize>,
-    link_element: Vec<u32>,
-    link_factor: Vec<f64>,
-    part_start: Vec<usize>,
-    part_link: Vec<u32>,
-    part_factor: Vec<f64>,
+    /// Per link: (root element, f).
+    links: Rows,
+    /// Per part: (link, f).
+    parts: Rows,
+}
+
+/// Rows of (index, factor) terms, row i at `start[i]..start[i + 1]`.
+#[derive(Clone, Debug)]
+struct Rows {
+    start: Vec<usize>,
+    index: Vec<u32>,
+    factor: Vec<f64>,
+}
+
+impl Rows {
+    /// Two passes over the rows in parallel: the number of terms of each, then the terms
+    /// into their places; so the rows are allocated once at their size, and are the same
+    /// whatever the thread count.
+    fn build(rows: usize, row: impl Fn(usize, &mut dyn FnMut(u32, f64)) + Sync) -> Rows {
+        let counts: Vec<usize> = (0..rows)
+            .into_par_iter()
+            .map(|i| {
+                let mut n = 0;
+                row(i, &mut |_, _| n += 1);
+                n
+            })
+            .collect();
+        let mut start = Vec::with_capacity(rows + 1);
+        start.push(0);
+        for n in &counts {
+            start.push(start.last().expect("not empty") + n);
+        }
+        let total = start[rows];
+        let (mut index, mut factor) = (vec![0u32; total], vec![0.0f64; total]);
+        let mut slices = Vec::with_capacity(rows);
+        let (mut is, mut fs) = (&mut index[..], &mut factor[..]);
+        for &n in &counts {
+            let (i0, i1) = std::mem::take(&mut is).split_at_mut(n);
+            let (f0, f1) = std::mem::take(&mut fs).split_at_mut(n);
+            slices.push((i0, f0));
+            (is, fs) = (i1, f1);
+        }
+        slices
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(i, (is, fs))| {
+                let mut k = 0;
+                row(i, &mut |j, f| {
+                    is[k] = j;
+                    fs[k] = f;
+                    k += 1;
+                });
+            });
+        Rows {
+            start,
+            index,
+            factor,
+        }
+    }
+
+    /// Σ over the terms of row i of `value(index) · factor`, in the row's order.
+    #[inline]
+    fn sum(&self, i: usize, value: impl Fn(usize) -> f64) -> f64 {
+        let r = self.start[i]..self.start[i + 1];
+        let mut s = 0.0;
+        for (&j, &f) in self.index[r.clone()].iter().zip(&self.factor[r]) {
+            s += value(j as usize) * f;
+        }
+        s
+    }
 }
 
 impl FactorTable {
     fn build(c: &Clustering, h: &Hierarchy) -> FactorTable {
-        // Two passes over the rows in parallel: the number of terms of each, then the
-        // terms into their places; so the table is allocated once at its size, and is the
-        // same whatever the thread count.
-        fn flatten(
-            rows: usize,
-            row: impl Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
-        ) -> (Vec<usize>, Vec<u32>, Vec<f64>) {
-            let counts: Vec<usize> = (0..rows)
-                .into_par_iter()
-                .map(|i| {
-                    let mut n = 0;
-                    row(i, &mut |_, _| n += 1);
-                    n
-                })
-                .collect();
-            let mut start = Vec::with_capacity(rows + 1);
-            start.push(0);
-            for n in &counts {
-                start.push(start.last().expect("not empty") + n);
-            }
-            let total = start[rows];
-            let (mut index, mut factor) = (vec![0u32; total], vec![0.0f64; total]);
-            let mut slices = Vec::with_capacity(rows);
-            let (mut is, mut fs) = (&mut index[..], &mut factor[..]);
-            for &n in &counts {
-                let (i0, i1) = std::mem::take(&mut is).split_at_mut(n);
-                let (f0, f1) = std::mem::take(&mut fs).split_at_mut(n);
-                slices.push((i0, f0));
-                (is, fs) = (i1, f1);
-            }
-            slices
-                .into_par_iter()
-                .enumerate()
-                .for_each(|(i, (is, fs))| {
-                    let mut k = 0;
-                    row(i, &mut |j, f| {
-                        is[k] = j;
-                        fs[k] = f;
-                        k += 1;
-                    });
-                });
-            (start, index, factor)
-        }
-        let links = (c.links.len(), |j: usize, t: &mut dyn FnMut(u32, f64)| {
-            c.link_terms(h, &c.links[j], |e, f| t(e as u32, f))
-        });
-        let parts = (
-            c.tree.order.len(),
-            |p: usize, t: &mut dyn FnMut(u32, f64)| c.part_terms(h, p, |j, f| t(j as u32, f)),
-        );
-        let (link_start, link_element, link_factor) = flatten(links.0, links.1);
-        let (part_start, part_link, part_factor) = flatten(parts.0, parts.1);
         FactorTable {
-            link_start,
-            link_element,
-            link_factor,
-            part_start,
-            part_link,
-            part_factor,
+            links: Rows::build(c.links.len(), |j, t| {
+                c.link_terms(h, &c.links[j], |e, f| t(e as u32, f))
+            }),
+            parts: Rows::build(c.tree.order.len(), |p, t| {
+                c.part_terms(h, p, |j, f| t(j as u32, f))
+            }),
         }
     }
 
-    /// Bytes of a table of `terms` terms over `rows` rows.
+    /// Bytes of a table of `terms` terms over `rows` rows (two row lists).
     fn bytes_for(terms: usize, rows: usize) -> u64 {
         (terms * (std::mem::size_of::<u32>() + std::mem::size_of::<f64>())
             + (rows + 2) * std::mem::size_of::<usize>()) as u64
@@ -706,8 +718,8 @@ impl FactorTable {
 
     fn bytes(&self) -> u64 {
         Self::bytes_for(
-            self.link_factor.len() + self.part_factor.len(),
-            self.link_start.len() + self.part_start.len() - 2,
+            self.links.factor.len() + self.parts.factor.len(),
+            self.links.start.len() + self.parts.start.len() - 2,
         )
     }
 }
@@ -740,6 +752,13 @@ impl Clustering {
         c
     }
 
+    /// The clusters above part `p`: its parent, up to the root.
+    fn clusters_above(&self, p: usize) -> impl Iterator<Item = usize> + '_ {
+        std::iter::successors(self.tree.parent_of_part[p], |&c| {
+            self.tree.clusters[c].parent
+        })
+    }
+
     fn links_into_cluster(&self, c: usize) -> &[ClusterLink] {
         &self.links[self.into_cluster[c]..self.into_cluster[c + 1]]
     }
@@ -757,13 +776,9 @@ impl Clustering {
             .sum();
         let parts: usize = (0..self.tree.order.len())
             .map(|p| {
-                let mut n = 0;
-                let mut c = self.tree.parent_of_part[p];
-                while let Some(ci) = c {
-                    n += self.links_into_cluster(ci).len();
-                    c = self.tree.clusters[ci].parent;
-                }
-                n
+                self.clusters_above(p)
+                    .map(|c| self.links_into_cluster(c).len())
+                    .sum::<usize>()
             })
             .sum();
         FactorTable::bytes_for(sources + parts, self.links.len() + self.tree.order.len())
@@ -807,8 +822,7 @@ impl Clustering {
     fn part_terms(&self, h: &Hierarchy, p: usize, mut term: impl FnMut(usize, f64)) {
         let tree = &self.tree;
         let (x, n) = (tree.centroid[p], tree.normal[p]);
-        let mut c = tree.parent_of_part[p];
-        while let Some(ci) = c {
+        for ci in self.clusters_above(p) {
             let start = self.into_cluster[ci];
             for (j, l) in self.links_into_cluster(ci).iter().enumerate() {
                 let f = match l.src {
@@ -825,40 +839,34 @@ impl Clustering {
                     term(start + j, f);
                 }
             }
-            c = tree.clusters[ci].parent;
         }
     }
 
     /// What link j delivers before its factor k ([`Clustering::link_terms`]), from the
     /// table when there is one.
     fn link_value(&self, h: &Hierarchy, j: usize, b_of: &dyn Fn(usize) -> f64) -> f64 {
-        let mut v = 0.0;
         match &self.table {
-            Some(t) => {
-                let r = t.link_start[j]..t.link_start[j + 1];
-                for (&e, &f) in t.link_element[r.clone()].iter().zip(&t.link_factor[r]) {
-                    v += f * b_of(e as usize);
-                }
+            Some(t) => t.links.sum(j, b_of),
+            None => {
+                let mut v = 0.0;
+                self.link_terms(h, &self.links[j], |e, f| v += b_of(e) * f);
+                v
             }
-            None => self.link_terms(h, &self.links[j], |e, f| v += f * b_of(e)),
         }
-        v
     }
 
     /// ρ_h E part `p` gets through the links into the clusters above it (eqs. 61–62,
     /// [`Clustering::part_terms`]), `value_of(j)` what link j delivers
     /// ([`Clustering::link_value`] times its k).
     fn reflected_into_part(&self, h: &Hierarchy, p: usize, value_of: &dyn Fn(usize) -> f64) -> f64 {
-        let mut e = 0.0;
-        match &self.table {
-            Some(t) => {
-                let r = t.part_start[p]..t.part_start[p + 1];
-                for (&j, &f) in t.part_link[r.clone()].iter().zip(&t.part_factor[r]) {
-                    e += value_of(j as usize) * f;
-                }
+        let e = match &self.table {
+            Some(t) => t.parts.sum(p, value_of),
+            None => {
+                let mut e = 0.0;
+                self.part_terms(h, p, |j, f| e += value_of(j) * f);
+                e
             }
-            None => self.part_terms(h, p, |j, f| e += value_of(j) * f),
-        }
+        };
         self.tree.albedo[p] * e
     }
 
