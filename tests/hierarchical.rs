@@ -223,13 +223,12 @@ fn error_columns_cover_the_true_error() {
     coverage("0");
 }
 
-/// Kept ignored (borderline), as a measurement: at a = 0.6 the columns cover the true
-/// error at 371/411 detectors in I (the bar is 370) and 411/411 in Q since split links
-/// read their source's children (eqs. 58–59; true/err ratio median 0.20, 90th percentile
-/// 0.84); before that 201/411 in I and 253/411 in Q (median 1.0, p90 3.1), and 124/411
-/// before the oracle weighed ρ(θi).
+/// The same at a = 0.6, in I and Q. Measured: 411/411 detectors in I and in Q (true/err
+/// ratio median 0.34, 90th percentile 0.40; 3.5 s) at d26f6ee. It was kept ignored while
+/// it covered 371/411 in I (the bar is 370; measured before the detector test of eq. 64
+/// and the two refinement levels landed), 201/411 before split links read their
+/// source's children (eqs. 58–59), and 124/411 before the oracle weighed ρ(θi).
 #[test]
-#[ignore]
 fn error_columns_cover_the_true_error_at_a06() {
     coverage("0.6");
 }
