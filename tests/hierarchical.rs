@@ -131,6 +131,81 @@ fn push_pull_conserves_flux() {
         let want = gathered[r] * h.elements[r].area;
         assert!((pushed - want).abs().max() <= 1e-12 * want.abs().max());
     }
+
+    // The push with slopes (eq. 66): every element gathers a mean and an in-plane slope;
+    // the leaves carry the gathered flux (a slope integrates to zero over its element),
+    // and each leaf holds the sum of its ancestors' linear fields at its centroid.
+    let n = h.len();
+    let mean = |e: usize| Stokes::new(0.3 + 0.01 * e as f64, -0.2, 0.1, 0.05);
+    let slope = |e: usize| {
+        let t = h.tangent(e);
+        let u = h.normal(e).cross(t);
+        let (a, b) = (0.4 * (e as f64 * 0.7).sin(), -0.3 * (e as f64 * 0.3).cos());
+        let g = t * a + u * b;
+        [
+            Stokes::new(g.x, 0.1 * g.x, 0.0, 0.0),
+            Stokes::new(g.y, 0.1 * g.y, 0.0, 0.0),
+            Stokes::new(g.z, 0.1 * g.z, 0.0, 0.0),
+        ]
+    };
+    let mut g: Vec<Stokes> = (0..n).map(mean).collect();
+    let mut slopes: Vec<_> = (0..n).map(slope).collect();
+    h.push_with_slopes(&mut g, &mut slopes);
+    for &r in &h.roots {
+        let part = h.elements[r].part;
+        let pushed: Stokes = leaves
+            .iter()
+            .filter(|&&e| h.elements[e].part == part)
+            .map(|&e| g[e] * h.elements[e].area)
+            .sum();
+        let want: Stokes = (0..n)
+            .filter(|&e| h.elements[e].part == part)
+            .map(|e| mean(e) * h.elements[e].area)
+            .sum();
+        assert!(
+            (pushed - want).abs().max() <= 1e-12 * want.abs().max(),
+            "push with slopes: {pushed:?} vs {want:?}"
+        );
+    }
+    for &leaf in &leaves {
+        let x = h.elements[leaf].region.centroid();
+        let (mut want, mut e) = (Stokes::zeros(), Some(leaf));
+        while let Some(a) = e {
+            let d = x - h.elements[a].region.centroid();
+            let s = slope(a);
+            want += mean(a) + s[0] * d.x + s[1] * d.y + s[2] * d.z;
+            e = h.elements[a].parent;
+        }
+        assert!((g[leaf] - want).abs().max() <= 1e-12 * want.abs().max());
+    }
+}
+
+/// Receiver slopes (eq. 66) make the hierarchy more accurate at the same ε: on the
+/// 8-division paper room at a = 0.6, ε = 1e-4, the mean |ΔI|/I over the 411 detectors
+/// against the all-leaf solve (every link at depth 3, where slopes have no effect; the
+/// truth of `coverage`) must fall with them. Measured: 4.08e-4 without, 1.16e-4 with
+/// (a factor 3.5); the factor 2 asked leaves room for the rules' own changes.
+#[test]
+fn receiver_slopes_bring_the_hierarchy_closer_to_the_all_leaf_solve() {
+    let s = paper(&["mesh.divisions=8", "materials.wall.fresnel_fraction=0.6"]);
+    let truth = hierarchy::solve(&s, &opts(), &with_depth(1e-12, 3), &Silent).unwrap();
+    let mean_err = |slopes: bool| {
+        let h = HierOptions {
+            receiver_slopes: slopes,
+            ..with_depth(1e-4, 3)
+        };
+        let sol = hierarchy::solve(&s, &opts(), &h, &Silent).unwrap();
+        let n = s.detectors.len();
+        (0..n)
+            .map(|k| (sol.detectors[k][0] / truth.detectors[k][0] - 1.0).abs())
+            .sum::<f64>()
+            / n as f64
+    };
+    let (without, with) = (mean_err(false), mean_err(true));
+    println!(
+        "mean |dI|/I against the all-leaf solve: {without:.3e} without slopes, {with:.3e} with"
+    );
+    assert!(with * 2.0 <= without, "{with:e} vs {without:e}");
 }
 
 /// Link creation is parallel but collected in a fixed order: the same elements and links
@@ -666,7 +741,7 @@ fn faint_links_err_by_less_than_their_budget() {
         let budget = h.faint * eps * s.total_flux();
         let (mut n, mut worst) = (0, 0.0f64);
         for l in op.links.iter().filter(|l| l.faint) {
-            let (full, _, _) = split_block(&ctx, hier, l.recv, l.src, l.visibility, false);
+            let full = split_block(&ctx, hier, l.recv, l.src, l.visibility, false).block;
             let err = hier.elements[l.recv].area
                 * (full.intensity() - l.block.intensity()).abs()
                 * b[l.src][0].abs();

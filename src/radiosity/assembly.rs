@@ -691,12 +691,38 @@ pub fn region_from_source_counted(
     acc: &Accuracy,
     work: &mut Work,
 ) -> Mueller {
+    region_from_source_with_moment(
+        recv,
+        polarization,
+        src,
+        geometry,
+        check_visibility,
+        acc,
+        work,
+    )
+    .0
+}
+
+/// [`region_from_source_counted`] and, from the same receiver points, the first moment of
+/// the block's first column about the receiver's centroid c,
+/// (1/A_recv) ∫_{recv} (x − c) ⊗ K(x)·(1, 0, 0, 0)ᵀ dA (per world axis; docs/model.md
+/// eq. 66): what a hierarchical link needs to hand its receiver a slope, not only a mean.
+pub fn region_from_source_with_moment(
+    recv: &Receiver,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    work: &mut Work,
+) -> (Mueller, [Stokes; 3]) {
+    let mut moment = [Stokes::zeros(); 3];
     // Quick rejection: the source wholly behind the receiver's plane or vice versa.
     let (_, hi) = src.region.plane_extent(recv.region.anchor(), recv.normal);
     let (_, hi2) = recv.region.plane_extent(src.region.anchor(), src.normal);
     let scale = recv.region.diameter().max(src.region.diameter());
     if hi <= 1e-12 * scale || hi2 <= 1e-12 * scale {
-        return Mueller::zeros();
+        return (Mueller::zeros(), moment);
     }
     let (occ, check_visibility) = shaft(
         geometry,
@@ -708,6 +734,7 @@ pub fn region_from_source_counted(
     );
     let src_c = src.region.centroid();
     let src_d = src.region.diameter();
+    let recv_c = recv.region.centroid();
     // Over the receiver's exposed part only (Θ = 0 where a solid covers it, eq. 52), but
     // divided by its whole area A_i (eq. 24): a Gauss rule over the whole region would
     // weigh the covered part by whichever of its points happen to fall there.
@@ -746,10 +773,16 @@ pub fn region_from_source_counted(
         exhausted |= cut.exhausted;
         unresolved += cut.unresolved * w;
         sum += block * w;
+        let d = p - recv_c;
+        let col = block.column(0) * w;
+        for (m, dk) in moment.iter_mut().zip(d.to_array()) {
+            *m += col * dk;
+        }
     }
     work.record(exhausted, unresolved, sum[(0, 0)]);
     work.max_block_cells = work.max_block_cells.max(work.cells - start);
-    sum / recv.region.area()
+    let area = recv.region.area();
+    (sum / area, moment.map(|m| m / area))
 }
 
 /// The receiver-side rule: the Gauss points (and weights) of the receiving region, split

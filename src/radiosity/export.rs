@@ -16,6 +16,7 @@
 //!   radius of K.
 
 use crate::error::{Error, Result};
+use crate::optics::stokes::Stokes;
 use crate::radiosity::hierarchy::{Block, HierarchicalOperator, Link};
 use crate::radiosity::operator::Operator;
 use nalgebra_sparse::CooMatrix;
@@ -344,6 +345,36 @@ fn link_columns(op: &HierarchicalOperator, l: &Link) -> Vec<(usize, f64)> {
     }
 }
 
+/// The element rows a link is written into, with the value of its receiver slope there
+/// (Σ_k Γ_k (x − x_r)_k, eq. 66): the receiver alone (slope 0) for a link without one or
+/// into a leaf, else every leaf element below the receiver at its centroid.
+fn slope_rows(op: &HierarchicalOperator, l: &Link) -> Vec<(usize, Stokes)> {
+    let h = &op.hierarchy;
+    if l.recv_slope.iter().all(|m| m.iter().all(|x| *x == 0.0))
+        || h.elements[l.recv].children.is_none()
+    {
+        return vec![(l.recv, Stokes::zeros())];
+    }
+    let xr = h.elements[l.recv].region.centroid();
+    let mut v = Vec::new();
+    let mut stack = vec![l.recv];
+    while let Some(e) = stack.pop() {
+        match h.elements[e].children {
+            Some(c) => stack.extend(c),
+            None => v.push((e, slope_at(l, h.elements[e].region.centroid() - xr))),
+        }
+    }
+    v.sort_by_key(|&(e, _)| e);
+    v
+}
+
+/// Σ_k Γ_k d_k: the link's receiver slope (eq. 66) at offset d from its receiver's
+/// centroid.
+fn slope_at(l: &Link, d: glam::DVec3) -> Stokes {
+    let g = &l.recv_slope;
+    g[0] * d.x + g[1] * d.y + g[2] * d.z
+}
+
 /// The three factors of eq. 46.
 pub fn hierarchical_factors(op: &HierarchicalOperator) -> HierarchicalFactors {
     let (ne, nl) = (op.hierarchy.len(), op.leaves.len());
@@ -359,13 +390,22 @@ pub fn hierarchical_factors(op: &HierarchicalOperator) -> HierarchicalFactors {
     let mut links = CooMatrix::new(4 * ne, 4 * ne);
     for r in 0..ne {
         let into = op.links_into(r);
+        let rows_of: Vec<Vec<(usize, Stokes)>> = into.iter().map(|l| slope_rows(op, l)).collect();
         for i in 0..4 {
-            for l in into {
+            for (l, rows) in into.iter().zip(&rows_of) {
+                // A link with a receiver slope (eq. 66) is written into the rows of the
+                // leaves below its receiver, each with its own value of the linear field.
                 for (s, w) in link_columns(op, l) {
-                    for j in 0..4 {
-                        let v = w * l.block.entry(i, j);
-                        if v != 0.0 {
-                            links.push(4 * r + i, 4 * s + j, v);
+                    for &(row, slope) in rows {
+                        for j in 0..4 {
+                            let mut v = l.block.entry(i, j);
+                            if j == 0 {
+                                v += slope[i];
+                            }
+                            let v = w * v;
+                            if v != 0.0 {
+                                links.push(4 * row + i, 4 * s + j, v);
+                            }
                         }
                     }
                 }
@@ -405,11 +445,17 @@ pub fn hierarchical_leaf_matrix(op: &HierarchicalOperator) -> Exported {
     // Row-major, one chunk of 4 rows (one leaf's block row) per receiving leaf.
     let mut k = vec![0.0f64; n * n];
     k.par_chunks_mut(4 * n).enumerate().for_each(|(i, rows)| {
+        let x_leaf = op.hierarchy.elements[op.leaves[i]].region.centroid();
         for e in ancestors_or_self(op, i) {
+            let d = x_leaf - op.hierarchy.elements[e].region.centroid();
             for l in op.links_into(e) {
+                let slope = slope_at(l, d);
                 for (s, ws) in link_columns(op, l) {
                     for &(j, wl) in &under[s] {
                         let w = ws * wl;
+                        for r in 0..4 {
+                            rows[r * n + 4 * j] += w * slope[r];
+                        }
                         match l.block {
                             Block::Intensity(v) => rows[4 * j] += w * v,
                             Block::Column(v) => {

@@ -180,6 +180,25 @@ impl Hierarchy {
         }
     }
 
+    /// Push with slopes (eq. 66): element e gathered the mean `gathered[e]` and the slope
+    /// `slopes[e]` (per world axis, in its part's plane); a child c receives its parent's
+    /// value at its own centroid, B_p + Σ_k Γ_p,k (x_c − x_p)_k, and the parent's slope, so
+    /// every leaf ends with the sum over its ancestors of their linear fields at its
+    /// centroid (its mean over the leaf, the fields being linear). Flux is kept: the
+    /// children's centroids weighted by their areas average to the parent's.
+    pub fn push_with_slopes(&self, gathered: &mut [Stokes], slopes: &mut [Moment]) {
+        for e in 0..self.len() {
+            if let Some(p) = self.elements[e].parent {
+                let d = self.elements[e].region.centroid() - self.elements[p].region.centroid();
+                let (g, sp) = (gathered[p], slopes[p]);
+                gathered[e] += g + sp[0] * d.x + sp[1] * d.y + sp[2] * d.z;
+                for k in 0..3 {
+                    slopes[e][k] += sp[k];
+                }
+            }
+        }
+    }
+
     /// The leaf of part `part`'s tree containing the point `p` of its plane (the nearest
     /// child by centroid where rounding leaves a point between children).
     pub fn locate(&self, part: usize, p: DVec3) -> usize {

@@ -1,7 +1,7 @@
 //! Links between elements and the refinement oracle (Hanrahan–Salzman–Aupperle 1991).
 //!
 //! A link (recv ← src) carries the 4×4 block K of eq. 24 with elements in place of
-//! patches, integrated by [`region_from_source`] (the dense assembly's adaptive rule,
+//! patches, integrated by [`region_from_source_with_moment`] (the dense assembly's adaptive rule,
 //! visibility included): nothing here forms a kernel or a reflection matrix except
 //! through [`crate::transport`]. Where the receiver's material is depolarizing, or
 //! the transport is scalar, only the intensity entry K₀₀ is stored.
@@ -45,6 +45,13 @@
 //! from 0.99350 to 1.000145 at ε = 1e-4. The oracle is unchanged (it still bounds the
 //! error of the mean).
 //!
+//! **What a link gives its receiver (docs/model.md eq. 66).** The receiver points that
+//! integrate the block also give its first moment, and from it a slope Γ across the
+//! receiver ([`Link::recv_slope`]), which the push carries down
+//! ([`Hierarchy::push_with_slopes`]): the leaves below a coarse receiver get the linear
+//! field of the link instead of its mean. Only between parts that see each other whole,
+//! into receivers nothing stands on ([`block_with_moment`]).
+//!
 //! **Determinism.** Each pass evaluates the oracle on its candidates in parallel and
 //! collects in candidate order; splits are then applied serially in that order, and the
 //! blocks are computed in parallel and collected in order: the same links whatever the
@@ -55,7 +62,9 @@ use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Stokes};
-use crate::radiosity::assembly::{region_from_source, Accuracy, Receiver, Source};
+use crate::radiosity::assembly::{
+    region_from_source_with_moment, Accuracy, Receiver, Source, Work,
+};
 use crate::scene::Scene;
 use crate::transport::{kernel, Polarization, Response, SurfacePoint};
 use rayon::prelude::*;
@@ -154,6 +163,21 @@ pub struct Link {
     /// Whether the oracle estimated the link's transfer below [`FAINT`] of its threshold,
     /// so that its block is integrated by the faint rules ([`Context::faint_accuracy`]).
     pub faint: bool,
+    /// The slope of the block's first column across the receiver (docs/model.md eq. 66,
+    /// per world axis, 1/m, in the receiver's plane): the link hands the point x of its
+    /// receiver (K + Σ_k Γ_k (x − c_r)_k) applied to the source value, to first order in
+    /// the source's I, where the mean K alone spreads it evenly.
+    pub recv_slope: Moment,
+}
+
+/// What [`split_block`] integrates for a link: its block, the source children's shares
+/// and slope (eq. 58), and the receiver slope (eq. 66).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transfer {
+    pub block: Block,
+    pub split: Option<[f64; 4]>,
+    pub slope: [f64; 3],
+    pub recv_slope: Moment,
 }
 
 impl Link {
@@ -287,6 +311,9 @@ pub struct Context<'a> {
     pub total_area: f64,
     /// [`FAINT`] (0: no link is faint).
     pub faint: f64,
+    /// Whether links hand their receivers slopes (eq. 66, [`Link::recv_slope`]); false
+    /// gives the mean-only links of eq. 46.
+    pub receiver_slopes: bool,
 }
 
 impl<'a> Context<'a> {
@@ -341,6 +368,7 @@ impl<'a> Context<'a> {
             front_detectors,
             total_area: scene.total_area(),
             faint: FAINT,
+            receiver_slopes: true,
         }
     }
 
@@ -366,7 +394,7 @@ impl<'a> Context<'a> {
 }
 
 /// Whether two elements can exchange light at all: neither lies wholly behind the
-/// other's plane (the same quick rejection as [`region_from_source`]).
+/// other's plane (the same quick rejection as [`region_from_source_with_moment`]).
 pub fn facing(h: &Hierarchy, r: usize, s: usize) -> bool {
     let (er, es) = (&h.elements[r], &h.elements[s]);
     if er.part == es.part {
@@ -658,15 +686,16 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[Pair]) -> Vec<Link> {
     pairs
         .par_iter()
         .filter_map(|p| {
-            let (block, split, slope) = split_block(ctx, h, p.recv, p.src, p.visibility, p.faint);
-            (!block.is_zero()).then_some(Link {
+            let t = split_block(ctx, h, p.recv, p.src, p.visibility, p.faint);
+            (!t.block.is_zero()).then_some(Link {
                 recv: p.recv,
                 src: p.src,
-                block,
+                block: t.block,
                 visibility: p.visibility,
-                split,
-                slope,
+                split: t.split,
+                slope: t.slope,
                 faint: p.faint,
+                recv_slope: t.recv_slope,
             })
         })
         .collect()
@@ -677,10 +706,11 @@ pub fn make_links(ctx: &Context, h: &Hierarchy, pairs: &[Pair]) -> Vec<Link> {
 pub fn split_new_sources(ctx: &Context, h: &Hierarchy, links: &mut [Link]) {
     links.par_iter_mut().for_each(|l| {
         if l.split.is_none() && h.elements[l.src].children.is_some() {
-            let (block, split, slope) = split_block(ctx, h, l.recv, l.src, l.visibility, l.faint);
-            l.block = block;
-            l.split = split;
-            l.slope = slope;
+            let t = split_block(ctx, h, l.recv, l.src, l.visibility, l.faint);
+            l.block = t.block;
+            l.split = t.split;
+            l.slope = t.slope;
+            l.recv_slope = t.recv_slope;
         }
     });
 }
@@ -698,20 +728,110 @@ pub fn split_block(
     s: usize,
     visibility: f64,
     faint: bool,
-) -> (Block, Option<[f64; 4]>, [f64; 3]) {
+) -> Transfer {
     let Some(children) = h.elements[s].children else {
-        return (block(ctx, h, r, s, visibility, faint), None, [0.0; 3]);
+        let (block, moment) = block_with_moment(ctx, h, r, s, visibility, faint);
+        return Transfer {
+            block,
+            split: None,
+            slope: [0.0; 3],
+            recv_slope: receiver_slope(h, r, block.intensity(), &moment),
+        };
     };
-    let parts = children.map(|c| block(ctx, h, r, c, visibility, faint));
-    let total: f64 = parts.iter().map(Block::intensity).sum();
+    let parts = children.map(|c| block_with_moment(ctx, h, r, c, visibility, faint));
+    let total: f64 = parts.iter().map(|p| p.0.intensity()).sum();
     // A child covered whole gives Intensity(0) even into a polarizing receiver: the sum
     // takes the widest of the children's forms.
-    let sum = parts[1..].iter().fold(parts[0], |acc, b| acc.sum(b));
-    if total <= 0.0 {
-        return (sum, None, [0.0; 3]);
+    let sum = parts[1..].iter().fold(parts[0].0, |acc, b| acc.sum(&b.0));
+    let mut moment = [Stokes::zeros(); 3];
+    for (_, m) in &parts {
+        for k in 0..3 {
+            moment[k] += m[k];
+        }
     }
-    let beta = parts.map(|b| b.intensity() / total);
-    (sum, Some(beta), slope(h, s, &children, &beta))
+    let recv_slope = receiver_slope(h, r, sum.intensity(), &moment);
+    if total <= 0.0 {
+        return Transfer {
+            block: sum,
+            split: None,
+            slope: [0.0; 3],
+            recv_slope,
+        };
+    }
+    let beta = parts.map(|b| b.0.intensity() / total);
+    Transfer {
+        block: sum,
+        split: Some(beta),
+        slope: slope(h, s, &children, &beta),
+        recv_slope,
+    }
+}
+
+/// Γ of eq. 66 from the first moment m of the block's first column over the receiver r
+/// ([`region_from_source_with_moment`]): the least-squares linear fit, Γ = M⁻¹ m with M
+/// = (1/A_r) ∫ (x − c_r)(x − c_r)ᵀ dA in the plane of r (4 × 4 Gauss points), scaled down
+/// where it would make the transfer negative across the receiver
+/// (max_c 2 |Γ_I · (x_c − c_r)| ≤ K₀₀ over r's four would-be children c, as the source
+/// slope of eq. 58). Zero where K₀₀ ≤ 0 or the fit is singular.
+fn receiver_slope(h: &Hierarchy, r: usize, k00: f64, m: &Moment) -> Moment {
+    let zero = [Stokes::zeros(); 3];
+    if k00 <= 0.0 || !k00.is_finite() || m.iter().all(|v| v[0] == 0.0) {
+        return zero;
+    }
+    let region = &h.elements[r].region;
+    let (t, u) = (h.tangent(r), h.normal(r).cross(h.tangent(r)));
+    let c = region.centroid();
+    let mut mm = [[0.0f64; 2]; 2];
+    let mut area = 0.0;
+    region.for_each_gauss(4, |p, w| {
+        let d = p - c;
+        let q = [d.dot(t), d.dot(u)];
+        for i in 0..2 {
+            for j in 0..2 {
+                mm[i][j] += w * q[i] * q[j];
+            }
+        }
+        area += w;
+    });
+    if area <= 0.0 {
+        return zero;
+    }
+    for row in mm.iter_mut() {
+        for v in row.iter_mut() {
+            *v /= area;
+        }
+    }
+    let det = mm[0][0] * mm[1][1] - mm[0][1] * mm[1][0];
+    if det.abs() <= 1e-300 || det.is_nan() {
+        return zero;
+    }
+    // The moment along t and u, per Stokes component.
+    let along = |a: glam::DVec3| m[0] * a.x + m[1] * a.y + m[2] * a.z;
+    let (mt, mu) = (along(t), along(u));
+    let g1 = (mt * mm[1][1] - mu * mm[0][1]) / det;
+    let g2 = (mu * mm[0][0] - mt * mm[1][0]) / det;
+    let mut g = [
+        g1 * t.x + g2 * u.x,
+        g1 * t.y + g2 * u.y,
+        g1 * t.z + g2 * u.z,
+    ];
+    let gi = glam::DVec3::new(g[0][0], g[1][0], g[2][0]);
+    let reach = region
+        .split4()
+        .iter()
+        .map(|ch| 2.0 * gi.dot(ch.centroid() - c).abs())
+        .fold(0.0, f64::max);
+    if reach > k00 {
+        let f = k00 / reach;
+        for v in g.iter_mut() {
+            *v *= f;
+        }
+    }
+    if g.iter().all(|v| v.iter().all(|x| x.is_finite())) {
+        g
+    } else {
+        zero
+    }
 }
 
 /// The least-squares G of [`split_block`], in the plane of s (tangent t, bitangent n × t).
@@ -774,6 +894,19 @@ pub fn block(
     visibility: f64,
     faint: bool,
 ) -> Block {
+    block_with_moment(ctx, h, r, s, visibility, faint).0
+}
+
+/// [`block`] and the first moment of its first column over the receiver (eq. 66,
+/// [`region_from_source_with_moment`]).
+pub fn block_with_moment(
+    ctx: &Context,
+    h: &Hierarchy,
+    r: usize,
+    s: usize,
+    visibility: f64,
+    faint: bool,
+) -> (Block, Moment) {
     let (er, es) = (&h.elements[r], &h.elements[s]);
     let (ron, son) = ([er.part], [es.part]);
     let material = ctx.material_of(h, r);
@@ -796,7 +929,8 @@ pub fn block(
     // covered part as 0, eq. 44) from its exposed part only: eq. 57's factor A_s/A_s^exp.
     let uncover = uncover_factor(ctx.geometry(), &son, &es.region, es.area);
     if uncover == 0.0 {
-        return Block::Intensity(0.0); // all covered: dropped by `make_links`
+        // All covered: dropped by `make_links`.
+        return (Block::Intensity(0.0), [Stokes::zeros(); 3]);
     }
     let accuracy = if faint {
         &ctx.faint_accuracy
@@ -805,21 +939,38 @@ pub fn block(
     } else {
         ctx.accuracy
     };
-    let k = region_from_source(
+    let (k, m) = region_from_source_with_moment(
         &recv,
         ctx.polarization,
         &src,
         ctx.geometry(),
         check,
         accuracy,
-    ) * uncover;
-    if Response::Surface(material).intensity_only(ctx.polarization) {
+        &mut Work::default(),
+    );
+    let k = k * uncover;
+    let mut m = m.map(|v| v * uncover);
+    // A linear field cannot follow a shadow edge or the edge of a solid standing on the
+    // receiver, and a pair of parts that only the 16 rays call unoccluded may still be
+    // partly hidden (README, "Receiver slopes"): those links keep the mean alone.
+    let clear = ctx.geometry().parts_clear(er.part, es.part);
+    if !ctx.receiver_slopes
+        || !clear
+        || uncover_factor(ctx.geometry(), &ron, &er.region, er.area) != 1.0
+    {
+        m = [Stokes::zeros(); 3];
+    }
+    let block = if Response::Surface(material).intensity_only(ctx.polarization) {
+        for v in m.iter_mut() {
+            *v = Stokes::new(v[0], 0.0, 0.0, 0.0);
+        }
         Block::Intensity(k[(0, 0)])
     } else if src.unpolarized {
         Block::Column(k.column(0).into_owned())
     } else {
         Block::Full(k)
-    }
+    };
+    (block, m)
 }
 
 /// A_e / A_e^exp (docs/model.md eq. 57): the whole area of an element over the area of its

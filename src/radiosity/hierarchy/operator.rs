@@ -77,20 +77,25 @@ impl HierarchicalOperator {
     pub fn transport(&self, x: &[f64]) -> Vec<Stokes> {
         let b = self.hierarchy.pull(&self.leaves, &self.leaf_values(x));
         let w = self.hierarchy.within_moments(&b);
-        let mut g: Vec<Stokes> = (0..self.hierarchy.len())
+        let (mut g, mut slopes): (Vec<Stokes>, Vec<Moment>) = (0..self.hierarchy.len())
             .into_par_iter()
             .map(|e| {
                 let mut s = Stokes::zeros();
+                let mut m = [Stokes::zeros(); 3];
                 for l in self.links_into(e) {
-                    s += l.block.apply(&l.source_value(&self.hierarchy, &b, &w));
+                    let v = l.source_value(&self.hierarchy, &b, &w);
+                    s += l.block.apply(&v);
+                    for (mk, gk) in m.iter_mut().zip(&l.recv_slope) {
+                        *mk += gk * v[0];
+                    }
                 }
-                s
+                (s, m)
             })
-            .collect();
+            .unzip();
         if let Some(c) = &self.clustering {
             c.gather_push(&self.hierarchy, &b, &mut g);
         }
-        self.hierarchy.push(&mut g);
+        self.hierarchy.push_with_slopes(&mut g, &mut slopes);
         self.leaves.iter().map(|&e| g[e]).collect()
     }
 
@@ -134,7 +139,7 @@ impl HierarchicalOperator {
             + elements
                 * (std::mem::size_of::<super::elements::Element>()
                     + 2 * std::mem::size_of::<Stokes>()
-                    + 2 * std::mem::size_of::<Moment>()
+                    + 3 * std::mem::size_of::<Moment>()
                     + 2 * std::mem::size_of::<usize>())) as u64
     }
 }
@@ -173,7 +178,9 @@ impl Operator for HierarchicalOperator {
         };
         let mut g = Stokes::zeros();
         let mut e = Some(self.leaves[i]);
+        let x_leaf = self.hierarchy.elements[self.leaves[i]].region.centroid();
         while let Some(el) = e {
+            let d = x_leaf - self.hierarchy.elements[el].region.centroid();
             for l in self.links_into(el) {
                 let h = &self.hierarchy;
                 let within = || {
@@ -189,6 +196,8 @@ impl Operator for HierarchicalOperator {
                 };
                 let v = l.source_value_with(h, |e| self.subtree_stats(e, x, &leaf_of).0, within);
                 g += l.block.apply(&v);
+                let r = &l.recv_slope;
+                g += (r[0] * d.x + r[1] * d.y + r[2] * d.z) * v[0];
             }
             e = self.hierarchy.elements[el].parent;
         }

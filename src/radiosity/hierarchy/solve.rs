@@ -57,6 +57,9 @@ pub struct HierOptions {
     /// [`links::FAINT`]: links estimated below this fraction of their threshold are
     /// integrated by one Gauss rule per end; 0 integrates every link by the link rules.
     pub faint: f64,
+    /// Whether links hand their receivers slopes (docs/model.md eq. 66) where the two
+    /// parts see each other whole; false gives the mean-only links of eq. 46.
+    pub receiver_slopes: bool,
     /// c of docs/model.md eq. 64: a link may change a detector's irradiance by at most
     /// c · ε · Φ / A (A the scene's area), besides carrying at most ε · Φ
     /// ([`links::detector_factor`]); 0 turns the detector test off.
@@ -150,6 +153,7 @@ impl Default for HierOptions {
             clusters: ClusterMode::Auto,
             importance: DEFAULT_IMPORTANCE,
             faint: links::FAINT,
+            receiver_slopes: true,
         }
     }
 }
@@ -330,6 +334,7 @@ fn solve_levels(
     check_depths(scene, opts, h)?;
     let mut ctx = Context::new(scene, opts.polarization, &h.link_accuracy, h.importance);
     ctx.faint = h.faint;
+    ctx.receiver_slopes = h.receiver_slopes;
     let ctx = if clustered { ctx.clustered() } else { ctx };
     let mut hier = Hierarchy::new(scene, h.max_depth);
     // Clustered, the up-front split stops at the size of the largest part's min-depth
