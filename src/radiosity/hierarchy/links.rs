@@ -50,7 +50,7 @@
 //! receiver ([`Link::recv_slope`]), which the push carries down
 //! ([`Hierarchy::push_with_slopes`]): the leaves below a coarse receiver get the linear
 //! field of the link instead of its mean. Only between parts that see each other whole,
-//! into receivers nothing stands on ([`block_with_moment`]).
+//! into receivers nothing stands on ([`block`]).
 //!
 //! **Determinism.** Each pass evaluates the oracle on its candidates in parallel and
 //! collects in candidate order; splits are then applied serially in that order, and the
@@ -730,7 +730,7 @@ pub fn split_block(
     faint: bool,
 ) -> Transfer {
     let Some(children) = h.elements[s].children else {
-        let (block, moment) = block_with_moment(ctx, h, r, s, visibility, faint);
+        let (block, moment) = block(ctx, h, r, s, visibility, faint);
         return Transfer {
             block,
             split: None,
@@ -738,7 +738,7 @@ pub fn split_block(
             recv_slope: receiver_slope(h, r, block.intensity(), &moment),
         };
     };
-    let parts = children.map(|c| block_with_moment(ctx, h, r, c, visibility, faint));
+    let parts = children.map(|c| block(ctx, h, r, c, visibility, faint));
     let total: f64 = parts.iter().map(|p| p.0.intensity()).sum();
     // A child covered whole gives Intensity(0) even into a polarizing receiver: the sum
     // takes the widest of the children's forms.
@@ -801,15 +801,11 @@ fn receiver_slope(h: &Hierarchy, r: usize, k00: f64, m: &Moment) -> Moment {
             *v /= area;
         }
     }
-    let det = mm[0][0] * mm[1][1] - mm[0][1] * mm[1][0];
-    if det.abs() <= 1e-300 || det.is_nan() {
-        return zero;
-    }
     // The moment along t and u, per Stokes component.
     let along = |a: glam::DVec3| m[0] * a.x + m[1] * a.y + m[2] * a.z;
-    let (mt, mu) = (along(t), along(u));
-    let g1 = (mt * mm[1][1] - mu * mm[0][1]) / det;
-    let g2 = (mu * mm[0][0] - mt * mm[1][0]) / det;
+    let Some([g1, g2]) = solve_2x2(&mm, [along(t), along(u)]) else {
+        return zero;
+    };
     let mut g = [
         g1 * t.x + g2 * u.x,
         g1 * t.y + g2 * u.y,
@@ -834,6 +830,25 @@ fn receiver_slope(h: &Hierarchy, r: usize, k00: f64, m: &Moment) -> Moment {
     }
 }
 
+/// x of m x = rhs for a 2 × 2 m (the normal equations of the in-plane fits of eqs. 58
+/// and 66, per component of T), by Cramer's rule; None where m is singular.
+fn solve_2x2<T>(m: &[[f64; 2]; 2], rhs: [T; 2]) -> Option<[T; 2]>
+where
+    T: Copy
+        + std::ops::Mul<f64, Output = T>
+        + std::ops::Sub<Output = T>
+        + std::ops::Div<f64, Output = T>,
+{
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    if det.abs() <= 1e-300 || det.is_nan() {
+        return None;
+    }
+    Some([
+        (rhs[0] * m[1][1] - rhs[1] * m[0][1]) / det,
+        (rhs[1] * m[0][0] - rhs[0] * m[1][0]) / det,
+    ])
+}
+
 /// The least-squares G of [`split_block`], in the plane of s (tangent t, bitangent n × t).
 fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f64; 3] {
     let t = h.tangent(s);
@@ -853,12 +868,9 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
             rhs[i] += p[i] * (b - a);
         }
     }
-    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-    if det.abs() <= 1e-300 || det.is_nan() {
+    let Some([g1, g2]) = solve_2x2(&m, rhs) else {
         return [0.0; 3];
-    }
-    let g1 = (rhs[0] * m[1][1] - rhs[1] * m[0][1]) / det;
-    let g2 = (m[0][0] * rhs[1] - m[1][0] * rhs[0]) / det;
+    };
     let mut g = t * g1 + u * g2;
     let reach = offsets
         .iter()
@@ -885,21 +897,10 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 /// office it moved the floor line under the desks from +2.2% to +4.7% above Monte Carlo
 /// at ε = 1e-3, not understood: README). The oracle
 /// counts a partial link's whole transfer as its error, so penumbrae are refined by
-/// splitting elements, not by the integral.
+/// splitting elements, not by the integral. With the block, the first moment of its
+/// first column over the receiver (eq. 66, [`region_from_source_with_moment`]), zero
+/// where the link keeps no receiver slope.
 pub fn block(
-    ctx: &Context,
-    h: &Hierarchy,
-    r: usize,
-    s: usize,
-    visibility: f64,
-    faint: bool,
-) -> Block {
-    block_with_moment(ctx, h, r, s, visibility, faint).0
-}
-
-/// [`block`] and the first moment of its first column over the receiver (eq. 66,
-/// [`region_from_source_with_moment`]).
-pub fn block_with_moment(
     ctx: &Context,
     h: &Hierarchy,
     r: usize,
@@ -924,7 +925,8 @@ pub fn block_with_moment(
         on: &son,
         unpolarized: ctx.material_of(h, s).radiates_unpolarized(),
     };
-    let check = visibility < 1.0 && !ctx.geometry().parts_clear(er.part, es.part);
+    let clear = ctx.geometry().parts_clear(er.part, es.part);
+    let check = visibility < 1.0 && !clear;
     // A source partly covered by a solid radiates its mean radiosity (which counts the
     // covered part as 0, eq. 44) from its exposed part only: eq. 57's factor A_s/A_s^exp.
     let uncover = uncover_factor(ctx.geometry(), &son, &es.region, es.area);
@@ -953,7 +955,6 @@ pub fn block_with_moment(
     // A linear field cannot follow a shadow edge or the edge of a solid standing on the
     // receiver, and a pair of parts that only the 16 rays call unoccluded may still be
     // partly hidden (README, "Receiver slopes"): those links keep the mean alone.
-    let clear = ctx.geometry().parts_clear(er.part, es.part);
     if !ctx.receiver_slopes
         || !clear
         || uncover_factor(ctx.geometry(), &ron, &er.region, er.area) != 1.0
