@@ -119,6 +119,11 @@ pub fn subtract(region: &Region, cover: &[DVec3]) -> Option<Vec<Region>> {
     let n = region.normal();
     let d = region.diameter();
     let (eps_len, eps) = (1e-12 * d, 1e-12 * d * d);
+    // Bounding boxes apart by more than rounding: no overlap, without cutting (most of
+    // a floor's elements lie away from the legs standing on it).
+    if boxes_apart(&poly, cover, 1e-6 * d) {
+        return None;
+    }
     let whole = twice_area(&poly, n);
     let mut rest = poly;
     let mut pieces = Vec::new();
@@ -138,6 +143,19 @@ pub fn subtract(region: &Region, cover: &[DVec3]) -> Option<Vec<Region>> {
         regions_of(p, eps_len, &mut out);
     }
     Some(out)
+}
+
+/// Whether the axis-aligned bounding boxes of two point sets are more than `gap` apart
+/// along some axis.
+fn boxes_apart(a: &[DVec3], b: &[DVec3], gap: f64) -> bool {
+    let bounds = |p: &[DVec3]| {
+        p.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), &x| (lo.min(x), hi.max(x)),
+        )
+    };
+    let ((alo, ahi), (blo, bhi)) = (bounds(a), bounds(b));
+    (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap)
 }
 
 /// The polygon of a cover region whose normal is opposite to the covered surface's: its
@@ -198,6 +216,18 @@ mod tests {
         assert_eq!(subtract(&patch, &cover(-0.5, -0.5, 2.0, 2.0)), Some(vec![]));
         let p = subtract(&patch, &cover(0.9, 0.25, 0.5, 0.5)).unwrap();
         assert!((area(&p) - (1.0 - 0.05)).abs() < 1e-14);
+        // Just apart (the bounding-box test) and just overlapping (the cuts).
+        assert_eq!(subtract(&patch, &cover(1.001, 0.25, 0.5, 0.5)), None);
+        let p = subtract(&patch, &cover(0.999, 0.25, 0.5, 0.5)).unwrap();
+        assert!((area(&p) - (1.0 - 0.0005)).abs() < 1e-14);
+        // A cover that misses the patch although the bounding boxes overlap (the cuts
+        // decide): a triangle beyond the line x + y = 2.1, counter-clockwise.
+        let tri = [
+            DVec3::new(1.2, 0.9, 0.0),
+            DVec3::new(1.3, 1.3, 0.0),
+            DVec3::new(0.9, 1.2, 0.0),
+        ];
+        assert_eq!(subtract(&patch, &tri), None);
     }
 
     #[test]
