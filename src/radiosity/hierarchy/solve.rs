@@ -91,8 +91,9 @@ impl ClusterMode {
 
 impl HierOptions {
     /// The default link rules: source-side splitting to depth 6, receiver-side to depth 1
-    /// with order 4 there, shadow edges to depth [`LINK_SHADOW_DEPTH`]; a link integrated
-    /// with visibility gets at most [`links::SHADOWED_CELLS_PER_BLOCK`] source cells.
+    /// with order 4 there; where visibility is in doubt, Θ is tested at each Gauss point
+    /// only ([`LINK_SHADOW_DEPTH`], no probe); a link integrated with visibility gets at
+    /// most [`links::SHADOWED_CELLS_PER_BLOCK`] source cells.
     pub fn default_link_accuracy() -> Accuracy {
         Accuracy {
             max_inner_depth: 6,
@@ -100,18 +101,24 @@ impl HierOptions {
             outer_leaf_order: 4,
             max_shadow_depth: LINK_SHADOW_DEPTH,
             min_shadow_depth: 0,
+            shadow_probe: 0,
             ..Accuracy::default()
         }
     }
 }
 
-/// Shadow-edge depth of a partially visible link's integral. A link the oracle accepts
-/// while partly visible carries at most ε·Φ (its whole transfer counts as its error), so
-/// its shadow need not be resolved finely. Furniture room (ε = 1e-4, one session): depth 6
-/// with 4 096 cells per link, linking 28.6 s; depth 2 with 1 024 cells
-/// ([`links::SHADOWED_CELLS_PER_BLOCK`]), 4.1 s; the detector sets' mean differences to
-/// Monte Carlo moved by less than 0.01%.
-pub const LINK_SHADOW_DEPTH: u32 = 2;
+/// Shadow-edge depth of a partially visible link's integral: 0, no shadow-edge cells and
+/// no probe ([`Accuracy::shadow_probe`]); Θ is tested at the Gauss points of the cells the
+/// kernel asks for. A link the oracle accepts while partly visible carries at most ε·Φ
+/// (its whole transfer counts as its error), so its shadow need not be resolved: the
+/// penumbrae are refined by splitting elements. Furniture room (ε = 1e-4): depth 6 with
+/// 4 096 cells per link took 28.6 s of linking, depth 2 with 1 024 cells
+/// ([`links::SHADOWED_CELLS_PER_BLOCK`]) and a 5 × 5 probe 4.1 s (one session); depth 0
+/// without the probe cut the partly visible links' CPU time from 8.5 to 1.5 s at
+/// `--importance 0.5` (same session; whole solve 18.4 → 14.3 s), the detectors moving
+/// by less than 0.01% on average (0.02% at most); office 0.056% at most, boulder room
+/// 0.012%.
+pub const LINK_SHADOW_DEPTH: u32 = 0;
 
 /// Shadow-edge depth of the elements' luminaire source terms (the dense rules go to 9):
 /// the luminaire refinement splits elements across shadow edges anyway. Furniture room:
