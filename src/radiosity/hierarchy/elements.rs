@@ -30,8 +30,8 @@ pub struct Element {
     pub children: Option<[usize; 4]>,
 }
 
-/// The forest of element trees, one root per part.
-#[derive(Clone, Debug)]
+/// The forest of element trees, one root per part (the default: no parts).
+#[derive(Clone, Debug, Default)]
 pub struct Hierarchy {
     pub elements: Vec<Element>,
     /// Root element of each part (index = part).

@@ -570,19 +570,35 @@ fn solve_levels(
             // with the leaves of its own luminaire refinement; its cycles 1, 2, … reopen
             // the links that fail at its tolerance with those radiosities.
             if cycle > 0 {
-                factors = links::detector_factors(&ctx, &hier, factors);
-                reopen(&mut all_links, &mut candidates, |l| {
-                    links::needs_refinement(&ctx, &hier, l, &b_node, &factors, threshold)
-                        .then_some((l.recv, l.src))
-                });
+                // The oracle reads the last solve's operator in place; only when some link
+                // fails is the operator taken apart again (its hierarchy and links moved
+                // back, not copied: 581 287 links on the furniture room at
+                // --importance 0.5).
+                let (op, _, _) = last.as_ref().expect("a solve ran in the cycle before");
+                let oh = &op.hierarchy;
+                factors = links::detector_factors(&ctx, oh, factors);
+                let failing: Vec<bool> = op
+                    .links
+                    .par_iter()
+                    .map(|l| links::needs_refinement(&ctx, oh, l, &b_node, &factors, threshold))
+                    .collect();
                 if let Some(t) = &tree {
                     reopen(&mut all_cluster_links, &mut cluster_candidates, |l| {
-                        clusters::needs_refinement(&ctx, t, &hier, l, &b_node, threshold)
+                        clusters::needs_refinement(&ctx, t, oh, l, &b_node, threshold)
                             .then_some((l.recv, l.src))
                     });
                 }
-                if candidates.is_empty() && cluster_candidates.is_empty() {
+                if !failing.contains(&true) && cluster_candidates.is_empty() {
                     break;
+                }
+                let (op, _, _) = last.take().expect("a solve ran in the cycle before");
+                hier = op.hierarchy;
+                for (l, fails) in op.links.into_iter().zip(failing) {
+                    if fails {
+                        candidates.push((l.recv, l.src));
+                    } else {
+                        all_links.push(l);
+                    }
                 }
             }
             progress.begin("links", 0, "cycles");
@@ -643,7 +659,7 @@ fn solve_levels(
                 )
             });
             let op = HierarchicalOperator::with_clusters(
-                hier,
+                std::mem::take(&mut hier),
                 std::mem::take(&mut all_links),
                 clustering,
             );
@@ -661,11 +677,15 @@ fn solve_levels(
             stats.cycles = cycle + 1;
             let x = op.leaf_values(&report.x);
             b_node = op.hierarchy.pull(&op.leaves, &x);
-            all_links = op.links.clone();
-            hier = op.hierarchy.clone();
             last = Some((op, b, report));
         }
         let (mut op, rhs, report) = last.expect("at least one cycle");
+        // The next level continues from this one's hierarchy and links (the solution
+        // keeps its own).
+        if level + 1 < levels.len() {
+            hier = op.hierarchy.clone();
+            all_links = op.links.clone();
+        }
         let leaf_radiosity = op.leaf_values(&report.x);
         stats.elements = op.hierarchy.len();
         stats.leaves = op.leaves.len();
