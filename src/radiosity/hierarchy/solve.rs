@@ -304,6 +304,67 @@ fn reopen<L: Sync, N>(
     *links = keep;
 }
 
+/// Relative residual at which the solves between refinement cycles stop (or --tol, if
+/// looser): the oracle reads the radiosities to far less than this (a link's decision
+/// moves only where its estimate lies within ~1e-6 of its threshold), and the last solve
+/// of each level is solved on to --tol ([`polish`]). Furniture room at
+/// `--importance 0.5`: 177 Jacobi iterations in all (1.5 s) with --tol 1e-10 in every
+/// cycle, 94 (1.1 s) with this; 2 389 of 581 287 links decided otherwise, the detectors
+/// the same to 1e-8.
+pub const CYCLE_TOL: f64 = 1e-6;
+
+/// A level's last solve, continued to --tol, and what the continuation took.
+struct Polished {
+    report: SolveReport,
+    polish_iterations: usize,
+    polish_seconds: f64,
+}
+
+/// Solves on from `report.x` to `opts.tol` where the cycle's solve stopped short of it
+/// ([`CYCLE_TOL`]); the report then counts both solves' iterations and seconds, its
+/// history the continuation's after the first's.
+fn polish(
+    op: &HierarchicalOperator,
+    b: &[f64],
+    report: SolveReport,
+    opts: &Options,
+    progress: &dyn Progress,
+) -> Result<Polished> {
+    if report.residual <= opts.tol {
+        return Ok(Polished {
+            report,
+            polish_iterations: 0,
+            polish_seconds: 0.0,
+        });
+    }
+    progress.begin("solve", 0, "iterations");
+    let more = solvers::solve_from(op, b, &report.x, opts.solver, opts.tol, progress)?;
+    progress.end();
+    let (polish_iterations, polish_seconds) = (more.iterations, more.seconds);
+    let mut history = report.history;
+    history.extend(more.history.iter().skip(1));
+    let mut history_seconds = report.history_seconds;
+    history_seconds.extend(
+        more.history_seconds
+            .iter()
+            .skip(1)
+            .map(|t| t + report.seconds),
+    );
+    Ok(Polished {
+        report: SolveReport {
+            x: more.x,
+            solver: more.solver,
+            iterations: report.iterations + more.iterations,
+            residual: more.residual,
+            seconds: report.seconds + more.seconds,
+            history,
+            history_seconds,
+        },
+        polish_iterations,
+        polish_seconds,
+    })
+}
+
 /// Refines (through 4ε, [`error_levels`]), solves and gathers.
 pub fn solve(
     scene: &Scene,
@@ -670,7 +731,8 @@ fn solve_levels(
             // solver only removes the residual the refinement left.
             let x0 = op.leaf_vector(|e| b_node[e]);
             progress.begin("solve", 0, "iterations");
-            let report = solvers::solve_from(&op, &b, &x0, opts.solver, opts.tol, progress)?;
+            let cycle_tol = opts.tol.max(CYCLE_TOL);
+            let report = solvers::solve_from(&op, &b, &x0, opts.solver, cycle_tol, progress)?;
             progress.end();
             stats.solve_seconds += report.seconds;
             stats.iterations += report.iterations;
@@ -680,6 +742,12 @@ fn solve_levels(
             last = Some((op, b, report));
         }
         let (mut op, rhs, report) = last.expect("at least one cycle");
+        // The cycles' solves stop at CYCLE_TOL; the level's answer is solved on to --tol.
+        let report = polish(&op, &rhs, report, opts, progress)?;
+        stats.solve_seconds += report.polish_seconds;
+        stats.iterations += report.polish_iterations;
+        let report = report.report;
+        b_node = op.hierarchy.pull(&op.leaves, &op.leaf_values(&report.x));
         // The next level continues from this one's hierarchy and links (the solution
         // keeps its own).
         if level + 1 < levels.len() {
