@@ -35,7 +35,14 @@ impl HierarchicalOperator {
         mut links: Vec<Link>,
         clustering: Option<Clustering>,
     ) -> HierarchicalOperator {
-        links.sort_by_key(|l| (l.recv, l.src));
+        // (recv, src) is unique per link, so the unstable parallel sort gives the one order.
+        links.par_sort_unstable_by_key(|l| (l.recv, l.src));
+        debug_assert!(
+            links
+                .windows(2)
+                .all(|w| (w[0].recv, w[0].src) < (w[1].recv, w[1].src)),
+            "two links join the same pair"
+        );
         let ne = hierarchy.len();
         let mut offsets = vec![0usize; ne + 1];
         for l in &links {
