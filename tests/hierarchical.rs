@@ -644,14 +644,34 @@ fn the_closed_room_with_a_box_keeps_the_flux_balance() {
 /// leaves, the flux leaving, and the flux of one application of K_h to the solved B
 /// against ρ × the flux leaving, with the links as solved (eq. 59), with the shares β_c
 /// only, and with each source's mean (eq. 46). `EPS` (default 1e-4), `BOXED` set for the
-/// box.
+/// box. With `PER_PART` set, also per source part: the flux K_h sends from a unit
+/// radiosity on that part's leaves, over ρ × its area (1 for an exact closed-room
+/// operator; a part partly covered by a solid sends less), and with `FURNITURE` set all
+/// this for scenes/furniture_room.toml with every material at ρ = 0.5, Lambertian (a
+/// closed room too). README, "Cheaper links and cycles".
 #[test]
 #[ignore]
 fn flux_budget() {
     let eps: f64 = std::env::var("EPS")
         .map(|s| s.parse().unwrap())
         .unwrap_or(1e-4);
-    let s = room_with_box(std::env::var("BOXED").is_ok());
+    let s = if std::env::var("FURNITURE").is_ok() {
+        let grey: Vec<String> = ["wall", "ceiling", "floor", "wood"]
+            .iter()
+            .flat_map(|m| {
+                [
+                    format!("materials.{m}.lambert=0.5"),
+                    format!("materials.{m}.fresnel_fraction=0"),
+                ]
+            })
+            .collect();
+        Scene::load(Path::new("scenes/furniture_room.toml"), &grey).unwrap()
+    } else {
+        room_with_box(std::env::var("BOXED").is_ok())
+    };
+    if std::env::var("PER_PART").is_ok() {
+        per_part_flux(&s, eps);
+    }
     let f = flux_budget_of(&s, eps);
     let want = 0.5 * f.leaving;
     println!(
@@ -665,6 +685,51 @@ fn flux_budget() {
         f.kb_shares / want,
         f.kb_mean / want
     );
+}
+
+/// [`flux_budget`]'s table per source part: K_h applied to a unit radiosity on the part's
+/// leaves, the flux it sends over ρ = 0.5 × the part's area, and where it goes.
+fn per_part_flux(s: &Scene, eps: f64) {
+    use polarad::radiosity::Operator;
+    let h = hierarchy::solve(
+        s,
+        &opts(),
+        &HierOptions {
+            eps,
+            ..Default::default()
+        },
+        &Silent,
+    )
+    .unwrap();
+    let op = &h.operator;
+    let n = op.leaves.len();
+    let leaf = |k: usize| &op.hierarchy.elements[op.leaves[k]];
+    for src in 0..s.parts.len() {
+        let mut x = vec![0.0; 4 * n];
+        let mut area = 0.0;
+        for k in 0..n {
+            if leaf(k).part == src {
+                x[4 * k] = 1.0;
+                area += leaf(k).area;
+            }
+        }
+        let mut y = vec![0.0; 4 * n];
+        op.apply(&x, &mut y);
+        let mut to = vec![0.0; s.parts.len()];
+        for k in 0..n {
+            to[leaf(k).part] += leaf(k).area * (x[4 * k] - y[4 * k]) / (0.5 * area);
+        }
+        let main: Vec<String> = (0..s.parts.len())
+            .filter(|&p| to[p] > 1e-3)
+            .map(|p| format!("{p}: {:.4}", to[p]))
+            .collect();
+        println!(
+            "part {src:2} {:<12} area {area:.4}: sent / (rho A) {:.6}; to {}",
+            s.surfaces[s.parts[src].surface].name,
+            to.iter().sum::<f64>(),
+            main.join(", ")
+        );
+    }
 }
 
 /// The slow block-row path (`block_row_times`, gauss-seidel's) reads split links as
