@@ -645,10 +645,11 @@ fn the_closed_room_with_a_box_keeps_the_flux_balance() {
 /// against ρ × the flux leaving, with the links as solved (eq. 59), with the shares β_c
 /// only, and with each source's mean (eq. 46). `EPS` (default 1e-4), `BOXED` set for the
 /// box. With `PER_PART` set, also per source part: the flux K_h sends from a unit
-/// radiosity on that part's leaves, over ρ × its area (1 for an exact closed-room
-/// operator; a part partly covered by a solid sends less), and with `FURNITURE` set all
+/// radiosity on that part's leaves (those not wholly under a solid, which send nothing),
+/// over ρ × their area (1 for an exact closed-room operator), and with `FURNITURE` set all
 /// this for scenes/furniture_room.toml with every material at ρ = 0.5, Lambertian (a
-/// closed room too). README, "Cheaper links and cycles".
+/// closed room too); with `LEAVES` set, the floor's leaves one at a time. README, "Where
+/// the occluded scenes' agreement with Monte Carlo comes from".
 #[test]
 #[ignore]
 fn flux_budget() {
@@ -690,6 +691,7 @@ fn flux_budget() {
 /// [`flux_budget`]'s table per source part: K_h applied to a unit radiosity on the part's
 /// leaves, the flux it sends over ρ = 0.5 × the part's area, and where it goes.
 fn per_part_flux(s: &Scene, eps: f64) {
+    use polarad::radiosity::hierarchy::links::uncover_factor;
     use polarad::radiosity::Operator;
     let h = hierarchy::solve(
         s,
@@ -704,13 +706,56 @@ fn per_part_flux(s: &Scene, eps: f64) {
     let op = &h.operator;
     let n = op.leaves.len();
     let leaf = |k: usize| &op.hierarchy.elements[op.leaves[k]];
+    if std::env::var("LEAVES").is_ok() {
+        // Part 0 (the floor) one leaf at a time: what each sends over ρ × its area.
+        let mut rows = Vec::new();
+        for k0 in 0..n {
+            let e = leaf(k0);
+            if e.part != 0 || uncover_factor(&s.geometry, &[0], &e.region, e.area) == 0.0 {
+                continue;
+            }
+            let mut x = vec![0.0; 4 * n];
+            x[4 * k0] = 1.0;
+            let mut y = vec![0.0; 4 * n];
+            op.apply(&x, &mut y);
+            let sent = (0..n)
+                .map(|k| leaf(k).area * (x[4 * k] - y[4 * k]))
+                .sum::<f64>()
+                / (0.5 * e.area);
+            rows.push((sent, e.region.centroid(), e.area));
+        }
+        let loss = |keep: &dyn Fn(f64) -> bool| -> f64 {
+            rows.iter()
+                .filter(|r| keep(r.0))
+                .map(|r| (1.0 - r.0) * r.2)
+                .sum()
+        };
+        println!(
+            "floor: {} leaves; area-weighted loss {:.5}: leaves sending < 0.95 {:.5} ({} of them), 0.95-1 {:.5}, > 1 {:.5}",
+            rows.len(),
+            loss(&|_| true),
+            loss(&|v| v < 0.95),
+            rows.iter().filter(|r| r.0 < 0.95).count(),
+            loss(&|v| (0.95..=1.0).contains(&v)),
+            loss(&|v| v > 1.0)
+        );
+        rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for r in rows.iter().take(10) {
+            println!(
+                "  sends {:.4} at ({:.3}, {:.3}), area {:.5}",
+                r.0, r.1.x, r.1.y, r.2
+            );
+        }
+    }
     for src in 0..s.parts.len() {
         let mut x = vec![0.0; 4 * n];
         let mut area = 0.0;
         for k in 0..n {
-            if leaf(k).part == src {
+            let e = leaf(k);
+            // A leaf wholly under a solid sends nothing (eq. 57): left out.
+            if e.part == src && uncover_factor(&s.geometry, &[src], &e.region, e.area) > 0.0 {
                 x[4 * k] = 1.0;
-                area += leaf(k).area;
+                area += e.area;
             }
         }
         let mut y = vec![0.0; 4 * n];
