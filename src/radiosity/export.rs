@@ -17,6 +17,7 @@
 
 use crate::error::{Error, Result};
 use crate::optics::stokes::Stokes;
+use crate::radiosity::hierarchy::elements::field_at;
 use crate::radiosity::hierarchy::{Block, HierarchicalOperator, Link};
 use crate::radiosity::operator::Operator;
 use nalgebra_sparse::CooMatrix;
@@ -361,18 +362,14 @@ fn slope_rows(op: &HierarchicalOperator, l: &Link) -> Vec<(usize, Stokes)> {
     while let Some(e) = stack.pop() {
         match h.elements[e].children {
             Some(c) => stack.extend(c),
-            None => v.push((e, slope_at(l, h.elements[e].region.centroid() - xr))),
+            None => v.push((
+                e,
+                field_at(&l.recv_slope, h.elements[e].region.centroid() - xr),
+            )),
         }
     }
     v.sort_by_key(|&(e, _)| e);
     v
-}
-
-/// Σ_k Γ_k d_k: the link's receiver slope (eq. 66) at offset d from its receiver's
-/// centroid.
-fn slope_at(l: &Link, d: glam::DVec3) -> Stokes {
-    let g = &l.recv_slope;
-    g[0] * d.x + g[1] * d.y + g[2] * d.z
 }
 
 /// The three factors of eq. 46.
@@ -449,7 +446,7 @@ pub fn hierarchical_leaf_matrix(op: &HierarchicalOperator) -> Exported {
         for e in ancestors_or_self(op, i) {
             let d = x_leaf - op.hierarchy.elements[e].region.centroid();
             for l in op.links_into(e) {
-                let slope = slope_at(l, d);
+                let slope = field_at(&l.recv_slope, d);
                 for (s, ws) in link_columns(op, l) {
                     for &(j, wl) in &under[s] {
                         let w = ws * wl;

@@ -18,6 +18,13 @@ use glam::DVec3;
 /// M = (1/A) ∫ (x − x_e) B(x) dA (docs/model.md eq. 59).
 pub type Moment = [Stokes; 3];
 
+/// Σ_k m_k d_k: a per-axis first moment or slope (eqs. 59, 66) applied to the offset `d`
+/// (the linear field it describes, at d from its centre).
+#[inline]
+pub fn field_at(m: &Moment, d: DVec3) -> Stokes {
+    m[0] * d.x + m[1] * d.y + m[2] * d.z
+}
+
 /// One node of a part's quadtree.
 #[derive(Clone, Debug)]
 pub struct Element {
@@ -191,7 +198,7 @@ impl Hierarchy {
             if let Some(p) = self.elements[e].parent {
                 let d = self.elements[e].region.centroid() - self.elements[p].region.centroid();
                 let (g, sp) = (gathered[p], slopes[p]);
-                gathered[e] += g + sp[0] * d.x + sp[1] * d.y + sp[2] * d.z;
+                gathered[e] += g + field_at(&sp, d);
                 for k in 0..3 {
                     slopes[e][k] += sp[k];
                 }

@@ -57,7 +57,7 @@
 //! blocks are computed in parallel and collected in order: the same links whatever the
 //! number of threads.
 
-use super::elements::{Hierarchy, Moment};
+use super::elements::{field_at, Hierarchy, Moment};
 use crate::geom::bvh::Geometry;
 use crate::geom::region::Region;
 use crate::optics::material::Material;
@@ -802,8 +802,7 @@ fn receiver_slope(h: &Hierarchy, r: usize, k00: f64, m: &Moment) -> Moment {
         }
     }
     // The moment along t and u, per Stokes component.
-    let along = |a: glam::DVec3| m[0] * a.x + m[1] * a.y + m[2] * a.z;
-    let Some([g1, g2]) = solve_2x2(&mm, [along(t), along(u)]) else {
+    let Some([g1, g2]) = solve_2x2(&mm, [field_at(m, t), field_at(m, u)]) else {
         return zero;
     };
     let mut g = [

@@ -4,7 +4,7 @@
 //! leaves (eq. 45). The iterative solvers take it unchanged.
 
 use super::clusters::Clustering;
-use super::elements::{Hierarchy, Moment};
+use super::elements::{field_at, Hierarchy, Moment};
 use super::links::Link;
 use crate::optics::stokes::Stokes;
 use crate::radiosity::operator::Operator;
@@ -203,8 +203,7 @@ impl Operator for HierarchicalOperator {
                 };
                 let v = l.source_value_with(h, |e| self.subtree_stats(e, x, &leaf_of).0, within);
                 g += l.block.apply(&v);
-                let r = &l.recv_slope;
-                g += (r[0] * d.x + r[1] * d.y + r[2] * d.z) * v[0];
+                g += field_at(&l.recv_slope, d) * v[0];
             }
             e = self.hierarchy.elements[el].parent;
         }
