@@ -294,14 +294,24 @@ fn reopen<L: Sync, N>(
     N: Send,
 {
     let pairs: Vec<Option<(N, N)>> = links.par_iter().map(reopened).collect();
+    *links = split_reopened(std::mem::take(links), pairs, candidates);
+}
+
+/// The links whose entry of `pairs` (one per link, in order) is None, in order; the
+/// others' pairs are appended to `candidates`.
+fn split_reopened<L, N>(
+    links: Vec<L>,
+    pairs: Vec<Option<(N, N)>>,
+    candidates: &mut Vec<(N, N)>,
+) -> Vec<L> {
     let mut keep = Vec::with_capacity(links.len());
-    for (l, p) in links.drain(..).zip(pairs) {
+    for (l, p) in links.into_iter().zip(pairs) {
         match p {
             Some(pair) => candidates.push(pair),
             None => keep.push(l),
         }
     }
-    *links = keep;
+    keep
 }
 
 /// Relative residual at which the solves between refinement cycles stop (or --tol, if
@@ -313,13 +323,6 @@ fn reopen<L: Sync, N>(
 /// the same to 1e-8.
 pub const CYCLE_TOL: f64 = 1e-6;
 
-/// A level's last solve, continued to --tol, and what the continuation took.
-struct Polished {
-    report: SolveReport,
-    polish_iterations: usize,
-    polish_seconds: f64,
-}
-
 /// Solves on from `report.x` to `opts.tol` where the cycle's solve stopped short of it
 /// ([`CYCLE_TOL`]); the report then counts both solves' iterations and seconds, its
 /// history the continuation's after the first's.
@@ -329,18 +332,13 @@ fn polish(
     report: SolveReport,
     opts: &Options,
     progress: &dyn Progress,
-) -> Result<Polished> {
+) -> Result<SolveReport> {
     if report.residual <= opts.tol {
-        return Ok(Polished {
-            report,
-            polish_iterations: 0,
-            polish_seconds: 0.0,
-        });
+        return Ok(report);
     }
     progress.begin("solve", 0, "iterations");
     let more = solvers::solve_from(op, b, &report.x, opts.solver, opts.tol, progress)?;
     progress.end();
-    let (polish_iterations, polish_seconds) = (more.iterations, more.seconds);
     let mut history = report.history;
     history.extend(more.history.iter().skip(1));
     let mut history_seconds = report.history_seconds;
@@ -350,18 +348,14 @@ fn polish(
             .skip(1)
             .map(|t| t + report.seconds),
     );
-    Ok(Polished {
-        report: SolveReport {
-            x: more.x,
-            solver: more.solver,
-            iterations: report.iterations + more.iterations,
-            residual: more.residual,
-            seconds: report.seconds + more.seconds,
-            history,
-            history_seconds,
-        },
-        polish_iterations,
-        polish_seconds,
+    Ok(SolveReport {
+        x: more.x,
+        solver: more.solver,
+        iterations: report.iterations + more.iterations,
+        residual: more.residual,
+        seconds: report.seconds + more.seconds,
+        history,
+        history_seconds,
     })
 }
 
@@ -638,10 +632,13 @@ fn solve_levels(
                 let (op, _, _) = last.as_ref().expect("a solve ran in the cycle before");
                 let oh = &op.hierarchy;
                 factors = links::detector_factors(&ctx, oh, factors);
-                let failing: Vec<bool> = op
+                let pairs: Vec<Option<(usize, usize)>> = op
                     .links
                     .par_iter()
-                    .map(|l| links::needs_refinement(&ctx, oh, l, &b_node, &factors, threshold))
+                    .map(|l| {
+                        links::needs_refinement(&ctx, oh, l, &b_node, &factors, threshold)
+                            .then_some((l.recv, l.src))
+                    })
                     .collect();
                 if let Some(t) = &tree {
                     reopen(&mut all_cluster_links, &mut cluster_candidates, |l| {
@@ -649,18 +646,12 @@ fn solve_levels(
                             .then_some((l.recv, l.src))
                     });
                 }
-                if !failing.contains(&true) && cluster_candidates.is_empty() {
+                if pairs.iter().all(Option::is_none) && cluster_candidates.is_empty() {
                     break;
                 }
                 let (op, _, _) = last.take().expect("a solve ran in the cycle before");
                 hier = op.hierarchy;
-                for (l, fails) in op.links.into_iter().zip(failing) {
-                    if fails {
-                        candidates.push((l.recv, l.src));
-                    } else {
-                        all_links.push(l);
-                    }
-                }
+                all_links = split_reopened(op.links, pairs, &mut candidates);
             }
             progress.begin("links", 0, "cycles");
             if let Some(t) = &tree {
@@ -743,10 +734,10 @@ fn solve_levels(
         }
         let (mut op, rhs, report) = last.expect("at least one cycle");
         // The cycles' solves stop at CYCLE_TOL; the level's answer is solved on to --tol.
+        let (cycle_iterations, cycle_seconds) = (report.iterations, report.seconds);
         let report = polish(&op, &rhs, report, opts, progress)?;
-        stats.solve_seconds += report.polish_seconds;
-        stats.iterations += report.polish_iterations;
-        let report = report.report;
+        stats.iterations += report.iterations - cycle_iterations;
+        stats.solve_seconds += report.seconds - cycle_seconds;
         b_node = op.hierarchy.pull(&op.leaves, &op.leaf_values(&report.x));
         // The next level continues from this one's hierarchy and links (the solution
         // keeps its own).
