@@ -534,10 +534,9 @@ struct FluxBudget {
     links: usize,
 }
 
-fn flux_budget_of(s: &Scene, eps: f64) -> FluxBudget {
-    use polarad::radiosity::hierarchy::HierarchicalOperator;
-    use polarad::radiosity::Operator;
-    let h = hierarchy::solve(
+/// The hierarchical solve at ε with the default options.
+fn solve_at(s: &Scene, eps: f64) -> hierarchy::HierSolution {
+    hierarchy::solve(
         s,
         &opts(),
         &HierOptions {
@@ -546,7 +545,16 @@ fn flux_budget_of(s: &Scene, eps: f64) -> FluxBudget {
         },
         &Silent,
     )
-    .unwrap();
+    .unwrap()
+}
+
+fn flux_budget_of(s: &Scene, eps: f64) -> FluxBudget {
+    budget_of(&solve_at(s, eps))
+}
+
+fn budget_of(h: &hierarchy::HierSolution) -> FluxBudget {
+    use polarad::radiosity::hierarchy::HierarchicalOperator;
+    use polarad::radiosity::Operator;
     let op = &h.operator;
     let area = |k: usize| op.hierarchy.elements[op.leaves[k]].area;
     let n = op.leaves.len();
@@ -670,10 +678,11 @@ fn flux_budget() {
     } else {
         room_with_box(std::env::var("BOXED").is_ok())
     };
+    let h = solve_at(&s, eps);
     if std::env::var("PER_PART").is_ok() {
-        per_part_flux(&s, eps);
+        per_part_flux(&s, &h);
     }
-    let f = flux_budget_of(&s, eps);
+    let f = budget_of(&h);
     let want = 0.5 * f.leaving;
     println!(
         "eps {eps:e}: {} leaves {} links; direct flux {:.6}, leaving {:.6}; flux of K B / \
@@ -690,19 +699,9 @@ fn flux_budget() {
 
 /// [`flux_budget`]'s table per source part: K_h applied to a unit radiosity on the part's
 /// leaves, the flux it sends over ρ = 0.5 × the part's area, and where it goes.
-fn per_part_flux(s: &Scene, eps: f64) {
+fn per_part_flux(s: &Scene, h: &hierarchy::HierSolution) {
     use polarad::radiosity::hierarchy::links::uncover_factor;
     use polarad::radiosity::Operator;
-    let h = hierarchy::solve(
-        s,
-        &opts(),
-        &HierOptions {
-            eps,
-            ..Default::default()
-        },
-        &Silent,
-    )
-    .unwrap();
     let op = &h.operator;
     let n = op.leaves.len();
     let leaf = |k: usize| &op.hierarchy.elements[op.leaves[k]];
