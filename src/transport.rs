@@ -152,6 +152,49 @@ pub fn kernel(recv: &SurfacePoint, src: &SurfacePoint) -> Option<(f64, f64)> {
     Some((k, cos_i))
 }
 
+/// ∫_P k(r, r') dA' over a planar polygon P wholly in view of the receiving point r, Θ = 1:
+/// the point-to-polygon form factor in closed form (Lambert's contour integral,
+/// docs/model.md eq. 67),
+///
+///   F(r → P) = (1/2π) |Σ_i γ_i N·u_i|,   γ_i = ∠(v_i − r, v_{i+1} − r),
+///   u_i = normalize((v_i − r) × (v_{i+1} − r)),
+///
+/// for the vertices v_0 … v_{n−1} of P in order around it (the sum is signed by their
+/// winding as seen from r; P convex and not crossing r's plane, so every point of P counts
+/// with the same sign). `src_normal` is P's normal. None where the formula does not hold:
+/// r behind or in P's plane, or a vertex behind r's plane.
+pub fn polygon_kernel_integral(
+    recv: &SurfacePoint,
+    src_normal: DVec3,
+    vertices: &[DVec3],
+) -> Option<f64> {
+    let p = recv.position;
+    let scale = vertices
+        .iter()
+        .map(|v| (*v - p).length())
+        .fold(0.0, f64::max);
+    if !(scale > 0.0) || src_normal.dot(p - vertices[0]) <= 1e-12 * scale {
+        return None;
+    }
+    if vertices
+        .iter()
+        .any(|v| recv.normal.dot(*v - p) < -1e-12 * scale)
+    {
+        return None;
+    }
+    let mut sum = 0.0;
+    for (i, v) in vertices.iter().enumerate() {
+        let (a, b) = (*v - p, vertices[(i + 1) % vertices.len()] - p);
+        let c = a.cross(b);
+        let len = c.length();
+        // Collinear with r: the edge subtends no angle (r is off P's plane).
+        if len > 0.0 {
+            sum += len.atan2(a.dot(b)) * recv.normal.dot(c) / len;
+        }
+    }
+    Some(sum.abs() * 0.5 * FRAC_1_PI)
+}
+
 /// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
 #[inline]
 pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
@@ -291,6 +334,88 @@ mod tests {
             normal: DVec3::from(n).normalize(),
             tangent: DVec3::X,
             on: &[],
+        }
+    }
+
+    /// Eq. 67 against the catalogue's closed form for a point under the corner of a
+    /// parallel rectangle (Howell B-3: a × b at height c, A = a/c, B = b/c),
+    /// F = (1/2π)(A/√(1+A²) atan(B/√(1+A²)) + B/√(1+B²) atan(A/√(1+B²))); to rounding.
+    #[test]
+    fn polygon_kernel_integral_matches_the_corner_rectangle() {
+        let recv = point([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]);
+        for (a, b, c) in [(1.0, 1.0, 1.0), (0.3, 2.0, 0.7), (5.0, 0.1, 0.05)] {
+            let (x, y) = (a / c, b / c);
+            let (sx, sy) = ((1.0f64 + x * x).sqrt(), (1.0f64 + y * y).sqrt());
+            let want = (x / sx * (y / sx).atan() + y / sy * (x / sy).atan())
+                / (2.0 * std::f64::consts::PI);
+            // Facing down at the point, either winding.
+            let quad = [
+                DVec3::new(0.0, 0.0, c),
+                DVec3::new(a, 0.0, c),
+                DVec3::new(a, b, c),
+                DVec3::new(0.0, b, c),
+            ];
+            let mut back = quad;
+            back.reverse();
+            for v in [quad, back] {
+                let got = polygon_kernel_integral(&recv, -DVec3::Z, &v).expect("in view");
+                assert!((got - want).abs() <= 1e-14, "{a} {b} {c}: {got} vs {want}");
+            }
+        }
+    }
+
+    /// Eq. 67 against a product Gauss rule of the kernel over a triangle tilted towards
+    /// the point and over a square touching the point's plane (64 × 64 cells of order 6:
+    /// the kernel is smooth there, so the rule is good to far below the 1e-9 asked); and
+    /// None where the formula does not hold.
+    #[test]
+    fn polygon_kernel_integral_matches_a_fine_rule() {
+        use crate::geom::region::Region;
+        let recv = point([0.2, 0.1, 0.0], [0.0, 0.0, 1.0]);
+        let cases = [
+            Region::Triangle {
+                v0: DVec3::new(-0.5, 0.3, 0.4),
+                e1: DVec3::new(1.2, 0.1, 0.3),
+                e2: DVec3::new(0.2, 0.9, 0.5),
+            },
+            Region::Parallelogram {
+                origin: DVec3::new(1.0, -0.5, 0.0),
+                e1: DVec3::new(0.0, 1.0, 0.0),
+                e2: DVec3::new(0.0, 0.0, 1.0),
+            },
+        ];
+        for region in cases {
+            // The region's normal facing the point.
+            let n = region.normal();
+            let n = if n.dot(recv.position - region.centroid()) > 0.0 {
+                n
+            } else {
+                -n
+            };
+            let (corners, count) = region.polygon().expect("a polygon");
+            let got = polygon_kernel_integral(&recv, n, &corners[..count]).expect("in view");
+            let mut want = 0.0;
+            for cell in region.grid(64, 64) {
+                cell.for_each_gauss(6, |q, w| {
+                    let src = SurfacePoint {
+                        position: q,
+                        normal: n,
+                        tangent: DVec3::X,
+                        on: &[],
+                    };
+                    if let Some((k, _)) = kernel(&recv, &src) {
+                        want += k * w;
+                    }
+                });
+            }
+            assert!(
+                (got - want).abs() <= 1e-9 * want,
+                "{region:?}: {got} vs {want}"
+            );
+            // From behind the source, or with the source behind the point: no closed form.
+            assert!(polygon_kernel_integral(&recv, -n, &corners[..count]).is_none());
+            let under = point([0.2, 0.1, 0.0], [0.0, 0.0, -1.0]);
+            assert!(polygon_kernel_integral(&under, n, &corners[..count]).is_none());
         }
     }
 

@@ -51,6 +51,27 @@ fn form_factor(recv: Region, src: Region) -> f64 {
     )[(0, 0)]
 }
 
+/// [`form_factor`] by given rules.
+fn form_factor_by(recv: Region, src: Region, acc: &Accuracy) -> f64 {
+    let geom = Geometry::build(&[]);
+    let m = white();
+    let r = Receiver {
+        region: recv,
+        normal: recv.normal(),
+        tangent: recv.tangent(),
+        on: &[],
+        material: &m,
+    };
+    let s = Source {
+        region: src,
+        normal: src.normal(),
+        tangent: src.tangent(),
+        on: &[],
+        unpolarized: false,
+    };
+    region_from_source(&r, Polarization::Polarized, &s, &geom, false, acc)[(0, 0)]
+}
+
 /// Point-to-region form factor at a detector point with normal n.
 fn point_factor(p: DVec3, n: DVec3, src: Region) -> f64 {
     let geom = Geometry::build(&[]);
@@ -98,6 +119,55 @@ fn c14_touching_unit_squares() {
     let floor = quad([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
     let wall = quad([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
     check("C-14 unit squares", form_factor(floor, wall), 0.200044);
+}
+
+/// The hierarchical links' rules, whose near-field cells are integrated in closed form
+/// (docs/model.md eq. 67), and the default rules with that switch on: the touching pairs
+/// they were slowest on. The closed form leaves only the receiver-side rule's error
+/// (depth 1, order 4 by the shared edge), well inside REL_TOL.
+#[test]
+fn c14_touching_with_the_closed_form_near_field() {
+    let floor = quad([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+    let wall = quad([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
+    let links = polarad::radiosity::hierarchy::HierOptions::default_link_accuracy();
+    assert!(links.closed_form_near_field);
+    check(
+        "C-14 unit squares, link rules",
+        form_factor_by(floor, wall, &links),
+        0.200044,
+    );
+    let closed = Accuracy {
+        closed_form_near_field: true,
+        ..Accuracy::default()
+    };
+    check(
+        "C-14 unit squares, default rules",
+        form_factor_by(floor, wall, &closed),
+        0.200044,
+    );
+    // The 2 × 1 receiver's own rule (depth 1 by the edge in the link rules) is 1e-3 off
+    // the catalogue; the closed form reproduces the same rule's adaptive source integral.
+    let floor2 = quad([0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+    let adaptive = Accuracy {
+        closed_form_near_field: false,
+        ..links
+    };
+    check(
+        "C-14 l=1 w=2 h=1, link rules vs adaptive",
+        form_factor_by(floor2, wall, &links),
+        form_factor_by(floor2, wall, &adaptive),
+    );
+    let tri = Region::Triangle {
+        v0: DVec3::ZERO,
+        e1: DVec3::new(1.0, 0.0, 0.0),
+        e2: DVec3::new(0.0, 1.0, 0.0),
+    };
+    // A triangle touching the wall along its leg.
+    check(
+        "triangle against a wall, link rules vs adaptive",
+        form_factor_by(tri, wall, &links),
+        form_factor_by(tri, wall, &adaptive),
+    );
 }
 
 #[test]

@@ -86,6 +86,18 @@ impl Region {
         }
     }
 
+    /// The corners of a parallelogram (4) or triangle (3), in order around it; None for a
+    /// disk sector (not a polygon).
+    pub fn polygon(&self) -> Option<([DVec3; 4], usize)> {
+        match *self {
+            Region::Parallelogram { origin, e1, e2 } => {
+                Some(([origin, origin + e1, origin + e1 + e2, origin + e2], 4))
+            }
+            Region::Triangle { v0, e1, e2 } => Some(([v0, v0 + e1, v0 + e2, v0], 3)),
+            Region::Sector { .. } => None,
+        }
+    }
+
     pub fn centroid(&self) -> DVec3 {
         match *self {
             Region::Parallelogram { origin, e1, e2 } => origin + (e1 + e2) * 0.5,

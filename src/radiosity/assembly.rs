@@ -18,7 +18,8 @@ use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Stokes};
 pub use crate::transport::Response;
 use crate::transport::{
-    kernel, transfer, unpolarized_transfer, Direction, Polarization, SurfacePoint,
+    kernel, polygon_kernel_integral, transfer, unpolarized_transfer, Direction, Polarization,
+    SurfacePoint,
 };
 use glam::DVec3;
 
@@ -100,6 +101,13 @@ pub struct Accuracy {
     /// of all its receiver points together, shared out evenly among the points still to
     /// come (each at most [`Accuracy::max_cells_per_point`]).
     pub max_cells_per_block: u64,
+    /// Whether a cell the rules would split (distance/size ratio below the last
+    /// threshold) is integrated in closed form instead, where that is exact: an
+    /// unoccluded integral (no visibility test) into a depolarizing surface, over a
+    /// parallelogram or triangle in full view of the point (docs/model.md eq. 67,
+    /// [`polygon_kernel_integral`]). Off in the dense rules (the sweep basis wants every
+    /// material integrated at the same points); on for the hierarchical links.
+    pub closed_form_near_field: bool,
 }
 
 /// What the adaptive integrals did, and what their refinement budget cut short. Sums of
@@ -192,6 +200,7 @@ impl Default for Accuracy {
             // 0.5 m patches next to the box, reach 182525 per block (and warn).
             max_cells_per_point: 1 << 14,
             max_cells_per_block: 1 << 17,
+            closed_form_near_field: false,
         }
     }
 }
@@ -507,6 +516,17 @@ fn inner(
     } else {
         gap(recv.position, c, d) / d
     };
+    if acc.closed_form_near_field
+        && !check_visibility
+        && order_for(ratio, &acc.thresholds).is_none()
+    {
+        if let Some(col) = closed_form(recv, response, polarization, src, region) {
+            for i in 0..4 {
+                sum[(i, 0)] += col[i];
+            }
+            return;
+        }
+    }
     let refine = |budget: &mut u64, cut: &mut Cut, sum: &mut Mueller| {
         for sub in region.split_adaptive() {
             inner(
@@ -609,6 +629,25 @@ fn inner(
         cut.exhausted = true;
         cut.unresolved += (sum[(0, 0)] - before).abs();
     }
+}
+
+/// The first column of ∫_region T dA' in closed form (eq. 67 with eq. 27's constant ρ),
+/// where it is exact: a depolarizing surface receiver (ρ independent of the incidence
+/// angle, no frames) and a polygon in full view of the point (visibility is the caller's:
+/// only unoccluded integrals come here). None otherwise.
+fn closed_form(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    region: &Region,
+) -> Option<Stokes> {
+    if !matches!(response, Response::Surface(m) if m.is_depolarizing()) {
+        return None;
+    }
+    let (corners, n) = region.polygon()?;
+    let f = polygon_kernel_integral(recv, src.normal, &corners[..n])?;
+    Some(unpolarized_transfer(response, polarization, 1.0, f))
 }
 
 /// Whether the cell holds (or nearly holds) a pole of the meridian frames: the point where

@@ -102,6 +102,7 @@ impl HierOptions {
             max_shadow_depth: LINK_SHADOW_DEPTH,
             min_shadow_depth: 0,
             shadow_probe: 0,
+            closed_form_near_field: true,
             ..Accuracy::default()
         }
     }
