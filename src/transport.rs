@@ -173,7 +173,11 @@ pub fn polygon_kernel_integral(
         .iter()
         .map(|v| (*v - p).length())
         .fold(0.0, f64::max);
-    if !(scale > 0.0) || src_normal.dot(p - vertices[0]) <= 1e-12 * scale {
+    if vertices.len() < 3
+        || scale.is_nan()
+        || scale <= 0.0
+        || src_normal.dot(p - vertices[0]) <= 1e-12 * scale
+    {
         return None;
     }
     if vertices
