@@ -516,10 +516,8 @@ fn inner(
     } else {
         gap(recv.position, c, d) / d
     };
-    if acc.closed_form_near_field
-        && !check_visibility
-        && order_for(ratio, &acc.thresholds).is_none()
-    {
+    let rule = order_for(ratio, &acc.thresholds);
+    if acc.closed_form_near_field && !check_visibility && rule.is_none() {
         if let Some(col) = closed_form(recv, response, polarization, src, region) {
             for i in 0..4 {
                 sum[(i, 0)] += col[i];
@@ -549,7 +547,7 @@ fn inner(
     };
     // Whether the rules asked for a split that the budget refused.
     let mut forced = false;
-    let order = match order_for(ratio, &acc.thresholds) {
+    let order = match rule {
         Some(n) => n,
         None if depth >= max_depth => 6,
         None if can_split => return refine(budget, cut, sum),
