@@ -25,34 +25,11 @@ fn quad(o: [f64; 3], e1: [f64; 3], e2: [f64; 3]) -> Region {
 
 /// Patch-to-patch form factor F_{recv→src} = K(0,0) for a white (ρ_d = 1) receiver.
 fn form_factor(recv: Region, src: Region) -> f64 {
-    let geom = Geometry::build(&[]);
-    let m = white();
-    let r = Receiver {
-        region: recv,
-        normal: recv.normal(),
-        tangent: recv.tangent(),
-        on: &[],
-        material: &m,
-    };
-    let s = Source {
-        region: src,
-        normal: src.normal(),
-        tangent: src.tangent(),
-        on: &[],
-        unpolarized: false,
-    };
-    region_from_source(
-        &r,
-        Polarization::Scalar,
-        &s,
-        &geom,
-        false,
-        &Accuracy::default(),
-    )[(0, 0)]
+    form_factor_by(recv, src, Polarization::Scalar, &Accuracy::default())
 }
 
-/// [`form_factor`] by given rules.
-fn form_factor_by(recv: Region, src: Region, acc: &Accuracy) -> f64 {
+/// [`form_factor`] in the given transport mode, by the given rules.
+fn form_factor_by(recv: Region, src: Region, polarization: Polarization, acc: &Accuracy) -> f64 {
     let geom = Geometry::build(&[]);
     let m = white();
     let r = Receiver {
@@ -69,7 +46,7 @@ fn form_factor_by(recv: Region, src: Region, acc: &Accuracy) -> f64 {
         on: &[],
         unpolarized: false,
     };
-    region_from_source(&r, Polarization::Polarized, &s, &geom, false, acc)[(0, 0)]
+    region_from_source(&r, polarization, &s, &geom, false, acc)[(0, 0)]
 }
 
 /// Point-to-region form factor at a detector point with normal n.
@@ -133,7 +110,7 @@ fn c14_touching_with_the_closed_form_near_field() {
     assert!(links.closed_form_near_field);
     check(
         "C-14 unit squares, link rules",
-        form_factor_by(floor, wall, &links),
+        form_factor_by(floor, wall, Polarization::Polarized, &links),
         0.200044,
     );
     let closed = Accuracy {
@@ -142,7 +119,7 @@ fn c14_touching_with_the_closed_form_near_field() {
     };
     check(
         "C-14 unit squares, default rules",
-        form_factor_by(floor, wall, &closed),
+        form_factor_by(floor, wall, Polarization::Polarized, &closed),
         0.200044,
     );
     // The 2 × 1 receiver's own rule (depth 1 by the edge in the link rules) is 1e-3 off
@@ -154,8 +131,8 @@ fn c14_touching_with_the_closed_form_near_field() {
     };
     check(
         "C-14 l=1 w=2 h=1, link rules vs adaptive",
-        form_factor_by(floor2, wall, &links),
-        form_factor_by(floor2, wall, &adaptive),
+        form_factor_by(floor2, wall, Polarization::Polarized, &links),
+        form_factor_by(floor2, wall, Polarization::Polarized, &adaptive),
     );
     let tri = Region::Triangle {
         v0: DVec3::ZERO,
@@ -165,8 +142,8 @@ fn c14_touching_with_the_closed_form_near_field() {
     // A triangle touching the wall along its leg.
     check(
         "triangle against a wall, link rules vs adaptive",
-        form_factor_by(tri, wall, &links),
-        form_factor_by(tri, wall, &adaptive),
+        form_factor_by(tri, wall, Polarization::Polarized, &links),
+        form_factor_by(tri, wall, Polarization::Polarized, &adaptive),
     );
 }
 
