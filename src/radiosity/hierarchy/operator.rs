@@ -24,6 +24,43 @@ pub struct HierarchicalOperator {
     pub clustering: Option<Clustering>,
 }
 
+/// Sorts `items` by `key`, moving each item once: the unstable parallel sort runs on
+/// (key, index) pairs, and the items are then moved along the cycles of the permutation.
+/// Sorting the links (about 330 bytes each) in place moved them many times over: the
+/// sort was 7% of the CPU time of the furniture room at `--importance 0.5`. With keys
+/// unique per item (the links' (recv, src)) the order is the one sorted order.
+fn sort_moving_once<T, K>(items: &mut [T], key: impl Fn(&T) -> K + Sync)
+where
+    T: Copy + Sync,
+    K: Ord + Send,
+{
+    let mut keys: Vec<(K, usize)> = items
+        .par_iter()
+        .enumerate()
+        .map(|(i, t)| (key(t), i))
+        .collect();
+    keys.par_sort_unstable();
+    // Position k takes the item now at from[k]; a position done is marked from[k] = k.
+    let mut from: Vec<usize> = keys.into_iter().map(|(_, i)| i).collect();
+    for start in 0..items.len() {
+        if from[start] == start {
+            continue;
+        }
+        let first = items[start];
+        let mut k = start;
+        loop {
+            let f = from[k];
+            from[k] = k;
+            if f == start {
+                items[k] = first;
+                break;
+            }
+            items[k] = items[f];
+            k = f;
+        }
+    }
+}
+
 impl HierarchicalOperator {
     pub fn new(hierarchy: Hierarchy, links: Vec<Link>) -> HierarchicalOperator {
         Self::with_clusters(hierarchy, links, None)
@@ -35,8 +72,7 @@ impl HierarchicalOperator {
         mut links: Vec<Link>,
         clustering: Option<Clustering>,
     ) -> HierarchicalOperator {
-        // (recv, src) is unique per link, so the unstable parallel sort gives the one order.
-        links.par_sort_unstable_by_key(|l| (l.recv, l.src));
+        sort_moving_once(&mut links, |l| (l.recv, l.src));
         debug_assert!(
             links
                 .windows(2)
@@ -219,5 +255,36 @@ impl Operator for HierarchicalOperator {
             + self.clustering.as_ref().map_or(0, |c| {
                 Clustering::bytes_for(c.links.len(), c.tree.order.len()) + c.table_bytes_used()
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sort_moving_once;
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+
+    /// The permutation's cycles put every item where the sort of its key says, ties
+    /// included (several cycles, fixed points, one long cycle): against the standard
+    /// library's stable sort on the keys, which it can only match if every item moved
+    /// to its own place.
+    #[test]
+    fn sorting_by_moving_once_gives_the_sorted_order() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        for n in [0usize, 1, 2, 3, 17, 1000] {
+            let mut items: Vec<(u32, u32)> = (0..n as u32).map(|i| (i % 13, i)).collect();
+            items.shuffle(&mut rng);
+            let mut want = items.clone();
+            want.sort_by_key(|t| (t.0, t.1));
+            sort_moving_once(&mut items, |t| (t.0, t.1));
+            assert_eq!(items, want, "n = {n}");
+        }
+        // Already sorted, and reversed (one cycle per pair).
+        let mut items: Vec<u64> = (0..100).collect();
+        sort_moving_once(&mut items, |&t| t);
+        assert_eq!(items, (0..100).collect::<Vec<_>>());
+        items.reverse();
+        sort_moving_once(&mut items, |&t| t);
+        assert_eq!(items, (0..100).collect::<Vec<_>>());
     }
 }

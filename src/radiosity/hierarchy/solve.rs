@@ -301,18 +301,21 @@ fn reopen<L: Sync, N>(
 /// The links whose entry of `pairs` (one per link, in order) is None, in order; the
 /// others' pairs are appended to `candidates`.
 fn split_reopened<L, N>(
-    links: Vec<L>,
+    mut links: Vec<L>,
     pairs: Vec<Option<(N, N)>>,
     candidates: &mut Vec<(N, N)>,
 ) -> Vec<L> {
-    let mut keep = Vec::with_capacity(links.len());
-    for (l, p) in links.into_iter().zip(pairs) {
-        match p {
-            Some(pair) => candidates.push(pair),
-            None => keep.push(l),
+    // In place (`retain` visits the links in order): the kept links are not copied into
+    // a second vector.
+    let mut reopened = pairs.into_iter();
+    links.retain(|_| match reopened.next().flatten() {
+        Some(pair) => {
+            candidates.push(pair);
+            false
         }
-    }
-    keep
+        None => true,
+    });
+    links
 }
 
 /// Relative residual at which the solves between refinement cycles stop (or --tol, if
@@ -1016,6 +1019,18 @@ pub fn solve_with_error(
 mod tests {
     use super::*;
     use crate::progress::Silent;
+
+    /// The links whose pair is None stay, in order; the others' pairs go to the
+    /// candidates, in order, after those already there.
+    #[test]
+    fn reopened_links_leave_in_order_and_the_rest_stay() {
+        let links: Vec<u32> = (0..6).collect();
+        let pairs = vec![None, Some((1, 10)), None, None, Some((4, 40)), None];
+        let mut candidates = vec![(9, 90)];
+        let kept = split_reopened(links, pairs, &mut candidates);
+        assert_eq!(kept, vec![0, 2, 3, 5]);
+        assert_eq!(candidates, vec![(9, 90), (1, 10), (4, 40)]);
+    }
 
     /// The gather caches (`GatherCache`) hold functions of the geometry only: a gather
     /// that reads the transfers a coarser cut cached gives the same detectors, bounds and
