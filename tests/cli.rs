@@ -544,3 +544,32 @@ fn solve_hierarchical_depth_flags() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A dense solve of a scene whose parts hide one another says on stderr that it may take
+/// long and which method suits it (before the work, so that it is seen while waiting);
+/// the paper room, a convex enclosure, solves without it.
+#[test]
+fn dense_solve_of_an_occluded_scene_points_to_the_hierarchy() {
+    let dir = std::env::temp_dir().join(format!("polarad-occluded-{}", std::process::id()));
+    let run = |scene: &str, tag: &str| {
+        let out = dir.join(tag);
+        let o = polarad(&[
+            "solve",
+            scene,
+            "--set",
+            "mesh.divisions=1",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_exit(&o, 0, scene);
+        stderr(&o)
+    };
+    let occluded = run("tests/fixtures/stacked_boxes.toml", "boxes");
+    assert!(
+        occluded.contains("hide one another") && occluded.contains("--method hierarchical"),
+        "{occluded}"
+    );
+    let open = run("scenes/paper_room.toml", "paper");
+    assert!(!open.contains("hide one another"), "{open}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -65,6 +65,13 @@ pub struct SolveArgs {
     pub frame: String,
 }
 
+/// What `polarad solve --method dense` says on stderr for a scene whose parts hide one
+/// another: its blocks between such parts are shadow-tested and refined along shadow edges (the
+/// furniture room did not finish in 10 minutes; `--method hierarchical` takes 4 s).
+pub const OCCLUDED_NOTE: &str = "note: parts of this scene hide one another, so the dense method \
+    shadow-tests its pairs of patches, which can take minutes; --method hierarchical is made \
+    for such scenes (README, \"Hierarchical radiosity\")";
+
 /// The discretization `polarad solve` uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
@@ -167,6 +174,10 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     if let Some(b) = a.cell_budget {
         opts.accuracy.max_cells_per_block = b;
         opts.accuracy.max_cells_per_point = opts.accuracy.max_cells_per_point.max(b / 8);
+    }
+    if !scene.geometry.is_convex_enclosure() {
+        // Said before the work: nothing else is printed until the solve ends.
+        eprintln!("{}", OCCLUDED_NOTE);
     }
     let sol = radiosity::solve_with(&scene, &opts, &TerminalProgress::new(quiet))?;
     let summary = SolveSummary::dense(&scene, &a.scene.set, &opts, &sol);

@@ -426,6 +426,12 @@ impl Geometry {
         pieces
     }
 
+    /// Whether the parts form a convex enclosure seen from inside, so that no part hides
+    /// any other (Θ = 1 between every two of them).
+    pub fn is_convex_enclosure(&self) -> bool {
+        self.all_clear
+    }
+
     /// Θ = 1 for every pair of mutually facing points on parts a and b (see `clear`).
     #[inline]
     pub fn parts_clear(&self, a: usize, b: usize) -> bool {
