@@ -181,7 +181,7 @@ fn same_cluster_links_for_one_and_two_threads() {
 /// lose). Measured on this room (one session, 10⁶ walks, seed 1): clustered at ε = 1e-4
 /// −0.19% on the floor line's mean (0.93% at most) and −0.18% on the floor grid's (0.74%);
 /// the unclustered solve at the same ε +0.50% (1.9%) and +0.04% (2.0%), at ε = 1e-3 up to
-/// 8% high in the boulder's shadow (README). With 2·10⁵ walks (relative se about 0.1–0.5%)
+/// 8% high in the boulder's shadow (docs/hierarchical-log.md, "Clusters"). With 2·10⁵ walks (relative se about 0.1–0.5%)
 /// the bound is |E_h − E_mc| ≤ I_err + 3 se + 0.5% of E at ≥ 90% of the detectors (0.5%:
 /// the clustered solve's largest measured deviation is 0.93%, half of it inside the error
 /// columns), and the floor grid's mean within 0.5%.

@@ -163,7 +163,7 @@ fn mesh_room_checks() {
 /// The office (270 planar parts, 4 luminaires, steel cabinets) and the boulder room (a
 /// 20 480-triangle OBJ) load and check; the boulder's 20 486 parts are more than the
 /// hierarchical method takes with `--clusters off`, which it says (exit 1) instead of
-/// starting 4·10⁸ part pairs (clustered, the default there, it takes minutes: README); Monte Carlo runs on it (its BVH), and the granite's Fresnel
+/// starting 4·10⁸ part pairs (clustered, the default there, it takes about a minute: the README's targets); Monte Carlo runs on it (its BVH), and the granite's Fresnel
 /// share polarizes the floor's light (Q at more than 4 se somewhere on the floor line).
 #[test]
 fn office_and_boulder_rooms() {

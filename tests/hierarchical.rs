@@ -633,7 +633,7 @@ fn the_closed_room_keeps_the_flux_balance() {
 /// classification (a link whose 16 rays all pass is integrated as unoccluded); integrating
 /// visibility in every link between parts not provably clear gave 0.999167 (with the
 /// all-blocked links dropped), at 3× the linking time (5.7 s → 17.2 s). (On the furniture
-/// room the same change moves the solve further from Monte Carlo: README.) Tolerance as in
+/// room the same change moves the solve further from Monte Carlo: docs/hierarchical-log.md.) Tolerance as in
 /// `the_closed_room_keeps_the_flux_balance`.
 #[test]
 #[ignore]
@@ -656,7 +656,7 @@ fn the_closed_room_with_a_box_keeps_the_flux_balance() {
 /// radiosity on that part's leaves (those not wholly under a solid, which send nothing),
 /// over ρ × their area (1 for an exact closed-room operator), and with `FURNITURE` set all
 /// this for scenes/furniture_room.toml with every material at ρ = 0.5, Lambertian (a
-/// closed room too); with `LEAVES` set, the floor's leaves one at a time. README, "Where
+/// closed room too); with `LEAVES` set, the floor's leaves one at a time. docs/hierarchical-log.md, "Where
 /// the occluded scenes' agreement with Monte Carlo comes from".
 #[test]
 #[ignore]

@@ -894,7 +894,7 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 /// 0.48% / 0.67% / 0.31% below Monte Carlo (floor line, under the table, work plane; ε =
 /// 1e-4), integrating them 0.20% / 0.24% / 0.22%, for 40% more linking time (on the
 /// office it moved the floor line under the desks from +2.2% to +4.7% above Monte Carlo
-/// at ε = 1e-3, not understood: README). The oracle
+/// at ε = 1e-3, not understood: docs/hierarchical-log.md). The oracle
 /// counts a partial link's whole transfer as its error, so penumbrae are refined by
 /// splitting elements, not by the integral. With the block, the first moment of its
 /// first column over the receiver (eq. 66, [`region_from_source_with_moment`]), zero
@@ -953,7 +953,7 @@ pub fn block(
     let mut m = m.map(|v| v * uncover);
     // A linear field cannot follow a shadow edge or the edge of a solid standing on the
     // receiver, and a pair of parts that only the 16 rays call unoccluded may still be
-    // partly hidden (README, "Receiver slopes"): those links keep the mean alone.
+    // partly hidden (docs/hierarchical-log.md, "Receiver slopes"): those links keep the mean alone.
     if !ctx.receiver_slopes
         || !clear
         || uncover_factor(ctx.geometry(), &ron, &er.region, er.area) != 1.0

@@ -138,8 +138,8 @@ pub const SOURCE_LUMINAIRE_DEPTH: u32 = 2;
 pub const GATHER_SHADOW_DEPTH: u32 = 4;
 
 /// The default c of docs/model.md eq. 64. Measured against Monte Carlo (10⁶ walks, 4·10⁶
-/// on the office; one session, quiet machine; I, mean / largest deviation; README
-/// "Refining for the detectors"), with the 4ε → ε levels of [`solve_with_error`]:
+/// on the office; one session, quiet machine; I, mean / largest deviation;
+/// docs/hierarchical-log.md, "Refining for the detectors"), with the 4ε → ε levels of [`solve_with_error`]:
 /// 80-triangle boulder room unclustered at ε = 1e-3, floor line −0.15% / 1.05% with c = 4
 /// (+0.11% / 1.46% with 8, −0.20% / 0.73% with 2; +1.88% / 8.19% before eq. 64);
 /// furniture room at ε = 1e-4, work plane −0.09% / 0.59% in 9.7 s with 4 (−0.14% / 0.86%
