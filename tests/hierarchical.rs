@@ -259,32 +259,131 @@ fn uniform_hierarchy_is_the_dense_system() {
     }
 }
 
-/// Hierarchical at ε = 1e-4 against dense on the same finest mesh (4 divisions =
-/// depth 2), a = 0 and a = 0.6, in I, Q, U, V: within the error columns plus 2e-3·I.
-/// The 2e-3·I is not quadrature (the all-leaf hierarchy matches dense to 4e-8 at
-/// a = 0.6, see `uniform_hierarchy_is_the_dense_system`): it is the link-coarsening
-/// error the error columns miss at a = 0.6 (they cover only ~50% of the detectors
-/// there, see `error_columns_cover_the_true_error_at_a06`); the largest deviation
-/// measured from the all-leaf solve at ε = 1e-4 was 1.1e-3·I here and 5.1e-3·I at
-/// depth 3.
+/// Hierarchical at ε = 1e-4 against dense on the same finest mesh, on the agreement
+/// scenes (those whose dense solve is checked against Monte Carlo elsewhere; the
+/// furniture room, cut by patch size, has no mesh a quadtree reproduces, and its
+/// hierarchical solve is checked against Monte Carlo in tests/example_scenes.rs), in
+/// I, Q, U, V. Each scene is cut 2^d × 2^d per part (d = 3; the mesh room's obelisk
+/// and walls d = 2), so that the hierarchy's leaves are the dense patches (asserted),
+/// and three solves are compared: dense, the all-leaf hierarchy (ε = 1e-12: every link
+/// joins two leaves) and the hierarchy at ε = 1e-4 with its error columns. By the
+/// triangle inequality
+///
+///   |E_h − E_dense| ≤ |E_h − E_leaf| + |E_leaf − E_dense| ≤ X_err + q + m,
+///
+/// X_err the error columns' estimate of the hierarchy's discretization error against its
+/// own all-leaf solve, q = |E_leaf − E_dense| the difference between the link rules'
+/// quadrature and the dense assembly's, measured here (not assumed), and m = 2e-3·I what
+/// the error columns miss, as measured (docs/hierarchical-log.md, stop 28): with the
+/// depth capped at the dense mesh, links that pass the oracle at both ε and 4ε are the
+/// same in both solves, so their error cancels from 2|E(ε) − E(4ε)|, and X_err + q alone
+/// covers I everywhere but at the boxed room's one detector (2.1e-3·I off, 1.02 × X_err +
+/// q) and one of the mesh room's 11 (1.07 ×), Q at 375/411 of the paper room's at
+/// a = 0.6, and Q, U, V at 48, 57, 47 of the metal room's 61 (their misses up to
+/// 1.2e-4·I). q is held to 2e-3·I (measured 1.6e-3·I on the mesh room and 1.1e-3·I in
+/// the boxed room, where the shadowed links' cheaper rules differ from the dense
+/// assembly's; 1e-6·I in the empty rooms). What is asserted without m: I covered by
+/// X_err + q at ≥ 90% of the detectors of each scene that has ten or more.
 #[test]
 fn agrees_with_dense_on_the_same_finest_mesh() {
-    for a in ["0", "0.6"] {
-        let fa = format!("materials.wall.fresnel_fraction={a}");
-        let s = paper(&["mesh.divisions=4", &fa]);
-        let d = radiosity::solve(&s, &Options::default()).unwrap();
+    let load = |f: &str, o: &[&str]| {
+        let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+        Scene::load(Path::new(f), &o).unwrap()
+    };
+    let mut boxed = room_with_box(true);
+    boxed = {
+        // room_with_box's scene at 8 divisions (the file it wrote, loaded again).
+        let path = std::env::temp_dir()
+            .join(format!("polarad-hier-box-{}", std::process::id()))
+            .join("box.toml");
+        let _ = boxed;
+        load(
+            path.to_str().unwrap(),
+            &["materials.wall.fresnel_fraction=0", "mesh.divisions=8"],
+        )
+    };
+    let scenes: Vec<(&str, Scene, u32)> = vec![
+        ("paper room a = 0", paper(&["mesh.divisions=8"]), 3),
+        (
+            "paper room a = 0.6",
+            paper(&["mesh.divisions=8", "materials.wall.fresnel_fraction=0.6"]),
+            3,
+        ),
+        (
+            "metal room",
+            load("scenes/metal_room.toml", &["mesh.divisions=8"]),
+            3,
+        ),
+        (
+            "mesh room",
+            load(
+                "scenes/mesh_room.toml",
+                &["mesh.divisions=4", "surfaces.1.divisions=4"],
+            ),
+            2,
+        ),
+        ("boxed room", boxed, 3),
+    ];
+    for (name, s, depth) in &scenes {
+        let d = radiosity::solve(s, &Options::default()).unwrap();
+        let leaf = hierarchy::solve(s, &opts(), &with_depth(1e-12, *depth), &Silent).unwrap();
+        assert_eq!(
+            leaf.stats.leaves,
+            s.patches.len(),
+            "{name}: leaves are not the patches"
+        );
         let (h, err, _) =
-            hierarchy::solve_with_error(&s, &opts(), &with_depth(1e-4, 2), &Silent).unwrap();
-        for (k, ((x, y), e)) in h.detectors.iter().zip(&d.detectors).zip(&err).enumerate() {
+            hierarchy::solve_with_error(s, &opts(), &with_depth(1e-4, *depth), &Silent).unwrap();
+        assert!(
+            h.stats.links < leaf.stats.links,
+            "{name}: nothing was coarsened"
+        );
+        let mut covered = [0usize; 4];
+        let mut worst_q = 0.0f64;
+        for (k, (((x, y), u), e)) in h
+            .detectors
+            .iter()
+            .zip(&d.detectors)
+            .zip(&leaf.detectors)
+            .zip(&err)
+            .enumerate()
+        {
+            let i = y[0].abs();
             for c in 0..4 {
-                let tol = e[c] + 2e-3 * y[0];
+                let q = (u[c] - y[c]).abs();
+                worst_q = worst_q.max(q / i);
                 assert!(
-                    (x[c] - y[c]).abs() <= tol,
-                    "a = {a}, detector {k}, component {c}: {} vs dense {} (tol {tol:e})",
-                    x[c],
+                    q <= 2e-3 * i + 1e-12,
+                    "{name}, detector {k}, component {c}: all-leaf {} vs dense {}",
+                    u[c],
                     y[c]
                 );
+                let off = (x[c] - y[c]).abs();
+                if off <= e[c] + q + 1e-12 {
+                    covered[c] += 1;
+                }
+                let tol = e[c] + q + 2e-3 * i + 1e-12;
+                assert!(
+                    off <= tol,
+                    "{name}, detector {k}, component {c}: {} vs dense {} (err {:e}, q {q:e})",
+                    x[c],
+                    y[c],
+                    e[c]
+                );
             }
+        }
+        let n = h.detectors.len();
+        println!(
+            "{name}: {} links (all-leaf {}), q ≤ {worst_q:.1e}·I; covered by X_err + q: \
+             I {}/{n}, Q {}/{n}, U {}/{n}, V {}/{n}",
+            h.stats.links, leaf.stats.links, covered[0], covered[1], covered[2], covered[3]
+        );
+        if n >= 10 {
+            assert!(
+                10 * covered[0] >= 9 * n,
+                "{name}: I covered at {}/{n} only",
+                covered[0]
+            );
         }
     }
 }
@@ -299,7 +398,8 @@ fn error_columns_cover_the_true_error() {
 }
 
 /// The same at a = 0.6, in I and Q. Measured: 411/411 detectors in I and in Q (true/err
-/// ratio median 0.34, 90th percentile 0.40; 3.5 s) at d26f6ee. It was kept ignored while
+/// ratio median 0.34, 90th percentile 0.40; 3.5 s) at d26f6ee; 411/411 in I and 375/411
+/// in Q (median 0.30, 90th percentile 0.35) at 8159fba. It was kept ignored while
 /// it covered 371/411 in I (the bar is 370; measured before the detector test of eq. 64
 /// and the two refinement levels landed), 201/411 before split links read their
 /// source's children (eqs. 58–59), and 124/411 before the oracle weighed ρ(θi).
