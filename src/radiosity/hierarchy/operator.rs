@@ -27,8 +27,9 @@ pub struct HierarchicalOperator {
 /// Sorts `items` by `key`, moving each item once: the unstable parallel sort runs on
 /// (key, index) pairs, and the items are then moved along the cycles of the permutation.
 /// Sorting the links (about 330 bytes each) in place moved them many times over: the
-/// sort was 7% of the CPU time of the furniture room at `--importance 0.5`. With keys
-/// unique per item (the links' (recv, src)) the order is the one sorted order.
+/// sort was 7% of the CPU time of the furniture room at `--importance 0.5`. The index
+/// breaks ties, so equal keys keep their order (a stable sort); the links' (recv, src)
+/// are unique anyway.
 fn sort_moving_once<T, K>(items: &mut [T], key: impl Fn(&T) -> K + Sync)
 where
     T: Copy + Sync,
@@ -264,10 +265,10 @@ mod tests {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
 
-    /// The permutation's cycles put every item where the sort of its key says, ties
-    /// included (several cycles, fixed points, one long cycle): against the standard
-    /// library's stable sort on the keys, which it can only match if every item moved
-    /// to its own place.
+    /// The permutation's cycles put every item where the sort of its key says (several
+    /// cycles, fixed points, one long cycle), equal keys in their old order: against the
+    /// standard library's stable sort on a key with ties (13 values), which it can only
+    /// match if every item moved to its own place.
     #[test]
     fn sorting_by_moving_once_gives_the_sorted_order() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
@@ -275,8 +276,8 @@ mod tests {
             let mut items: Vec<(u32, u32)> = (0..n as u32).map(|i| (i % 13, i)).collect();
             items.shuffle(&mut rng);
             let mut want = items.clone();
-            want.sort_by_key(|t| (t.0, t.1));
-            sort_moving_once(&mut items, |t| (t.0, t.1));
+            want.sort_by_key(|t| t.0);
+            sort_moving_once(&mut items, |t| t.0);
             assert_eq!(items, want, "n = {n}");
         }
         // Already sorted, and reversed (one cycle per pair).
