@@ -19,13 +19,7 @@ use glam::DVec3;
 /// The vertices of a planar polygonal region, counter-clockwise about its normal
 /// (e1 × e2); None for disk sectors, which this file does not cut.
 pub fn polygon(region: &Region) -> Option<Vec<DVec3>> {
-    match *region {
-        Region::Parallelogram { origin, e1, e2 } => {
-            Some(vec![origin, origin + e1, origin + e1 + e2, origin + e2])
-        }
-        Region::Triangle { v0, e1, e2 } => Some(vec![v0, v0 + e1, v0 + e2]),
-        Region::Sector { .. } => None,
-    }
+    region.polygon().map(|(corners, n)| corners[..n].to_vec())
 }
 
 /// Twice the signed area of a planar polygon about the unit normal `n`.

@@ -86,8 +86,10 @@ impl Region {
         }
     }
 
-    /// The corners of a parallelogram (4) or triangle (3), in order around it; None for a
-    /// disk sector (not a polygon).
+    /// The corners of a parallelogram (4) or triangle (3, the array's last entry unused),
+    /// counter-clockwise about e1 × e2, without allocating; None for a disk sector (not a
+    /// polygon).
+    #[inline]
     pub fn polygon(&self) -> Option<([DVec3; 4], usize)> {
         match *self {
             Region::Parallelogram { origin, e1, e2 } => {
@@ -515,22 +517,9 @@ impl Region {
         }
     }
 
-    /// The corners of a parallelogram (4) or a triangle (3, the array's last entry
-    /// unused), without allocating; None for a disk sector.
-    #[inline]
-    fn corners(&self) -> Option<([DVec3; 4], usize)> {
-        match *self {
-            Region::Parallelogram { origin, e1, e2 } => {
-                Some(([origin, origin + e1, origin + e2, origin + e1 + e2], 4))
-            }
-            Region::Triangle { v0, e1, e2 } => Some(([v0, v0 + e1, v0 + e2, v0], 3)),
-            Region::Sector { .. } => None,
-        }
-    }
-
     /// (min, max) of the signed distance (p − o)·n over the region's points.
     pub fn plane_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {
-        let Some((pts, k)) = self.corners() else {
+        let Some((pts, k)) = self.polygon() else {
             let Region::Sector {
                 center, u, v, r1, ..
             } = *self
@@ -625,7 +614,7 @@ impl Region {
 
     /// Axis-aligned bounds (min, max).
     pub fn bounds(&self) -> (DVec3, DVec3) {
-        let Some((pts, k)) = self.corners() else {
+        let Some((pts, k)) = self.polygon() else {
             let Region::Sector {
                 center, u, v, r1, ..
             } = *self
