@@ -290,18 +290,7 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
         let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
         Scene::load(Path::new(f), &o).unwrap()
     };
-    let mut boxed = room_with_box(true);
-    boxed = {
-        // room_with_box's scene at 8 divisions (the file it wrote, loaded again).
-        let path = std::env::temp_dir()
-            .join(format!("polarad-hier-box-{}", std::process::id()))
-            .join("box.toml");
-        let _ = boxed;
-        load(
-            path.to_str().unwrap(),
-            &["materials.wall.fresnel_fraction=0", "mesh.divisions=8"],
-        )
-    };
+    let boxed = room_with_box_at(true, &["mesh.divisions=8"]);
     let scenes: Vec<(&str, Scene, u32)> = vec![
         ("paper room a = 0", paper(&["mesh.divisions=8"]), 3),
         (
@@ -556,6 +545,11 @@ fn a_cut_gather_stays_within_its_bound() {
 /// The paper room (boxed = false) or the same room with a 0.4 × 0.4 × 0.3 box standing
 /// on its floor, every surface Lambertian ρ = 0.5, one detector beside the box.
 fn room_with_box(boxed: bool) -> Scene {
+    room_with_box_at(boxed, &[])
+}
+
+/// [`room_with_box`] with further overrides.
+fn room_with_box_at(boxed: bool, overrides: &[&str]) -> Scene {
     let text = std::fs::read_to_string("scenes/paper_room.toml").unwrap();
     // One detector beside the box instead of the floor sets (some lie under it).
     let mut text = format!(
@@ -574,7 +568,9 @@ fn room_with_box(boxed: bool) -> Scene {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(if boxed { "box.toml" } else { "room.toml" });
     std::fs::write(&path, text).unwrap();
-    Scene::load(&path, &["materials.wall.fresnel_fraction=0".to_string()]).unwrap()
+    let mut o = vec!["materials.wall.fresnel_fraction=0".to_string()];
+    o.extend(overrides.iter().map(|s| s.to_string()));
+    Scene::load(&path, &o).unwrap()
 }
 
 /// Eq. 57's factor A_e / A_e^exp: 1 / (1 − 0.16) for the whole floor under the 0.4 × 0.4
