@@ -264,7 +264,8 @@ pub(crate) fn depths(min: Option<u32>, max: Option<u32>) -> Result<HierOptions> 
 
 /// `--method hierarchical`: solves at ε and 4ε (for the error columns), writes the same
 /// three files; patches.csv has one row per scene patch (the area-weighted mean of the
-/// leaves over it), detectors.csv gains I_err, Q_err, U_err, V_err = |E(ε) − E(4ε)|.
+/// leaves over it), detectors.csv gains I_err, Q_err, U_err, V_err from E(ε) − E(4ε)
+/// and the gather bound (docs/model.md eq. 68, `hierarchy::error_columns`).
 fn run_hierarchical(
     a: &SolveArgs,
     frame: polarad::optics::frames::FrameConvention,

@@ -5,8 +5,9 @@
 //! **Error columns.** [`solve_with_error`] solves at 4ε, then refines that solve's
 //! hierarchy further to ε (one refinement, two levels: the links that pass at ε keep their
 //! blocks, so the root pairs are linked once; office at ε = 1e-3, 80.5 s → 57.5 s), and reports
-//! [`ERR_FACTOR`] · |E(ε) − E(4ε)| per detector and Stokes component as the error of
-//! E(ε) against the solve with every link at the finest level (the same leaves, the
+//! [`ERR_FACTOR`] · |E(ε) − E(4ε)| per detector (the intensity's difference, and the
+//! length of the polarized part of the difference for Q, U and V: [`error_columns`],
+//! docs/model.md eq. 68) as the error of E(ε) against the solve with every link at the finest level (the same leaves, the
 //! dense system of the finest mesh). It does not include the finest mesh's own
 //! discretization error (bounded by `max_depth`).
 
@@ -983,7 +984,7 @@ pub fn patch_means(scene: &Scene, op: &HierarchicalOperator, b: &[Stokes]) -> Ve
         .collect()
 }
 
-/// The factor of the error columns: err = ERR_FACTOR · |E(ε) − E(4ε)|. With an error
+/// The factor of the error columns ([`error_columns`]): err = ERR_FACTOR · |E(ε) − E(4ε)|. With an error
 /// falling as ε^p, E(ε) − E(4ε) = (4^p − 1)·e(ε); on the paper room p ≈ 0.4–0.5 was
 /// measured (e halves, or a bit less, per factor 4 in ε), p ≈ 0.7 at the floor centre
 /// since split links read their children (eqs. 58–59), so 4^p − 1 ≈ 0.7–1.6 and a
@@ -1003,22 +1004,67 @@ pub fn solve_with_error(
     let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress)?;
     let fine = levels.pop().expect("two levels");
     let coarse = levels.pop().expect("two levels");
-    // The cut of the fine gather (eq. 53) is added: it is not in E(ε) − E(4ε) when both
-    // gathers cut alike.
     let err = fine
         .detectors
         .iter()
         .zip(&coarse.detectors)
         .zip(&fine.gather_bound)
-        .map(|((a, b), g)| (a - b).abs() * ERR_FACTOR + Stokes::repeat(*g))
+        .map(|((a, b), g)| error_columns(a, b, *g))
         .collect();
     Ok((fine, err, coarse))
+}
+
+/// The error columns of one detector (docs/model.md eq. 68) from its values at ε (`fine`)
+/// and 4ε (`coarse`) and its gather bound (eq. 53; not in E(ε) − E(4ε) when both gathers
+/// cut alike): I_err = [`ERR_FACTOR`] · |ΔI| + g, and Q_err = U_err = V_err =
+/// [`ERR_FACTOR`] · ‖(ΔQ, ΔU, ΔV)‖ + g, the length of the polarized part of the
+/// difference. Rotating the detector's frame mixes Q and U, and a retarder (a metal) mixes
+/// U and V, so one component's difference alone can vanish by chance where the polarized
+/// error does not; the length does not depend on the frame. Metal room, depth capped at
+/// 8 × 8 per face (test `agrees_with_dense_on_the_same_finest_mesh`), against the
+/// all-leaf solve: the per-component differences missed Q, U, V at 13, 4, 14 of 61
+/// detectors, the length at none; I unchanged (docs/hierarchical-log.md, stop 29).
+pub fn error_columns(fine: &Stokes, coarse: &Stokes, gather_bound: f64) -> Stokes {
+    let d = fine - coarse;
+    let polarized = (d[1] * d[1] + d[2] * d[2] + d[3] * d[3]).sqrt() * ERR_FACTOR + gather_bound;
+    Stokes::new(
+        d[0].abs() * ERR_FACTOR + gather_bound,
+        polarized,
+        polarized,
+        polarized,
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::progress::Silent;
+
+    /// Eq. 68: I_err is 2|ΔI| + g; Q_err = U_err = V_err is 2‖(ΔQ, ΔU, ΔV)‖ + g, the same
+    /// when the detector's frame turns by any angle (Q and U mix, eq. 6), and not zero where
+    /// one component's difference is: per component, a difference that turns from Q into
+    /// U would leave Q_err at 0.
+    #[test]
+    fn error_columns_do_not_depend_on_the_detectors_frame() {
+        let coarse = Stokes::new(1.0, 0.1, -0.2, 0.01);
+        let delta = Stokes::new(3e-4, 4e-4, 0.0, 1e-4);
+        let g = 1e-6;
+        let e = error_columns(&(coarse + delta), &coarse, g);
+        assert!((e[0] - (2.0 * 3e-4 + g)).abs() < 1e-15);
+        let length = (4e-4f64 * 4e-4 + 1e-4 * 1e-4).sqrt();
+        for c in 1..4 {
+            assert!((e[c] - (2.0 * length + g)).abs() < 1e-15, "{c}: {}", e[c]);
+        }
+        for k in 0..12 {
+            let a = k as f64 * std::f64::consts::PI / 12.0;
+            let r = crate::optics::stokes::Rotator::from_angle(a);
+            let (f, c) = (r.apply(&(coarse + delta)), r.apply(&coarse));
+            let er = error_columns(&f, &c, g);
+            for i in 0..4 {
+                assert!((er[i] - e[i]).abs() < 1e-15, "angle {a}, component {i}");
+            }
+        }
+    }
 
     /// The links whose pair is None stay, in order; the others' pairs go to the
     /// candidates, in order, after those already there.
