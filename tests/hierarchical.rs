@@ -286,7 +286,13 @@ fn uniform_hierarchy_is_the_dense_system() {
 ///   the dense ones), and ≤ 2e-2·I in the occluded rooms (measured 1.6e-3·I on the mesh
 ///   room; on the boxed room 1e-3·I over most of the floor and 1.04e-2·I 5 cm from the
 ///   box, where the bottom row of the box's sides is 11% brighter in the all-leaf solve
-///   than dense, next to floor elements the box partly covers, eqs. 52 and 57).
+///   than dense). The boxed room's q is the two systems' treatment of the floor elements
+///   the box partly covers, not an error of either: dense follows reading (a) of eq. 52
+///   (a patch's mean radiosity, its covered part counted 0, leaves from its exposed part,
+///   so the covered share of the light is lost), the hierarchy eq. 57 (an element's
+///   whole flux leaves from its exposed part). Without eq. 57's factor the all-leaf
+///   solve is within 1.6e-4·I of dense at all 13 detectors (a variant, not kept;
+///   docs/hierarchical-log.md, stop 29).
 #[test]
 fn agrees_with_dense_on_the_same_finest_mesh() {
     let load = |f: &str, o: &[&str]| {
