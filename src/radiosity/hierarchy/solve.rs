@@ -4,12 +4,12 @@
 //!
 //! **Error columns.** [`solve_with_error`] solves at 4ε, then refines that solve's
 //! hierarchy further to ε (one refinement, two levels: the links that pass at ε keep their
-//! blocks, so the root pairs are linked once; office at ε = 1e-3, 80.5 s → 57.5 s), and reports
-//! [`ERR_FACTOR`] · |E(ε) − E(4ε)| per detector (the intensity's difference, and the
-//! length of the polarized part of the difference for Q, U and V: [`error_columns`],
-//! docs/model.md eq. 68) as the error of E(ε) against the solve with every link at the finest level (the same leaves, the
-//! dense system of the finest mesh). It does not include the finest mesh's own
-//! discretization error (bounded by `max_depth`).
+//! blocks, so the root pairs are linked once; office at ε = 1e-3, 80.5 s → 57.5 s), and
+//! reports [`ERR_FACTOR`] · |E(ε) − E(4ε)| per detector (the intensity's difference, and
+//! the length of the polarized part of the difference for Q, U and V: [`error_columns`],
+//! docs/model.md eq. 68) as the error of E(ε) against the solve with every link at the
+//! finest level (the same leaves, the dense system of the finest mesh). It does not
+//! include the finest mesh's own discretization error (bounded by `max_depth`).
 
 use super::clusters::{self, ClusterLink, ClusterTree, Clustering, Node};
 use super::elements::Hierarchy;
@@ -984,11 +984,11 @@ pub fn patch_means(scene: &Scene, op: &HierarchicalOperator, b: &[Stokes]) -> Ve
         .collect()
 }
 
-/// The factor of the error columns ([`error_columns`]): err = ERR_FACTOR · |E(ε) − E(4ε)|. With an error
-/// falling as ε^p, E(ε) − E(4ε) = (4^p − 1)·e(ε); on the paper room p ≈ 0.4–0.5 was
-/// measured (e halves, or a bit less, per factor 4 in ε), p ≈ 0.7 at the floor centre
-/// since split links read their children (eqs. 58–59), so 4^p − 1 ≈ 0.7–1.6 and a
-/// factor 2 covers p ≥ 0.29.
+/// The factor of the error columns ([`error_columns`]): err = ERR_FACTOR · |E(ε) − E(4ε)|.
+/// With an error falling as ε^p, E(ε) − E(4ε) = (4^p − 1)·e(ε); on the paper room
+/// p ≈ 0.4–0.5 was measured (e halves, or a bit less, per factor 4 in ε), p ≈ 0.7 at the
+/// floor centre since split links read their children (eqs. 58–59), so 4^p − 1 ≈ 0.7–1.6
+/// and a factor 2 covers p ≥ 0.29.
 pub const ERR_FACTOR: f64 = 2.0;
 
 /// [`solve`] at 4ε, refined on to ε (see the module documentation): returns the solution
