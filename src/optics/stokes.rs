@@ -16,12 +16,18 @@ pub fn unpolarized(i: f64) -> Stokes {
     Stokes::new(i, 0.0, 0.0, 0.0)
 }
 
-/// Degree of polarization sqrt(Q² + U² + V²) / I (0 for I = 0).
+/// Polarized intensity I_p = sqrt(Q² + U² + V²): the length of the polarized part, the
+/// same in every reference frame (a rotation, eq. 6, turns Q into U and keeps V).
+pub fn polarized_intensity(s: &Stokes) -> f64 {
+    (s[1] * s[1] + s[2] * s[2] + s[3] * s[3]).sqrt()
+}
+
+/// Degree of polarization I_p / I ([`polarized_intensity`]; 0 for I = 0).
 pub fn degree_of_polarization(s: &Stokes) -> f64 {
     if s[0] == 0.0 {
         return 0.0;
     }
-    (s[1] * s[1] + s[2] * s[2] + s[3] * s[3]).sqrt() / s[0].abs()
+    polarized_intensity(s) / s[0].abs()
 }
 
 /// E11 = diag(1, 0, 0, 0): keeps the intensity, drops the polarization.

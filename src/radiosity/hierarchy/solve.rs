@@ -18,7 +18,7 @@ use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
 use crate::geom::bvh::Occluders;
 use crate::geom::region::Region;
-use crate::optics::stokes::{Mueller, Stokes};
+use crate::optics::stokes::{polarized_intensity, Mueller, Stokes};
 use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::assembly::{
     point_from_source, point_from_source_among, Accuracy, Receiver, Source,
@@ -1026,7 +1026,7 @@ pub fn solve_with_error(
 /// detectors, the length at none; I unchanged (docs/hierarchical-log.md, stop 29).
 pub fn error_columns(fine: &Stokes, coarse: &Stokes, gather_bound: f64) -> Stokes {
     let d = fine - coarse;
-    let polarized = (d[1] * d[1] + d[2] * d[2] + d[3] * d[3]).sqrt() * ERR_FACTOR + gather_bound;
+    let polarized = polarized_intensity(&d) * ERR_FACTOR + gather_bound;
     Stokes::new(
         d[0].abs() * ERR_FACTOR + gather_bound,
         polarized,
