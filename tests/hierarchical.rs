@@ -307,17 +307,20 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
                 [0.85, 0.65, 0.0], [0.5, 0.5, 0.3]]";
     let boxed = room_with_box_at(true, &["mesh.divisions=8", ring]);
     assert_eq!(boxed.detectors.len(), 13);
-    let scenes: Vec<(&str, Scene, u32)> = vec![
-        ("paper room a = 0", paper(&["mesh.divisions=8"]), 3),
+    // (name, scene, depth, whether the 90% coverage is asserted: not for the boxed room)
+    let scenes: Vec<(&str, Scene, u32, bool)> = vec![
+        ("paper room a = 0", paper(&["mesh.divisions=8"]), 3, true),
         (
             "paper room a = 0.6",
             paper(&["mesh.divisions=8", "materials.wall.fresnel_fraction=0.6"]),
             3,
+            true,
         ),
         (
             "metal room",
             load("scenes/metal_room.toml", &["mesh.divisions=8"]),
             3,
+            true,
         ),
         (
             "mesh room",
@@ -326,10 +329,11 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
                 &["mesh.divisions=4", "surfaces.1.divisions=4"],
             ),
             2,
+            true,
         ),
-        ("boxed room", boxed, 3),
+        ("boxed room", boxed, 3, false),
     ];
-    for (name, s, depth) in &scenes {
+    for (name, s, depth, coverage_asserted) in &scenes {
         let occluded = !s.geometry.is_convex_enclosure();
         let q_bound = if occluded { 2e-2 } else { 1e-5 };
         let d = radiosity::solve(s, &Options::default()).unwrap();
@@ -397,7 +401,7 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
             worst[2],
             worst[3]
         );
-        if *name == "boxed room" {
+        if !coverage_asserted {
             continue;
         }
         for (c, &k) in covered.iter().enumerate() {
