@@ -208,6 +208,52 @@ fn receiver_slopes_bring_the_hierarchy_closer_to_the_all_leaf_solve() {
     assert!(with * 2.0 <= without, "{with:e} vs {without:e}");
 }
 
+/// An occluder must not slow the hierarchy's convergence to its own all-leaf solve: the
+/// paper room at 8 divisions with a 0.2 m cube floating in it (0.55–0.75 m on each axis,
+/// 0.35–0.55 m high), against the same room without it, at ε = 1e-4 (mean |ΔI|/I over
+/// the 375 detectors outside the cube's column against the all-leaf solve, every link at
+/// depth 3). Measured: 2.5e-5 with the cube, 1.6e-5 without (1.6 ×). At stop 29, when a
+/// link whose 16 rays all passed was integrated as unoccluded and links between parts
+/// that might hide each other got no receiver slope, 5.4e-4 with the cube (35 ×).
+/// Asserted: at most 2 × the room without the cube (the cube adds shadow edges, refined
+/// to the same ε, and the slopes of eq. 66 there fit shadowed fields).
+#[test]
+fn an_occluder_keeps_the_convergence_to_the_all_leaf_solve() {
+    let text = std::fs::read_to_string("scenes/paper_room.toml").unwrap();
+    let text = text.replace(
+        "[[luminaires]]",
+        "[[surfaces]]\nname = \"cube\"\ntype = \"box\"\nmin = [0.55, 0.55, 0.35]\n\
+         max = [0.75, 0.75, 0.55]\nfacing = \"outside\"\nmaterial = \"wall\"\n\n[[luminaires]]",
+    );
+    let dir = std::env::temp_dir().join(format!("polarad-hier-cube-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("cube.toml");
+    std::fs::write(&path, text).unwrap();
+    let o = ["mesh.divisions=8".to_string()];
+    let mean_err = |s: &Scene| {
+        let truth = hierarchy::solve(s, &opts(), &with_depth(1e-12, 3), &Silent).unwrap();
+        let sol = hierarchy::solve(s, &opts(), &with_depth(1e-4, 3), &Silent).unwrap();
+        let keep: Vec<usize> = (0..s.detectors.len())
+            .filter(|&k| {
+                let p = s.detectors[k].position;
+                !(p.x > 0.5 && p.x < 0.8 && p.y > 0.5 && p.y < 0.8)
+            })
+            .collect();
+        let sum: f64 = keep
+            .iter()
+            .map(|&k| (sol.detectors[k][0] / truth.detectors[k][0] - 1.0).abs())
+            .sum();
+        (sum / keep.len() as f64, keep.len())
+    };
+    let (with_cube, n) = mean_err(&Scene::load(&path, &o).unwrap());
+    let (without, _) = mean_err(&Scene::load(Path::new("scenes/paper_room.toml"), &o).unwrap());
+    println!(
+        "mean |dI|/I against the all-leaf solve over {n} detectors: {with_cube:.3e} with the \
+         cube, {without:.3e} without"
+    );
+    assert!(with_cube <= 2.0 * without, "{with_cube:e} vs {without:e}");
+}
+
 /// Link creation is parallel but collected in a fixed order: the same elements and links
 /// (bit for bit) with 1 and 2 threads.
 #[test]
@@ -276,15 +322,16 @@ fn uniform_hierarchy_is_the_dense_system() {
 /// difference between the hierarchy's leaf system and the dense assembly, measured here
 /// (not assumed). Asserted, per Stokes component:
 /// - no detector off by more than 2 (X_err + q): eq. 68 is an estimate, not a bound
-///   (measured at most 1.07 × on the mesh room, 1.38 × on the boxed room);
+///   (measured at most 0.73 × on the mesh room and 0.72 × on the boxed room since every
+///   link whose shaft holds an occluder integrates its visibility, docs/hierarchical-log.md
+///   stop 30; 1.07 × and 1.38 × before, when a link whose 16 rays all passed was
+///   integrated as unoccluded);
 /// - X_err + q covering ≥ 90% of the detectors (the issue's bar for the error columns) on
-///   every scene but the boxed room. There, 13 detectors on the floor around the box and
-///   on its top: I covered at 9/13 (Q, U, V vanish), the hierarchy at ε and at 4ε both
-///   about 1e-3·I above its all-leaf solve (docs/hierarchical-log.md, stop 29). That is
-///   the gap that keeps issue 9 open; it is printed, not asserted;
+///   every scene, the boxed room's 13 detectors on the floor around the box and on its
+///   top included (measured 13/13; 9/13 at stop 29, before the change above);
 /// - q ≤ 1e-5·I where nothing hides anything (measured 1.2e-6·I: the link rules against
-///   the dense ones), and ≤ 2e-2·I in the occluded rooms (measured 1.6e-3·I on the mesh
-///   room; on the boxed room 1e-3·I over most of the floor and 1.04e-2·I 5 cm from the
+///   the dense ones), and ≤ 2e-2·I in the occluded rooms (measured 7.3e-4·I on the mesh
+///   room; on the boxed room 1e-3·I over most of the floor and 1.0e-2·I 5 cm from the
 ///   box, where the bottom row of the box's sides is 11% brighter in the all-leaf solve
 ///   than dense). The boxed room's q is the two systems' treatment of the floor elements
 ///   the box partly covers, not an error of either: dense follows reading (a) of eq. 52
@@ -307,20 +354,18 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
                 [0.85, 0.65, 0.0], [0.5, 0.5, 0.3]]";
     let boxed = room_with_box_at(true, &["mesh.divisions=8", ring]);
     assert_eq!(boxed.detectors.len(), 13);
-    // (name, scene, depth, whether the 90% coverage is asserted: not for the boxed room)
-    let scenes: Vec<(&str, Scene, u32, bool)> = vec![
-        ("paper room a = 0", paper(&["mesh.divisions=8"]), 3, true),
+    // (name, scene, depth)
+    let scenes: Vec<(&str, Scene, u32)> = vec![
+        ("paper room a = 0", paper(&["mesh.divisions=8"]), 3),
         (
             "paper room a = 0.6",
             paper(&["mesh.divisions=8", "materials.wall.fresnel_fraction=0.6"]),
             3,
-            true,
         ),
         (
             "metal room",
             load("scenes/metal_room.toml", &["mesh.divisions=8"]),
             3,
-            true,
         ),
         (
             "mesh room",
@@ -329,11 +374,10 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
                 &["mesh.divisions=4", "surfaces.1.divisions=4"],
             ),
             2,
-            true,
         ),
-        ("boxed room", boxed, 3, false),
+        ("boxed room", boxed, 3),
     ];
-    for (name, s, depth, coverage_asserted) in &scenes {
+    for (name, s, depth) in &scenes {
         let occluded = !s.geometry.is_convex_enclosure();
         let q_bound = if occluded { 2e-2 } else { 1e-5 };
         let d = radiosity::solve(s, &Options::default()).unwrap();
@@ -401,9 +445,6 @@ fn agrees_with_dense_on_the_same_finest_mesh() {
             worst[2],
             worst[3]
         );
-        if !coverage_asserted {
-            continue;
-        }
         for (c, &k) in covered.iter().enumerate() {
             assert!(
                 10 * k >= 9 * n,
@@ -760,14 +801,14 @@ fn the_closed_room_keeps_the_flux_balance() {
 }
 
 /// KNOWN FAILURE, kept as a measurement: the same closed room with a 0.4 × 0.4 × 0.3 box
-/// on its floor leaves 1.001892 at ε = 1e-4 against a direct flux of 1.000259 (0.996017
-/// while links whose 16 rays were all blocked were dropped, 0.98966 before eqs. 58–59).
-/// Diagnosed (`flux_budget` with BOXED): what is left is the links' 16-ray visibility
-/// classification (a link whose 16 rays all pass is integrated as unoccluded); integrating
-/// visibility in every link between parts not provably clear gave 0.999167 (with the
-/// all-blocked links dropped), at 3× the linking time (5.7 s → 17.2 s). (On the furniture
-/// room the same change moves the solve further from Monte Carlo: docs/hierarchical-log.md.) Tolerance as in
-/// `the_closed_room_keeps_the_flux_balance`.
+/// on its floor, same tolerance as `the_closed_room_keeps_the_flux_balance`. At ε = 1e-4
+/// it leaves 0.998919 against a direct flux of 1.000260: −1.34e-3, just past the estimate
+/// of 1.32e-3. Before stop 30 the error had the other sign and about the same size:
+/// links whose 16 rays all passed, though the box lay in their shaft, were integrated as
+/// unoccluded, and the room left 1.001516 (+1.26e-3 against an estimate of 1.17e-3;
+/// 1.001892 at stop 28, 0.98966 before eqs. 58–59). Every link whose shaft holds an
+/// occluder now integrates its visibility (docs/hierarchical-log.md, stop 30); what is
+/// left is below the eq. 59 estimate's own size and not diagnosed.
 #[test]
 #[ignore]
 fn the_closed_room_with_a_box_keeps_the_flux_balance() {

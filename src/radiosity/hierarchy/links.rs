@@ -22,8 +22,10 @@
 //! 0.15% off the dense value at the floor centre of the paper room). V is the visibility
 //! fraction estimated by 4 × 4 rays between the elements (pairs of parts that provably
 //! see each other skip it: V = 1); a partially visible pair adds its whole transfer, so
-//! shadow edges are refined (and an all-blocked pair is still integrated with
-//! visibility, see [`block`]). Not estimated: the variation of the frame rotation R(φ)
+//! shadow edges are refined. V only steers the refinement: every link whose two elements
+//! do not provably see each other whole (an occluder in their shaft) integrates Θ,
+//! whatever its 16 rays said (see [`block`]; clustered solves integrate only the pairs
+//! with V < 1). Not estimated: the variation of the frame rotation R(φ)
 //! across the elements (it moves Q, U only). The last term is the variation of the
 //! source's radiosity over its children c (known once a solve has run; new children
 //! start from their parent's value): without it a coarse link hands the receiver the
@@ -49,8 +51,9 @@
 //! integrate the block also give its first moment, and from it a slope Γ across the
 //! receiver ([`Link::recv_slope`]), which the push carries down
 //! ([`Hierarchy::push_with_slopes`]): the leaves below a coarse receiver get the linear
-//! field of the link instead of its mean. Only between parts that see each other whole,
-//! into receivers nothing stands on ([`block`]).
+//! field of the link instead of its mean. Only between elements that see each other
+//! whole (their parts do, or the shaft between the two elements is empty), into
+//! receivers nothing stands on ([`block`]).
 //!
 //! **Determinism.** Each pass evaluates the oracle on its candidates in parallel and
 //! collects in candidate order; splits are then applied serially in that order, and the
@@ -302,6 +305,11 @@ pub struct Context<'a> {
     /// Whether the 16 visibility rays of a pair count its mutually facing point pairs
     /// only (set for clustered solves, [`CLUSTERED_SHADOWED_CELLS`]).
     pub facing_visibility: bool,
+    /// Whether every link whose shaft holds an occluder integrates its visibility and
+    /// hands its receiver a slope ([`block`], docs/model.md eq. 66); false (clustered
+    /// solves) integrates only the links the 16 rays call partly visible and keeps slopes
+    /// to pairs of parts that see each other whole.
+    pub occluded_links_integrate_visibility: bool,
     /// c of eq. 64 ([`detector_factor`]); 0 leaves the threshold at ε·Φ.
     pub importance: f64,
     /// Per part, the detectors strictly in front of its plane (the only ones eq. 64
@@ -364,6 +372,7 @@ impl<'a> Context<'a> {
             },
             part_material,
             facing_visibility: false,
+            occluded_links_integrate_visibility: true,
             importance,
             front_detectors,
             total_area: scene.total_area(),
@@ -376,6 +385,7 @@ impl<'a> Context<'a> {
     /// shadowed rules of [`CLUSTERED_SHADOWED_CELLS`].
     pub fn clustered(mut self) -> Self {
         self.facing_visibility = true;
+        self.occluded_links_integrate_visibility = false;
         let a = &mut self.shadowed_accuracy;
         a.max_cells_per_block = a.max_cells_per_block.min(CLUSTERED_SHADOWED_CELLS);
         a.max_cells_per_point = a.max_cells_per_point.min(CLUSTERED_SHADOWED_CELLS / 4);
@@ -886,8 +896,13 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 }
 
 /// K_rs of eq. 24 between two elements, by the dense assembly's integral. Visibility is
-/// tested inside the integral (shadow-edge refinement) unless the 16 rays of
-/// [`visibility`] all pass (then the link is integrated as unoccluded). A link whose 16
+/// tested inside the integral unless the two elements provably see each other whole
+/// (their parts do, or the shaft between them is empty); clustered solves
+/// ([`Context::occluded_links_integrate_visibility`] false) also skip it where the 16
+/// rays of [`visibility`] all pass. Stop 30 (docs/hierarchical-log.md): integrating every
+/// occluded link took the furniture room from 0.31% / 0.97% / 0.58% to 0.24% / 0.76% /
+/// 0.25% of Monte Carlo at ε = 1e-4 (largest single detector outside the umbra / in it /
+/// on the work plane), in the same time. A link whose 16
 /// rays are all blocked is integrated with visibility too, not dropped: an element partly
 /// under a box standing on it has its sample points under the box and still sends and
 /// receives through its exposed part (eq. 57); dropping such links left the furniture room
@@ -925,7 +940,16 @@ pub fn block(
         unpolarized: ctx.material_of(h, s).radiates_unpolarized(),
     };
     let clear = ctx.geometry().parts_clear(er.part, es.part);
-    let check = visibility < 1.0 && !clear;
+    // Θ = 1 between every pair of points: the parts' table, or an empty shaft between the
+    // two elements. Anything else integrates Θ, however many of the oracle's 16 rays
+    // passed (a pair whose rays all pass may still be partly hidden: integrated as
+    // unoccluded, such links sent the boxed closed room 0.15% more flux than it received,
+    // docs/hierarchical-log.md, stop 30), and then its slope is that of the shadowed field.
+    let check = if ctx.occluded_links_integrate_visibility {
+        !clear && !shaft_is_empty(ctx, h, r, s)
+    } else {
+        visibility < 1.0 && !clear
+    };
     // A source partly covered by a solid radiates its mean radiosity (which counts the
     // covered part as 0, eq. 44) from its exposed part only: eq. 57's factor A_s/A_s^exp.
     let uncover = uncover_factor(ctx.geometry(), &son, &es.region, es.area);
@@ -951,11 +975,15 @@ pub fn block(
     );
     let k = k * uncover;
     let mut m = m.map(|v| v * uncover);
-    // A linear field cannot follow a shadow edge or the edge of a solid standing on the
-    // receiver, and a pair of parts that only the 16 rays call unoccluded may still be
-    // partly hidden (docs/hierarchical-log.md, "Receiver slopes"): those links keep the mean alone.
+    // The slope is the least-squares linear fit of the link's field across the receiver,
+    // shadow included where Θ was integrated (eq. 66). Without that (clustered solves)
+    // only pairs of parts that see each other whole get one: a pair the 16 rays call
+    // unoccluded may still be partly hidden (docs/hierarchical-log.md, "Receiver
+    // slopes"). No slope where a solid stands on the receiver: a linear field cannot
+    // follow the solid's edge.
+    let slope_allowed = ctx.occluded_links_integrate_visibility || clear;
     if !ctx.receiver_slopes
-        || !clear
+        || !slope_allowed
         || uncover_factor(ctx.geometry(), &ron, &er.region, er.area) != 1.0
     {
         m = [Stokes::zeros(); 3];
@@ -971,6 +999,22 @@ pub fn block(
         Block::Full(k)
     };
     (block, m)
+}
+
+/// Whether no part can block any segment between elements `r` and `s`: the shaft
+/// between them ([`Geometry::occluders`], conservative) holds no occluder.
+fn shaft_is_empty(ctx: &Context, h: &Hierarchy, r: usize, s: usize) -> bool {
+    let (er, es) = (&h.elements[r], &h.elements[s]);
+    ctx.geometry()
+        .occluders(
+            &er.region,
+            h.normal(r),
+            &[er.part],
+            &es.region,
+            h.normal(s),
+            &[es.part],
+        )
+        .none()
 }
 
 /// A_e / A_e^exp (docs/model.md eq. 57): the whole area of an element over the area of its
