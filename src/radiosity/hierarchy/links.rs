@@ -943,7 +943,7 @@ pub fn block(
     // Θ = 1 between every pair of points: the parts' table, or an empty shaft between the
     // two elements. Anything else integrates Θ, however many of the oracle's 16 rays
     // passed (a pair whose rays all pass may still be partly hidden: integrated as
-    // unoccluded, such links sent the boxed closed room 0.15% more flux than it received,
+    // unoccluded, such links sent the boxed closed room 0.13% more flux than it received,
     // docs/hierarchical-log.md, stop 30), and then its slope is that of the shadowed field.
     let check = if ctx.occluded_links_integrate_visibility {
         !clear && !shaft_is_empty(ctx, h, r, s)
