@@ -902,8 +902,8 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 /// rays of [`visibility`] all pass. Stop 30 (docs/hierarchical-log.md): integrating every
 /// occluded link took the furniture room from 0.31% / 0.97% / 0.58% to 0.24% / 0.76% /
 /// 0.25% of Monte Carlo at ε = 1e-4 (largest single detector outside the umbra / in it /
-/// on the work plane), in the same time. A link whose 16
-/// rays are all blocked is integrated with visibility too, not dropped: an element partly
+/// on the work plane), at 1.08 × the time (5.57 s against 5.14 s, interleaved). A link
+/// whose 16 rays are all blocked is integrated with visibility too, not dropped: an element partly
 /// under a box standing on it has its sample points under the box and still sends and
 /// receives through its exposed part (eq. 57); dropping such links left the furniture room
 /// 0.48% / 0.67% / 0.31% below Monte Carlo (floor line, under the table, work plane; ε =
