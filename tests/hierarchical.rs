@@ -575,6 +575,28 @@ fn cli_writes_the_three_files_and_refuses_bad_values() {
 /// every component within the bound it reports (the bound is rigorous for the
 /// mean-radiosity substitution; 1e-12·I allows for the different summation order), and
 /// with fewer element transfers than there are (detector, leaf) pairs.
+/// `--scalar` transports ρ11 alone, so Q = U = V = 0 at both levels and their error
+/// columns are 0 (eq. 68), while I_err is the polarized rule's 2|ΔI| + g. Before, the
+/// gather bound g (over all four components) stood in Q_err..V_err next to Q = 0.
+#[test]
+fn scalar_error_columns_are_intensity_only() {
+    use polarad::optics::Polarization;
+    let s = paper(&["materials.wall.fresnel_fraction=0.6"]);
+    let o = Options {
+        polarization: Polarization::Scalar,
+        ..opts()
+    };
+    let (fine, err, _) =
+        hierarchy::solve_with_error(&s, &o, &with_depth(1e-3, 4), &Silent).unwrap();
+    assert!(err
+        .iter()
+        .all(|e| e[0] > 0.0 && e[1] == 0.0 && e[2] == 0.0 && e[3] == 0.0));
+    assert!(fine
+        .detectors
+        .iter()
+        .all(|d| d[1] == 0.0 && d[2] == 0.0 && d[3] == 0.0));
+}
+
 #[test]
 fn a_cut_gather_stays_within_its_bound() {
     let s = paper(&["materials.wall.fresnel_fraction=0.6"]);

@@ -19,6 +19,7 @@ use crate::error::{Error, Result};
 use crate::geom::bvh::Occluders;
 use crate::geom::region::Region;
 use crate::optics::stokes::{polarized_intensity, Mueller, Stokes};
+use crate::optics::Polarization;
 use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::assembly::{
     point_from_source, point_from_source_among, Accuracy, Receiver, Source,
@@ -1009,7 +1010,15 @@ pub fn solve_with_error(
         .iter()
         .zip(&coarse.detectors)
         .zip(&fine.gather_bound)
-        .map(|((a, b), g)| error_columns(a, b, *g))
+        .map(|((a, b), g)| {
+            let e = error_columns(a, b, *g);
+            match opts.polarization {
+                Polarization::Polarized => e,
+                // `--scalar`: Q = U = V = 0 at every level, exactly (only ρ11 is
+                // transported), so their discretization error is 0, not the gather bound.
+                Polarization::Scalar => Stokes::new(e[0], 0.0, 0.0, 0.0),
+            }
+        })
         .collect();
     Ok((fine, err, coarse))
 }
