@@ -570,11 +570,6 @@ fn cli_writes_the_three_files_and_refuses_bad_values() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// The detector gather over a cut of the element trees (docs/model.md eq. 53) against the
-/// gather from every leaf, on the same solve (the links do not depend on the gather):
-/// every component within the bound it reports (the bound is rigorous for the
-/// mean-radiosity substitution; 1e-12·I allows for the different summation order), and
-/// with fewer element transfers than there are (detector, leaf) pairs.
 /// `--scalar` transports ρ11 alone, so Q = U = V = 0 at both levels and their error
 /// columns are 0 (eq. 68), while I_err is the polarized rule's 2|ΔI| + g. Before, the
 /// gather bound g (over all four components) stood in Q_err..V_err next to Q = 0.
@@ -597,6 +592,11 @@ fn scalar_error_columns_are_intensity_only() {
         .all(|d| d[1] == 0.0 && d[2] == 0.0 && d[3] == 0.0));
 }
 
+/// The detector gather over a cut of the element trees (docs/model.md eq. 53) against the
+/// gather from every leaf, on the same solve (the links do not depend on the gather):
+/// every component within the bound it reports (the bound is rigorous for the
+/// mean-radiosity substitution; 1e-12·I allows for the different summation order), and
+/// with fewer element transfers than there are (detector, leaf) pairs.
 #[test]
 fn a_cut_gather_stays_within_its_bound() {
     let s = paper(&["materials.wall.fresnel_fraction=0.6"]);
