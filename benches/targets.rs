@@ -19,122 +19,75 @@ use std::time::Instant;
 
 /// The issue's measurement of the baseline command, seconds.
 const BASELINE_SECONDS: f64 = 2.5;
-const BASELINE: &[&str] = &[
-    "solve",
-    "scenes/paper_room.toml",
-    "--set",
-    "mesh.divisions=16",
-];
+const BASELINE: &str = "solve scenes/paper_room.toml --set mesh.divisions=16";
 
 struct Row {
     case: &'static str,
     /// The issue's target, seconds on its machine.
     target_seconds: f64,
-    args: &'static [&'static str],
+    /// The `polarad` arguments, as in the README's targets table (split at spaces).
+    args: &'static str,
 }
 
 const ROWS: &[Row] = &[
     Row {
         case: "paper room a=0.6, eps 2e-6, importance 0",
         target_seconds: 10.0,
-        args: &[
-            "solve",
-            "scenes/paper_room.toml",
-            "--method",
-            "hierarchical",
-            "--eps",
-            "2e-6",
-            "--importance",
-            "0",
-            "--set",
-            "materials.wall.fresnel_fraction=0.6",
-        ],
+        args: "solve scenes/paper_room.toml --method hierarchical --eps 2e-6 --importance 0 \
+               --set materials.wall.fresnel_fraction=0.6",
     },
     Row {
         case: "paper room a=0.6, eps 4e-6",
         target_seconds: 10.0,
-        args: &[
-            "solve",
-            "scenes/paper_room.toml",
-            "--method",
-            "hierarchical",
-            "--eps",
-            "4e-6",
-            "--set",
-            "materials.wall.fresnel_fraction=0.6",
-        ],
+        args: "solve scenes/paper_room.toml --method hierarchical --eps 4e-6 \
+               --set materials.wall.fresnel_fraction=0.6",
     },
     Row {
         case: "furniture room, importance 0.75",
         target_seconds: 10.0,
-        args: &[
-            "solve",
-            "scenes/furniture_room.toml",
-            "--method",
-            "hierarchical",
-            "--importance",
-            "0.75",
-        ],
+        args: "solve scenes/furniture_room.toml --method hierarchical --importance 0.75",
     },
     Row {
         case: "furniture room, importance 0.5",
         target_seconds: 10.0,
-        args: &[
-            "solve",
-            "scenes/furniture_room.toml",
-            "--method",
-            "hierarchical",
-            "--importance",
-            "0.5",
-        ],
+        args: "solve scenes/furniture_room.toml --method hierarchical --importance 0.5",
     },
     Row {
         case: "office",
         target_seconds: 60.0,
-        args: &["solve", "scenes/office.toml", "--method", "hierarchical"],
+        args: "solve scenes/office.toml --method hierarchical",
     },
     Row {
         case: "boulder room (OBJ, 20 480 triangles)",
         target_seconds: 60.0,
-        args: &[
-            "solve",
-            "scenes/boulder_room.toml",
-            "--method",
-            "hierarchical",
-        ],
+        args: "solve scenes/boulder_room.toml --method hierarchical",
     },
     Row {
         case: "paper room 128 x 128 per wall",
         // The issue asks only that it runs inside 4 GB; no time target.
         target_seconds: f64::INFINITY,
-        args: &[
-            "solve",
-            "scenes/paper_room.toml",
-            "--method",
-            "hierarchical",
-            "--min-depth",
-            "7",
-            "--max-depth",
-            "7",
-            "--set",
-            "materials.wall.fresnel_fraction=0.6",
-        ],
+        args: "solve scenes/paper_room.toml --method hierarchical --min-depth 7 --max-depth 7 \
+               --set materials.wall.fresnel_fraction=0.6",
     },
 ];
 
 /// One run of `polarad ARGS -q --out DIR` (DIR fresh, removed afterwards): wall seconds
-/// and the child's peak RSS in KiB.
-fn run(args: &[&str], out: &Path) -> Result<(f64, u64), String> {
+/// and the child's peak RSS in KiB. Its stderr goes to DIR.stderr (a pipe left unread
+/// could fill and stall it), quoted if it fails.
+fn run(args: &str, out: &Path) -> Result<(f64, u64), String> {
     let _ = std::fs::remove_dir_all(out);
+    let log = out.with_extension("stderr");
+    let stderr = std::fs::File::create(&log)
+        .map_err(|e| format!("could not create {}: {e}", log.display()))?;
     let start = Instant::now();
     let child = Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
+        .args(args.split_whitespace())
         .arg("-q")
         .arg("--out")
         .arg(out)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(stderr)
         .spawn()
         .map_err(|e| format!("could not start polarad: {e}"))?;
     let pid = child.id() as libc::pid_t;
@@ -145,18 +98,14 @@ fn run(args: &[&str], out: &Path) -> Result<(f64, u64), String> {
     let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
     let seconds = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(out);
+    let err = std::fs::read_to_string(&log).unwrap_or_default();
+    let _ = std::fs::remove_file(&log);
     if r != pid {
         return Err(format!("wait4 failed: {}", std::io::Error::last_os_error()));
     }
     if !(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0) {
-        let mut err = String::new();
-        if let Some(mut e) = child.stderr {
-            use std::io::Read;
-            let _ = e.read_to_string(&mut err);
-        }
         return Err(format!(
-            "`polarad {}` failed (status {status}): {}",
-            args.join(" "),
+            "`polarad {args}` failed (status {status}): {}",
             err.trim()
         ));
     }
@@ -201,9 +150,8 @@ fn main() {
     }
     let out: PathBuf = std::env::temp_dir().join(format!("polarad-targets-{}", std::process::id()));
     println!(
-        "baseline: polarad {} (the issue: {BASELINE_SECONDS} s); {rounds} round(s), each row \
-         right after a baseline run",
-        BASELINE.join(" ")
+        "baseline: polarad {BASELINE} (the issue: {BASELINE_SECONDS} s); {rounds} round(s), \
+         each row right after a baseline run"
     );
     println!(
         "| case | baseline s | row s | ratio (median, range) | at the issue's 2.5 s | target | met | peak RSS |"
