@@ -1010,15 +1010,7 @@ pub fn solve_with_error(
         .iter()
         .zip(&coarse.detectors)
         .zip(&fine.gather_bound)
-        .map(|((a, b), g)| {
-            let e = error_columns(a, b, *g);
-            match opts.polarization {
-                Polarization::Polarized => e,
-                // `--scalar`: Q = U = V = 0 at every level, exactly (only ρ11 is
-                // transported), so their discretization error is 0, not the gather bound.
-                Polarization::Scalar => Stokes::new(e[0], 0.0, 0.0, 0.0),
-            }
-        })
+        .map(|((a, b), g)| error_columns(a, b, *g, opts.polarization))
         .collect();
     Ok((fine, err, coarse))
 }
@@ -1033,9 +1025,19 @@ pub fn solve_with_error(
 /// 8 × 8 per face (test `agrees_with_dense_on_the_same_finest_mesh`), against the
 /// all-leaf solve: the per-component differences missed Q, U, V at 13, 4, 14 of 61
 /// detectors, the length at none; I unchanged (docs/hierarchical-log.md, stop 29).
-pub fn error_columns(fine: &Stokes, coarse: &Stokes, gather_bound: f64) -> Stokes {
+/// With [`Polarization::Scalar`] (`--scalar`) Q = U = V = 0 at every level, exactly (only
+/// ρ11 is transported), so their columns are 0, not the gather bound.
+pub fn error_columns(
+    fine: &Stokes,
+    coarse: &Stokes,
+    gather_bound: f64,
+    polarization: Polarization,
+) -> Stokes {
     let d = fine - coarse;
-    let polarized = polarized_intensity(&d) * ERR_FACTOR + gather_bound;
+    let polarized = match polarization {
+        Polarization::Polarized => polarized_intensity(&d) * ERR_FACTOR + gather_bound,
+        Polarization::Scalar => 0.0,
+    };
     Stokes::new(
         d[0].abs() * ERR_FACTOR + gather_bound,
         polarized,
@@ -1058,7 +1060,7 @@ mod tests {
         let coarse = Stokes::new(1.0, 0.1, -0.2, 0.01);
         let delta = Stokes::new(3e-4, 4e-4, 0.0, 1e-4);
         let g = 1e-6;
-        let e = error_columns(&(coarse + delta), &coarse, g);
+        let e = error_columns(&(coarse + delta), &coarse, g, Polarization::Polarized);
         assert!((e[0] - (2.0 * 3e-4 + g)).abs() < 1e-15);
         let length = (4e-4f64 * 4e-4 + 1e-4 * 1e-4).sqrt();
         for c in 1..4 {
@@ -1068,7 +1070,7 @@ mod tests {
             let a = k as f64 * std::f64::consts::PI / 12.0;
             let r = crate::optics::stokes::Rotator::from_angle(a);
             let (f, c) = (r.apply(&(coarse + delta)), r.apply(&coarse));
-            let er = error_columns(&f, &c, g);
+            let er = error_columns(&f, &c, g, Polarization::Polarized);
             for i in 0..4 {
                 assert!((er[i] - e[i]).abs() < 1e-15, "angle {a}, component {i}");
             }
