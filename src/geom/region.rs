@@ -35,7 +35,8 @@ impl Region {
             Region::Triangle { e1, e2, .. } => 0.5 * e1.cross(e2).length(),
             Region::Sector {
                 r0, r1, th0, th1, ..
-            } => 0.5 * (r1 * r1 - r0 * r0) * (th1 - th0),
+            // (r1² − r0²) as (r1 − r0)(r1 + r0): exact to rounding for thin rings too.
+            } => 0.5 * (r1 - r0) * (r1 + r0) * (th1 - th0),
         }
     }
 
@@ -116,11 +117,14 @@ impl Region {
                 if th1 - th0 >= 2.0 * PI - 1e-12 && r0 == 0.0 {
                     return center;
                 }
-                // Centroid of an annular sector: r̄ = (2/3)(r1³ − r0³)/(r1² − r0²) · sinc.
+                // Centroid of an annular sector: r̄ = (2/3)(r1³ − r0³)/(r1² − r0²) · sinc,
+                // the quotient reduced to (r1² + r1 r0 + r0²)/(r1 + r0): the differences
+                // lose every digit for a ring 1e-11 thick at r = 0.03 (the cells beside a
+                // detector 1e-10 under a lamp), whose diameter then read 500 times its size.
                 let half = 0.5 * (th1 - th0);
                 let mid = th0 + half;
-                let rbar = (2.0 / 3.0) * (r1.powi(3) - r0.powi(3)) / (r1 * r1 - r0 * r0)
-                    * (half.sin() / half);
+                let rbar =
+                    (2.0 / 3.0) * (r1 * r1 + r1 * r0 + r0 * r0) / (r1 + r0) * (half.sin() / half);
                 let (sn, cs) = mid.sin_cos();
                 center + (u * cs + v * sn) * rbar
             }
@@ -541,6 +545,106 @@ impl Region {
         (lo, hi)
     }
 
+    /// The part of the region in front of the plane through `o` with unit normal `n`
+    /// ((p − o)·n ≥ 0), for integrals whose integrand ends there with a kink: a
+    /// point's cos θ falls to 0 at its horizon, so a Gauss rule over a source crossed by
+    /// the receiving point's plane cannot converge (docs/model.md eq. 71). A parallelogram
+    /// or triangle is cut exactly into triangles; a disk sector is split
+    /// ([`Region::split_adaptive`]) to [`SECTOR_CLIP_LEVELS`] levels, its pieces wholly
+    /// behind the plane dropped and those still crossed by it kept whole.
+    pub fn front_of(&self, o: DVec3, n: DVec3) -> Front {
+        let eps = 1e-12 * self.diameter();
+        let (lo, hi) = self.exact_extent(o, n);
+        if lo >= -eps {
+            return Front::Whole;
+        }
+        if hi <= eps {
+            return Front::Nothing;
+        }
+        let mut pieces = Vec::new();
+        self.clip_into(o, n, eps, SECTOR_CLIP_LEVELS, &mut pieces);
+        Front::Pieces(pieces)
+    }
+
+    /// (min, max) of (p − o)·n over the region, exact for sectors too (unlike
+    /// [`Region::plane_extent`], which bounds a sector by its whole disk).
+    fn exact_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {
+        let Region::Sector {
+            center,
+            u,
+            v,
+            r0,
+            r1,
+            th0,
+            th1,
+        } = *self
+        else {
+            return self.plane_extent(o, n);
+        };
+        // (p − o)·n = c + r·(a cos θ + b sin θ): extreme at the corners or where the
+        // arcs meet θ* = atan2(b, a) (+π).
+        let (c, a, b) = ((center - o).dot(n), u.dot(n), v.dot(n));
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        let mut at = |th: f64| {
+            let f = a * th.cos() + b * th.sin();
+            for r in [r0, r1] {
+                lo = lo.min(c + r * f);
+                hi = hi.max(c + r * f);
+            }
+        };
+        at(th0);
+        at(th1);
+        let star = b.atan2(a);
+        for k in -2..=3 {
+            let th = star + k as f64 * PI;
+            if th > th0 && th < th1 {
+                at(th);
+            }
+        }
+        (lo, hi)
+    }
+
+    fn clip_into(&self, o: DVec3, n: DVec3, eps: f64, levels: u32, out: &mut Vec<Region>) {
+        let Some((corners, k)) = self.polygon() else {
+            let (lo, hi) = self.exact_extent(o, n);
+            if lo >= -eps || levels == 0 {
+                out.push(*self);
+            } else if hi > eps {
+                for piece in self.split_adaptive() {
+                    piece.clip_into(o, n, eps, levels - 1, out);
+                }
+            }
+            return;
+        };
+        // One plane of Sutherland–Hodgman: the corners in front, and where each edge
+        // crosses the plane; the order (counter-clockwise about the normal) is kept.
+        let mut poly = [DVec3::ZERO; 5];
+        let mut m = 0;
+        for i in 0..k {
+            let (p, q) = (corners[i], corners[(i + 1) % k]);
+            let (dp, dq) = ((p - o).dot(n), (q - o).dot(n));
+            if dp >= 0.0 {
+                poly[m] = p;
+                m += 1;
+            }
+            if (dp >= 0.0) != (dq >= 0.0) {
+                poly[m] = p + (q - p) * (dp / (dp - dq));
+                m += 1;
+            }
+        }
+        for j in 1..m.saturating_sub(1) {
+            let (e1, e2) = (poly[j] - poly[0], poly[j + 1] - poly[0]);
+            if e1.cross(e2).length() > 0.0 {
+                out.push(Region::Triangle {
+                    v0: poly[0],
+                    e1,
+                    e2,
+                });
+            }
+        }
+    }
+
     /// Calls `f(point, weight)` for each point of the n × n Gauss rule, without allocating.
     #[inline]
     pub fn for_each_gauss(&self, n: usize, mut f: impl FnMut(DVec3, f64)) {
@@ -653,6 +757,23 @@ fn plane_coords(q: DVec3, e1: DVec3, e2: DVec3) -> (f64, f64) {
 }
 
 /// A full disk as a sector.
+/// What [`Region::front_of`] leaves of a region.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Front {
+    /// All of it (within 1e-12 of its diameter).
+    Whole,
+    /// None of it.
+    Nothing,
+    /// These pieces.
+    Pieces(Vec<Region>),
+}
+
+/// Levels to which [`Region::front_of`] splits a disk sector crossed by the plane: the
+/// pieces still crossed at the last level hold a share ~2^-levels of the sector, and a
+/// Gauss rule over a kink errs by ~(size)² of the kink's slope, so ~4^-levels ≈ 2.4e-4
+/// of the sector's share at 6 levels.
+pub const SECTOR_CLIP_LEVELS: u32 = 6;
+
 pub fn disk(center: DVec3, normal: DVec3, radius: f64, tangent: DVec3) -> Region {
     let n = normal.normalize();
     let u = (tangent - n * tangent.dot(n)).normalize();
