@@ -218,6 +218,12 @@ impl Material {
         }
     }
 
+    /// Whether the material reflects any light (w_F > 0 or w_L > 0, eq. 16).
+    pub fn reflects(&self) -> bool {
+        let (w_f, w_l) = self.mix_weights();
+        w_f > 0.0 || w_l > 0.0
+    }
+
     pub fn is_emissive(&self) -> bool {
         self.exitance[0] > 0.0
     }

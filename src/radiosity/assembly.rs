@@ -13,7 +13,7 @@
 //! tests: C-14 touching squares to ~1e-5).
 
 use crate::geom::bvh::{point_region, Geometry, Occluders};
-use crate::geom::region::Region;
+use crate::geom::region::{Front, Region};
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Stokes};
 pub use crate::transport::Response;
@@ -75,6 +75,11 @@ pub struct Accuracy {
     pub max_outer_depth: u32,
     /// Gauss order of the receiver cells at the largest depth (they touch the source).
     pub outer_leaf_order: usize,
+    /// Receiver-side levels added beyond [`Accuracy::max_outer_depth`] for a source whose
+    /// centroid lies closer to the receiver's plane than a quarter of its diameter
+    /// ([`outer_depth`]): 0 in the patch rules, [`LUMINAIRE_NEAR_PLANE_LEVELS`] in
+    /// [`Accuracy::for_luminaires`].
+    pub near_plane_outer_levels: u32,
     /// Largest depth to which cells crossed by a shadow edge are split.
     pub max_shadow_depth: u32,
     /// Depth to which a source whose visibility is in doubt is always split before its
@@ -99,7 +104,8 @@ pub struct Accuracy {
     pub max_cells_per_point: u64,
     /// The refinement budget of one block (K_ij, or B_lum,i of one luminaire): the cells
     /// of all its receiver points together, shared out evenly among the points still to
-    /// come (each at most [`Accuracy::max_cells_per_point`]).
+    /// come (each at most [`Accuracy::max_cells_per_point`]); four times as many per
+    /// receiver-side level a near luminaire adds ([`Accuracy::near_plane_outer_levels`]).
     pub max_cells_per_block: u64,
     /// Whether a cell the rules would split (distance/size ratio below the last
     /// threshold) is integrated in closed form instead, where that is exact: an
@@ -178,6 +184,9 @@ impl Accuracy {
     pub fn for_luminaires(&self) -> Accuracy {
         Accuracy {
             min_shadow_depth: self.min_shadow_depth.max(self.luminaire_shadow_depth),
+            near_plane_outer_levels: self
+                .near_plane_outer_levels
+                .max(LUMINAIRE_NEAR_PLANE_LEVELS),
             ..*self
         }
     }
@@ -189,6 +198,7 @@ impl Default for Accuracy {
             max_inner_depth: 10,
             max_outer_depth: 2,
             outer_leaf_order: 8,
+            near_plane_outer_levels: 0,
             max_shadow_depth: 9,
             min_shadow_depth: 0,
             shadow_probe: 2,
@@ -203,6 +213,41 @@ impl Default for Accuracy {
             closed_form_near_field: false,
         }
     }
+}
+
+/// The receiver-side levels a luminaire near a receiver's plane adds
+/// ([`Accuracy::near_plane_outer_levels`]). A lamp of diameter D at height h ≪ D over a
+/// surface it faces lights a footprint whose edge is a step of width ~h; with the plain
+/// two levels (cells of a quarter patch, order 8) the light it puts on a 2 × 2-patch
+/// unit box floor read 0.9% low at h = D/8, 16% low at h = D/100. Two more levels bring
+/// it to within 0.05% at D/8 and 0.12% at D/32 (docs/model.md eq. 70). Closer than
+/// [`LUMINAIRE_MIN_CLEARANCE`] the solve is refused.
+pub const LUMINAIRE_NEAR_PLANE_LEVELS: u32 = 2;
+
+/// The smallest height over a surface it faces, as a share of its diameter, at which a
+/// luminaire is accepted by the deterministic solves (docs/model.md eq. 70).
+pub const LUMINAIRE_MIN_CLEARANCE: f64 = 1.0 / 32.0;
+
+/// The receiver-side depth for a source: [`Accuracy::max_outer_depth`], plus up to
+/// [`Accuracy::near_plane_outer_levels`] levels, ⌈log2(D/4h)⌉, when the source's centroid
+/// lies at a height h < D/4 over the receiver's plane (D the source's diameter).
+fn outer_depth(recv: &Receiver, src: &Source, acc: &Accuracy) -> u32 {
+    if acc.near_plane_outer_levels == 0 {
+        return acc.max_outer_depth;
+    }
+    let d = src.region.diameter();
+    let h = (src.region.centroid() - recv.region.anchor())
+        .dot(recv.normal)
+        .abs();
+    let extra = if h < 0.25 * d {
+        (0.25 * d / h.max(f64::MIN_POSITIVE))
+            .log2()
+            .ceil()
+            .min(acc.near_plane_outer_levels as f64)
+    } else {
+        0.0
+    };
+    acc.max_outer_depth + extra as u32
 }
 
 /// Gauss order for a region at distance/size `ratio` from the point it is seen from,
@@ -378,6 +423,13 @@ fn point_among_counted(
     m
 }
 
+/// Depth to which the pieces of a source cut by the receiving point's plane
+/// ([`Region::front_of`], eq. 71) are always split: the triangles of the cut take the
+/// collapsed Gauss rule, which the distance/size thresholds (tuned on parallelograms)
+/// leave ~2e-4 off for a wall lamp across a tilted detector's horizon; split twice they
+/// are within 1.2e-6 of the closed form (eq. 67 over the cut polygon).
+pub const CLIPPED_SPLIT: u32 = 2;
+
 /// What may stand between a receiving region (a point as a region of zero size) and the
 /// source when Θ is in doubt (`check_visibility`), and whether rays are still needed:
 /// nothing (Θ = 1 throughout, no rays), a few parts (every ray of the integral tests
@@ -429,8 +481,27 @@ fn point_within(
     };
     let mut budget = allowance.max(1);
     let mut cut = Cut::default();
-    for piece in exposed {
-        let split = if !check_visibility {
+    // Only what lies in front of the receiving point's plane is integrated (eq. 71); no
+    // allocation where every piece lies wholly in front.
+    let mut clipped: Option<Vec<Region>> = None;
+    for (i, piece) in exposed.iter().enumerate() {
+        match piece.front_of(recv.position, recv.normal) {
+            Front::Whole => {
+                if let Some(c) = &mut clipped {
+                    c.push(*piece);
+                }
+            }
+            other => {
+                let c = clipped.get_or_insert_with(|| exposed[..i].to_vec());
+                if let Front::Pieces(p) = other {
+                    c.extend(p);
+                }
+            }
+        }
+    }
+    let first_split = if clipped.is_some() { CLIPPED_SPLIT } else { 0 };
+    for piece in clipped.as_deref().unwrap_or(exposed) {
+        let split = first_split.max(if !check_visibility {
             0
         } else if acc.shadow_probe > acc.min_shadow_depth
             && probe_hides(recv, src, piece, occ, acc.shadow_probe)
@@ -438,7 +509,7 @@ fn point_within(
             acc.shadow_probe
         } else {
             acc.min_shadow_depth
-        };
+        });
         inner(
             recv,
             response,
@@ -510,7 +581,9 @@ fn inner(
     // basis then reproduces separate solves to rounding).
     let ratio = if region.too_wide()
         || depth < split
-        || (depth < max_depth && holds_frame_pole(recv, response, src, region, c, d))
+        || (depth < max_depth
+            && pole_cell_splits(recv, src, acc, depth, d)
+            && holds_frame_pole(recv, response, src, region, c, d))
     {
         0.0
     } else {
@@ -648,6 +721,27 @@ fn closed_form(
     Some(unpolarized_transfer(response, polarization, 1.0, f))
 }
 
+/// Cells smaller than the receiver's height over the source's plane by this factor are no
+/// longer split for a frame pole beyond [`Accuracy::max_inner_depth`]
+/// ([`pole_cell_splits`]).
+pub const POLE_CELL_FRACTION: f64 = 128.0;
+
+/// Whether a cell of diameter `d` at `depth` is split when it holds a frame pole: always
+/// within the fixed depth [`Accuracy::max_inner_depth`], and in the extra levels of a
+/// detector near the source's plane ([`detector_depth`]) only while the cell is larger
+/// than h/[`POLE_CELL_FRACTION`], h the detector's height over the plane (docs/model.md
+/// eq. 51's paragraph). A cell of size d ≪ h at the pole carries a share ~(d/h)² of the
+/// integral, so the rotation's kink there is negligible, and the distance/size rule alone
+/// decides; without this bound every cell beside the foot of a detector 1e-9 under a lamp
+/// of radius 0.05 was split down to the resolution of f64 positions (1e-17 m), where
+/// their centroids all round to the foot: the cells multiplied by four per level and the
+/// budget ran out in the first of the disk's slices, so the detector read a quarter of
+/// its irradiance.
+fn pole_cell_splits(recv: &SurfacePoint, src: &Source, acc: &Accuracy, depth: u32, d: f64) -> bool {
+    depth < acc.max_inner_depth
+        || d * POLE_CELL_FRACTION > src.region.plane_distance(recv.position).abs()
+}
+
 /// Whether the cell holds (or nearly holds) a pole of the meridian frames: the point where
 /// the receiver's normal line meets the source plane (d ∥ N: the incidence frame turns
 /// through 2π around it), or the foot of the receiver on the source plane (d ∥ N': the
@@ -776,12 +870,15 @@ pub fn region_from_source_with_moment(
     // divided by its whole area A_i (eq. 24): a Gauss rule over the whole region would
     // weigh the covered part by whichever of its points happen to fall there.
     let mut points = Vec::new();
+    let max_outer = outer_depth(recv, src, acc);
     for piece in geometry.exposed(recv.on, &recv.region).iter() {
-        outer(piece, src_c, src_d, acc, 0, &mut points);
+        outer(piece, src_c, src_d, acc, max_outer, 0, &mut points);
     }
     let src_exposed = geometry.exposed(src.on, &src.region);
     let mut sum = Mueller::zeros();
-    let mut left = acc.max_cells_per_block;
+    // Each added receiver-side level has up to four times the points, and the block's
+    // budget grows with them.
+    let mut left = acc.max_cells_per_block << (2 * (max_outer - acc.max_outer_depth));
     let (mut exhausted, mut unresolved) = (false, 0.0);
     let n = points.len() as u64;
     let start = work.cells;
@@ -829,6 +926,7 @@ fn outer(
     src_c: DVec3,
     src_d: f64,
     acc: &Accuracy,
+    max_depth: u32,
     depth: u32,
     points: &mut Vec<(DVec3, f64)>,
 ) {
@@ -841,10 +939,10 @@ fn outer(
     };
     let order = match order_for(ratio, &acc.thresholds) {
         Some(n) => n,
-        None if depth >= acc.max_outer_depth => acc.outer_leaf_order,
+        None if depth >= max_depth => acc.outer_leaf_order,
         None => {
             for sub in region.split_adaptive() {
-                outer(&sub, src_c, src_d, acc, depth + 1, points);
+                outer(&sub, src_c, src_d, acc, max_depth, depth + 1, points);
             }
             return;
         }

@@ -90,8 +90,53 @@ pub fn memory_limit(opts: &Options) -> u64 {
         .unwrap_or(u64::MAX)
 }
 
-/// Refuses, before any allocation, a dense system that would not fit.
+/// Refuses a luminaire that faces a surface from closer than
+/// [`assembly::LUMINAIRE_MIN_CLEARANCE`] of its diameter, over that surface: the patch and
+/// element integrals of the light it puts there would be off by more than their rules aim
+/// for (docs/model.md eq. 70). A black surface is not checked: what it receives is never
+/// used. Monte Carlo has no such limit.
+pub fn check_luminaire_clearance(scene: &Scene) -> Result<()> {
+    for l in &scene.luminaires {
+        let d = l.region.diameter();
+        let c = l.region.centroid();
+        for (pi, part) in scene.parts.iter().enumerate() {
+            // What a black surface receives is never used.
+            if !scene.part_material(pi).reflects() {
+                continue;
+            }
+            // Height of the lamp's centre over the part's front, and whether it sends
+            // light towards that front.
+            let h = part.region.plane_distance(c);
+            if h < 0.0
+                || h >= assembly::LUMINAIRE_MIN_CLEARANCE * d
+                || l.normal.dot(part.normal) >= 0.0
+            {
+                continue;
+            }
+            let foot = c - part.normal * h;
+            let tol = 0.5 * d / part.region.diameter();
+            if !part.region.contains_planar(foot, tol) {
+                continue;
+            }
+            return Err(Error::input(format!(
+                "luminaire '{}' faces surface '{}' from {h:.3e} m, closer than 1/{} of its \
+                 diameter ({d:.3e} m): the deterministic solve cannot resolve the light it \
+                 puts there; move it at least {:.3e} m away from that surface, or use \
+                 `polarad mc`",
+                l.name,
+                part.name,
+                1.0 / assembly::LUMINAIRE_MIN_CLEARANCE,
+                assembly::LUMINAIRE_MIN_CLEARANCE * d
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses, before any allocation, a dense system that would not fit, or a scene the
+/// deterministic integrals cannot resolve ([`check_luminaire_clearance`]).
 pub fn check_memory(scene: &Scene, opts: &Options) -> Result<u64> {
+    check_luminaire_clearance(scene)?;
     let np = scene.patches.len();
     let need = memory_needed(np, opts.solver);
     let limit = memory_limit(opts);
@@ -314,6 +359,10 @@ pub(crate) fn receiver_source_counted(
         Polarization::Scalar => Stokes::new(mat.exitance[0], 0.0, 0.0, 0.0),
         Polarization::Polarized => mat.exitance,
     };
+    // A black receiver reflects none of the luminaires' light (T = ρRk = 0).
+    if !mat.reflects() {
+        return b;
+    }
     for (li, l) in scene.luminaires.iter().enumerate() {
         let src = Source::luminaire(l);
         let k = region_from_source_counted(

@@ -397,6 +397,7 @@ fn solve_levels(
     for &eps in levels {
         check_eps(eps)?;
     }
+    crate::radiosity::check_luminaire_clearance(scene)?;
     let clustered = h.clusters.applies(scene.parts.len());
     check_parts(scene, clustered)?;
     check_depths(scene, opts, h)?;
