@@ -11,10 +11,11 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// A floor (0..1)² at z = 0 of lambert 0.5, a disk lamp of `radius` at height `z` above
+/// A black floor (0..1)² at z = 0, a disk lamp of `radius` at height `z` above
 /// (0.5, 0.5) facing down with flux 1 and Stokes state `stokes`, and floor detectors at
-/// `points` (x, y). Nothing is above the floor, so what the floor reflects escapes and a
-/// detector on the floor (which never sees its own part) receives the direct term only.
+/// `points` (x, y): they receive the direct term only. (A reflecting floor would make
+/// the deterministic solves refuse the lamps nearer than 1/32 of their diameter, whose
+/// light on the floor's patches they cannot resolve, docs/model.md eq. 70.)
 fn lamp_scene(radius: f64, z: f64, stokes: [f64; 4], points: &[(f64, f64)]) -> String {
     let pts: Vec<String> = points
         .iter()
@@ -22,7 +23,7 @@ fn lamp_scene(radius: f64, z: f64, stokes: [f64; 4], points: &[(f64, f64)]) -> S
         .collect();
     format!(
         r#"[materials.wall]
-lambert = 0.5
+lambert = 0.0
 
 [[surfaces]]
 name = "floor"
