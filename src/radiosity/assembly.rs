@@ -290,6 +290,48 @@ pub fn point_from_source(
     )
 }
 
+/// [`point_from_source`] and the penumbra of its visibility integral: the (0, 0) entry,
+/// taken with Θ = 1, of the cells whose Θ was left to their own points (the cells at the
+/// shadow-edge depth [`Accuracy::max_shadow_depth`] and below it, and those whose split
+/// the budget refused) and whose corners and Gauss points were partly hidden. The rule
+/// integrates such a cell between 0 and its unoccluded integral, and so does the exact Θ,
+/// so the cells' visibility can be off by at most that much in the (0, 0) entry, and in
+/// any other entry of a detector transfer (|T_ij| ≤ T₀₀): what a gather from a source
+/// behind an occluder adds to its error bound (docs/model.md eq. 69). 0 where Θ is not
+/// tested. The transfer is the one [`point_from_source`] gives, to the bit.
+pub fn point_from_source_with_penumbra(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+) -> (Mueller, f64) {
+    let (occ, check_visibility) = shaft(
+        geometry,
+        check_visibility,
+        &point_region(recv.position),
+        recv.normal,
+        recv.on,
+        src,
+    );
+    let (m, cut) = point_within(
+        recv,
+        response,
+        polarization,
+        src,
+        &geometry.exposed(src.on, &src.region),
+        &occ,
+        check_visibility,
+        acc,
+        acc.max_cells_per_point,
+        true,
+        &mut Work::default(),
+    );
+    (m, cut.penumbra)
+}
+
 /// [`point_from_source`] within the budget [`Accuracy::max_cells_per_point`], its cells
 /// and any exhausted budget added to `work`.
 #[allow(clippy::too_many_arguments)]
@@ -372,6 +414,7 @@ fn point_among_counted(
         check_visibility,
         acc,
         acc.max_cells_per_point,
+        false,
         work,
     );
     work.record(cut.exhausted, cut.unresolved, m[(0, 0)]);
@@ -404,6 +447,12 @@ struct Cut {
     exhausted: bool,
     /// The (0, 0) contribution of the cells integrated whole for want of budget.
     unresolved: f64,
+    /// Whether `penumbra` is measured (corners tested, hidden points' transfers formed).
+    track: bool,
+    /// The (0, 0) entry with Θ = 1 of the cells integrated with Θ per point whose
+    /// corners and Gauss points were partly hidden
+    /// ([`point_from_source_with_penumbra`]).
+    penumbra: f64,
 }
 
 /// The integral over the source with at most `allowance` cells (cells added to `work`),
@@ -420,6 +469,7 @@ fn point_within(
     check_visibility: bool,
     acc: &Accuracy,
     allowance: u64,
+    track_penumbra: bool,
     work: &mut Work,
 ) -> (Mueller, Cut) {
     let mut sum = Mueller::zeros();
@@ -428,7 +478,10 @@ fn point_within(
         Response::Surface(_) => acc.max_inner_depth,
     };
     let mut budget = allowance.max(1);
-    let mut cut = Cut::default();
+    let mut cut = Cut {
+        track: track_penumbra,
+        ..Cut::default()
+    };
     for piece in exposed {
         let split = if !check_visibility {
             0
@@ -588,6 +641,19 @@ fn inner(
         }
     }
     let check_points = check_visibility && !all_seen;
+    // The penumbra of eq. 69: whether this cell's tested points (corners and Gauss points)
+    // are partly hidden, and its (0, 0) integral with Θ = 1.
+    let track = cut.track && check_points;
+    let (mut seen_points, mut hidden_points, mut open) = (0u32, 0u32, 0.0);
+    if track {
+        for (s, t) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+            if occ.visible(recv.position, recv.on, region.point(s, t), src.on) {
+                seen_points += 1;
+            } else {
+                hidden_points += 1;
+            }
+        }
+    }
     let before = sum[(0, 0)];
     let source_point = |p: DVec3| SurfacePoint {
         position: p,
@@ -604,9 +670,14 @@ fn inner(
             let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
                 return;
             };
+            if track {
+                open += unpolarized_transfer(response, polarization, cos_i, k)[0] * w;
+            }
             if check_points && !occ.visible(recv.position, recv.on, p, src.on) {
+                hidden_points += 1;
                 return;
             }
+            seen_points += 1;
             col += unpolarized_transfer(response, polarization, cos_i, k) * w;
         });
         for i in 0..4 {
@@ -617,11 +688,19 @@ fn inner(
             let Some(l) = response.link(recv, &source_point(p)) else {
                 return;
             };
+            if track {
+                open += transfer(response, polarization, Direction::Forward, &l)[(0, 0)] * w;
+            }
             if check_points && !occ.visible(recv.position, recv.on, p, src.on) {
+                hidden_points += 1;
                 return;
             }
+            seen_points += 1;
             *sum += transfer(response, polarization, Direction::Forward, &l) * w;
         });
+    }
+    if track && seen_points > 0 && hidden_points > 0 {
+        cut.penumbra += open.abs();
     }
     if forced {
         cut.exhausted = true;
@@ -804,6 +883,7 @@ pub fn region_from_source_with_moment(
             check_visibility,
             acc,
             allowance,
+            false,
             work,
         );
         left = left.saturating_sub(work.cells - before);
