@@ -22,7 +22,7 @@ use crate::optics::stokes::{polarized_intensity, Mueller, Stokes};
 use crate::optics::Polarization;
 use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::assembly::{
-    point_from_source, point_from_source_among, Accuracy, Receiver, Source,
+    point_from_source_among, point_from_source_with_penumbra, Accuracy, Receiver, Source,
 };
 use crate::radiosity::solvers::{self, SolveReport};
 use crate::radiosity::{detector_direct, luminaire_clear, memory_limit, receiver_source, Options};
@@ -134,9 +134,10 @@ pub const SOURCE_SHADOW_DEPTH: u32 = 6;
 /// 25 probe points is hidden.
 pub const SOURCE_LUMINAIRE_DEPTH: u32 = 2;
 
-/// Shadow-edge depth of the detector gather's element integrals (the dense rules go to
-/// 9). Furniture room: gather 28.5 s → 1.8 s, the detector sets' mean differences to
-/// Monte Carlo moved by less than 0.01%.
+/// Shadow-edge depth the detector gather's element integrals start from (the dense rules
+/// go to 9); the gather goes deeper where an element's penumbra matters (docs/model.md
+/// eq. 69). Furniture room, all at this depth: gather 28.5 s → 1.8 s, the detector sets'
+/// mean differences to Monte Carlo moved by less than 0.01%.
 pub const GATHER_SHADOW_DEPTH: u32 = 4;
 
 /// The default c of docs/model.md eq. 64. Measured against Monte Carlo (10⁶ walks, 4·10⁶
@@ -204,8 +205,10 @@ pub struct HierSolution {
     pub report: SolveReport,
     pub stats: HierStats,
     pub gather_seconds: f64,
-    /// Per detector, the bound of eq. 53 on what gathering from whole elements (instead
-    /// of their leaves) changed in each Stokes component; 0 for a leaf gather.
+    /// Per detector, the bound of eqs. 53 and 69 on what gathering from whole elements
+    /// (instead of their leaves) changed in each Stokes component, and what the
+    /// penumbra cells of the elements' visibility integrals may be off by; 0 for a leaf
+    /// gather of parts in full view.
     pub gather_bound: Vec<f64>,
     /// Element–detector transfers evaluated by the gather, over all detectors.
     pub gather_transfers: u64,
@@ -816,9 +819,13 @@ fn solve_levels(
 /// radiosities lie within Δ_e (L1 norm over I, Q, U, V) of its mean B_e, and whose
 /// kernel estimate Ĝ_e = A_e / (π max(|r_d − c_e|, diam_e)²) gives Δ_e · Ĝ_e ≤ `tol`, is
 /// gathered whole with B_e (its leaves share its part's exit frames, so B_e is a plain
-/// Stokes vector); otherwise its children are visited, down to the leaves. Returns E,
-/// the bound Σ Δ_e (G_d,e)₀₀ of what the cut changed in each component (|(G ΔB)_i| ≤
-/// G₀₀ ‖ΔB‖₁, since |G_ij| ≤ G₀₀ for a detector response), and the number of transfers.
+/// Stokes vector); otherwise its children are visited, down to the leaves. Where the
+/// part's visibility is in doubt, G_d,e resolves its shadow edges until ‖B_e‖₁ times
+/// their penumbra P_e is at most `tol` (eq. 69: the element's whole radiosity, emission
+/// included, for its spread says nothing of Θ). Returns E, the bound
+/// Σ Δ_e (G_d,e)₀₀ + Σ ‖B_e‖₁ P_e of what the cut and the penumbrae may change in each
+/// component (|(G ΔB)_i| ≤ G₀₀ ‖ΔB‖₁, since |G_ij| ≤ G₀₀ for a detector response), and
+/// the number of element transfers gathered.
 fn gather(
     scene: &Scene,
     op: &HierarchicalOperator,
@@ -847,6 +854,8 @@ fn gather(
         max_shadow_depth: GATHER_SHADOW_DEPTH.min(opts.accuracy.max_shadow_depth),
         ..opts.accuracy
     };
+    // The deepest shadow edges of eq. 69: the dense rules'.
+    let deepest = opts.accuracy.max_shadow_depth.max(gacc.max_shadow_depth);
     // Per part: whether it radiates unpolarized light only (first columns, eq. 65).
     let unpolarized: Vec<bool> = (0..scene.parts.len())
         .map(|p| scene.part_material(p).radiates_unpolarized())
@@ -900,40 +909,62 @@ fn gather(
                         continue;
                     }
                 }
-                let g = match cache.transfers.get(&el) {
-                    Some(g) => *g,
-                    None => {
-                        let on = [part];
-                        let src = Source {
-                            region: element.region,
-                            normal: hier.normal(el),
-                            tangent: hier.tangent(el),
-                            on: &on,
-                            unpolarized: unpolarized[part],
-                        };
-                        // The element's mean radiosity leaves its exposed part only (eq. 57).
-                        let uncover =
-                            links::uncover_factor(geom, &on, &element.region, element.area);
-                        if uncover == 0.0 {
-                            continue;
-                        }
-                        let g = point_from_source(
-                            &recv,
-                            response,
-                            opts.polarization,
-                            &src,
-                            geom,
-                            !clear[part],
-                            &gacc,
-                        ) * uncover;
-                        if cache.transfers.len() < per_detector {
-                            cache.transfers.insert(el, g);
-                        }
-                        g
-                    }
+                let on = [part];
+                let src = Source {
+                    region: element.region,
+                    normal: hier.normal(el),
+                    tangent: hier.tangent(el),
+                    on: &on,
+                    unpolarized: unpolarized[part],
                 };
+                // G_d,e with Θ resolved to shadow-edge depth `depth`, and its penumbra
+                // (eq. 69), from the cache or integrated (None: e is wholly covered).
+                let mut transfer_at = |depth: u32| -> Option<(Mueller, f64)> {
+                    if let Some(t) = cache.transfers.get(&(el, depth)) {
+                        return Some(*t);
+                    }
+                    // The element's mean radiosity leaves its exposed part only (eq. 57).
+                    let uncover = links::uncover_factor(geom, &on, &element.region, element.area);
+                    if uncover == 0.0 {
+                        return None;
+                    }
+                    let acc = Accuracy {
+                        max_shadow_depth: depth,
+                        ..gacc
+                    };
+                    let (g, penumbra) = point_from_source_with_penumbra(
+                        &recv,
+                        response,
+                        opts.polarization,
+                        &src,
+                        geom,
+                        !clear[part],
+                        &acc,
+                    );
+                    let t = (g * uncover, penumbra * uncover);
+                    if cache.transfers.len() < per_detector {
+                        cache.transfers.insert((el, depth), t);
+                    }
+                    Some(t)
+                };
+                // Eq. 69: the shadow edges are resolved deeper while what their cells'
+                // visibility may still change, ‖B_e‖₁ times the penumbra, exceeds `tol`
+                // (the cells along an edge halve in width per level, and so does the
+                // penumbra: about log₂(‖B_e‖₁ P_e / tol) levels more), down to the dense
+                // rules' depth.
+                let b1 = l1(b_node[el]);
+                let mut depth = gacc.max_shadow_depth;
+                let Some(mut t) = transfer_at(depth) else {
+                    continue;
+                };
+                while depth < deepest && b1 * t.1 > tol {
+                    let more = (b1 * t.1 / tol).log2().ceil().max(1.0);
+                    depth = (depth as f64 + more).min(deepest as f64) as u32;
+                    t = transfer_at(depth).expect("the element was not covered");
+                }
+                let (g, penumbra) = t;
                 transfers += 1;
-                bound += spread[el] * g[(0, 0)].abs();
+                bound += spread[el] * g[(0, 0)].abs() + b1 * penumbra;
                 e += g * b_node[el];
             }
             progress.advance(1);
@@ -946,13 +977,14 @@ fn gather(
 }
 
 /// What one detector's gather computed at a level, for the next: the luminaires' direct
-/// term and the transfer G_d,e of each element it gathered from. Both are functions of
-/// the geometry alone (elements are only ever appended, never changed), so a level that
+/// term and the transfer G_d,e (with its penumbra, eq. 69) of each element it gathered
+/// from, at each shadow-edge depth it integrated. Both are functions of the geometry alone (elements are only ever appended, never changed), so a level that
 /// gathers from the same element reads the same numbers instead of integrating again.
 #[derive(Clone, Debug, Default)]
 struct GatherCache {
     direct: Option<Stokes>,
-    transfers: std::collections::HashMap<usize, Mueller>,
+    /// Per element and shadow-edge depth (eq. 69): G_d,e and its penumbra.
+    transfers: std::collections::HashMap<(usize, u32), (Mueller, f64)>,
 }
 
 /// The most transfers the gather caches keep over all detectors (about 150 bytes each:
@@ -1016,8 +1048,8 @@ pub fn solve_with_error(
 }
 
 /// The error columns of one detector (docs/model.md eq. 68) from its values at ε (`fine`)
-/// and 4ε (`coarse`) and its gather bound (eq. 53; not in E(ε) − E(4ε) when both gathers
-/// cut alike): I_err = [`ERR_FACTOR`] · |ΔI| + g, and Q_err = U_err = V_err =
+/// and 4ε (`coarse`) and its gather bound (eqs. 53 and 69; not in E(ε) − E(4ε) when both
+/// gathers cut alike): I_err = [`ERR_FACTOR`] · |ΔI| + g, and Q_err = U_err = V_err =
 /// [`ERR_FACTOR`] · ‖(ΔQ, ΔU, ΔV)‖ + g, the length of the polarized part of the
 /// difference. Rotating the detector's frame mixes Q and U, and a retarder (a metal) mixes
 /// U and V, so one component's difference alone can vanish by chance where the polarized
