@@ -1086,3 +1086,85 @@ fn faint_links_err_by_less_than_their_budget() {
     // Measured: 6 faint links, the worst at 0.0015.
     check("scenes/furniture_room.toml", 1e-3, 1);
 }
+
+/// The irradiance at `p` (normal `n`) from the convex polygon with corners
+/// `v` (in order, wholly in view of `p`, radiance M/π with exitance M = 1): Lambert's
+/// contour integral (1/2π) |Σ_i γ_i n·u_i|, written out here so the reference does not
+/// share the library's code (docs/model.md eq. 67 states the same formula).
+fn lambert_polygon(p: glam::DVec3, n: glam::DVec3, v: &[glam::DVec3]) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..v.len() {
+        let (a, b) = (v[i] - p, v[(i + 1) % v.len()] - p);
+        let c = a.cross(b);
+        sum += c.length().atan2(a.dot(b)) * n.dot(c) / c.length();
+    }
+    sum.abs() / (2.0 * std::f64::consts::PI)
+}
+
+/// A glowing wall (exitance 1, nothing reflects) on the plane y = 2, x ∈ [0, 2],
+/// z ∈ [0, 1.5], behind a black block [0, 2] × [1.2, 1.3] × [0, 0.6] as wide as the
+/// wall (tests/fixtures/glowing_wall.toml). A detector at (1, y₀, z₀) sees the wall above
+/// a horizontal line z_min, where its rays graze the block's top edge (the front edge
+/// y = 1.2 for z₀ < 0.6, the back edge y = 1.3 above), so the exact irradiance is the
+/// point-to-rectangle form factor of x ∈ [0, 2], z ∈ [z_min, 1.5]; 0 at the two floor
+/// points whose line lies above the wall's top. Every detector's light comes from the
+/// emitting wall past the block, gathered with no reflected radiosity at all: the
+/// gather's penumbra (eq. 69) is the only approximation, and the error columns must see it.
+///
+/// Tolerance: |E − exact| ≤ I_err + 1e-5·exact, 1e-5 for the Gauss rules of the cells
+/// that see the wall whole (the dense rules aim for ~1e-5; the dense solve of this scene
+/// is within 2.6e-4 of exact, at the floor point y₀ = 0.4, from its shadow-edge cells);
+/// I_err > 0 wherever some of the wall is in view, and at most 2% of E there, so the
+/// columns say something (measured: E within 0.16% of exact, I_err 0.18–1.03% of E,
+/// 5–10 times the true error).
+/// Fails before eq. 69: the gather read the whole wall as one element with its shadow
+/// edge resolved to 1/16 of the wall: E at y₀ = 0.1 was 1.1% high, at y₀ = 0.4 6.6% low
+/// (0.017490 against 0.018724), and I_err was 0 at every detector (nothing was refined
+/// between ε and 4ε).
+#[test]
+fn an_emitting_wall_behind_a_block_is_gathered_within_its_error_columns() {
+    use glam::DVec3;
+    let s = Scene::load(Path::new("tests/fixtures/glowing_wall.toml"), &[]).unwrap();
+    let o = Options {
+        solver: SolverKind::Jacobi,
+        ..Default::default()
+    };
+    let (fine, err, _) =
+        hierarchy::solve_with_error(&s, &o, &HierOptions::default(), &Silent).unwrap();
+    let mut lit = 0;
+    for (k, d) in s.detectors.iter().enumerate() {
+        let (y0, z0) = (d.position.y, d.position.z);
+        // The block's top edge the grazing rays pass: y = 1.2 for a detector below the
+        // block's top, y = 1.3 above it.
+        let edge = if z0 < 0.6 { 1.2 } else { 1.3 };
+        let z_min = z0 + (0.6 - z0) * (2.0 - y0) / (edge - y0);
+        let exact = if z_min >= 1.5 {
+            0.0
+        } else {
+            let z = z_min.max(0.0);
+            let v = [
+                DVec3::new(0.0, 2.0, z),
+                DVec3::new(2.0, 2.0, z),
+                DVec3::new(2.0, 2.0, 1.5),
+                DVec3::new(0.0, 2.0, 1.5),
+            ];
+            lambert_polygon(d.position, d.normal, &v)
+        };
+        let (e, ie) = (fine.detectors[k][0], err[k][0]);
+        println!(
+            "detector {k} at {:?}: hierarchical {e:.6} exact {exact:.6} ({:+.2e}) I_err {ie:.2e}",
+            d.position,
+            (e - exact) / exact.max(1e-300)
+        );
+        assert!(
+            (e - exact).abs() <= ie + 1e-5 * exact,
+            "detector {k}: {e} vs exact {exact}, I_err {ie:e}"
+        );
+        if exact > 0.0 {
+            lit += 1;
+            assert!(ie > 0.0, "detector {k}: I_err is 0 at E = {e}");
+            assert!(ie <= 2e-2 * exact, "detector {k}: I_err {ie:e} at E = {e}");
+        }
+    }
+    assert_eq!(lit, 6);
+}
