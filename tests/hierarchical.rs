@@ -1115,8 +1115,7 @@ fn lambert_polygon(p: glam::DVec3, n: glam::DVec3, v: &[glam::DVec3]) -> f64 {
 /// that see the wall whole (the dense rules aim for ~1e-5; the dense solve of this scene
 /// is within 2.6e-4 of exact, at the floor point y₀ = 0.4, from its shadow-edge cells);
 /// I_err > 0 wherever some of the wall is in view, and at most 2% of E there, so the
-/// columns say something (measured: E within 0.16% of exact, I_err 0.18–1.03% of E,
-/// 5–10 times the true error).
+/// columns say something (measured: E within 0.10% of exact, I_err 0.09–0.64% of E).
 /// Fails before eq. 69: the gather read the whole wall as one element with its shadow
 /// edge resolved to 1/16 of the wall: E at y₀ = 0.1 was 1.1% high, at y₀ = 0.4 6.6% low
 /// (0.017490 against 0.018724), and I_err was 0 at every detector (nothing was refined

@@ -951,16 +951,26 @@ fn gather(
                 // visibility may still change, ‖B_e‖₁ times the penumbra, exceeds `tol`
                 // (the cells along an edge halve in width per level, and so does the
                 // penumbra: about log₂(‖B_e‖₁ P_e / tol) levels more), down to the dense
-                // rules' depth.
+                // rules' depth; an element that would need more is gathered from its
+                // children instead, each with that depth below it, down to the leaves.
                 let b1 = l1(b_node[el]);
                 let mut depth = gacc.max_shadow_depth;
                 let Some(mut t) = transfer_at(depth) else {
                     continue;
                 };
-                while depth < deepest && b1 * t.1 > tol {
-                    let more = (b1 * t.1 / tol).log2().ceil().max(1.0);
-                    depth = (depth as f64 + more).min(deepest as f64) as u32;
+                while b1 * t.1 > tol {
+                    let want = depth as f64 + (b1 * t.1 / tol).log2().ceil().max(1.0);
+                    if want > deepest as f64 && element.children.is_some() || depth >= deepest {
+                        break;
+                    }
+                    depth = want.min(deepest as f64) as u32;
                     t = transfer_at(depth).expect("the element was not covered");
+                }
+                if b1 * t.1 > tol {
+                    if let Some(c) = element.children {
+                        stack.extend(c.iter().rev());
+                        continue;
+                    }
                 }
                 let (g, penumbra) = t;
                 transfers += 1;
