@@ -15,7 +15,7 @@ use std::process::Command;
 /// (0.5, 0.5) facing down with flux 1 and Stokes state `stokes`, and floor detectors at
 /// `points` (x, y): they receive the direct term only. (A reflecting floor would make
 /// the deterministic solves refuse the lamps nearer than 1/32 of their diameter, whose
-/// light on the floor's patches they cannot resolve, docs/model.md eq. 70.)
+/// light on the floor's patches they cannot resolve, docs/model.md eq. 71.)
 fn lamp_scene(radius: f64, z: f64, stokes: [f64; 4], points: &[(f64, f64)]) -> String {
     let pts: Vec<String> = points
         .iter()

@@ -111,7 +111,7 @@ fn clipped_factor(p: V, n: V, poly: &[V]) -> f64 {
 /// Before the receiver's horizon was cut out of the source, the Gauss rules integrated
 /// the kink where cos θ falls to 0: the dense and hierarchical solves read 0, +22% and
 /// −11% at 15°, 18° and 23°, with I_err = 0. Now both are within 1e-5 of the clipped
-/// contour integral: the rules' own error, measured at 1.2e-6 here (eq. 71).
+/// contour integral: the rules' own error, measured at 1.2e-6 here (eq. 70).
 #[test]
 fn a_lamp_across_a_detectors_horizon_gives_the_clipped_configuration_factor() {
     let scene = load(WALL_LAMP, &[]);
@@ -279,7 +279,7 @@ fn a_detector_under_the_centre_of_a_lamp_that_nearly_touches_it_reads_its_exitan
 /// What a lamp near the floor of a closed box puts on the box's patches: every ray from
 /// it lands on some face, so Σ A_i B_lum,i = ρ Φ exactly. With two receiver-side levels
 /// only, the floor's footprint (a step of width ~h) was under-resolved: 0.9% low at
-/// h = D/8 and 9% at D/32. Now the patch rules add levels near a lamp (eq. 70).
+/// h = D/8 and 9% at D/32. Now the patch rules add levels near a lamp (eq. 71).
 /// Tolerance 0.3%: the largest error measured at these heights is 0.12% (at D/32), and
 /// the same rules are 0.11% off at h = 2D, where no level is added.
 #[test]

@@ -548,7 +548,7 @@ impl Region {
     /// The part of the region in front of the plane through `o` with unit normal `n`
     /// ((p − o)·n ≥ 0), for integrals whose integrand ends there with a kink: a
     /// point's cos θ falls to 0 at its horizon, so a Gauss rule over a source crossed by
-    /// the receiving point's plane cannot converge (docs/model.md eq. 71). A parallelogram
+    /// the receiving point's plane cannot converge (docs/model.md eq. 70). A parallelogram
     /// or triangle is cut exactly into triangles; a disk sector is split
     /// ([`Region::split_adaptive`]) to [`SECTOR_CLIP_LEVELS`] levels, its pieces wholly
     /// behind the plane dropped and those still crossed by it kept whole.

@@ -220,12 +220,12 @@ impl Default for Accuracy {
 /// surface it faces lights a footprint whose edge is a step of width ~h; with the plain
 /// two levels (cells of a quarter patch, order 8) the light it puts on a 2 × 2-patch
 /// unit box floor read 0.9% low at h = D/8, 16% low at h = D/100. Two more levels bring
-/// it to within 0.05% at D/8 and 0.12% at D/32 (docs/model.md eq. 70). Closer than
+/// it to within 0.05% at D/8 and 0.12% at D/32 (docs/model.md eq. 71). Closer than
 /// [`LUMINAIRE_MIN_CLEARANCE`] the solve is refused.
 pub const LUMINAIRE_NEAR_PLANE_LEVELS: u32 = 2;
 
 /// The smallest height over a surface it faces, as a share of its diameter, at which a
-/// luminaire is accepted by the deterministic solves (docs/model.md eq. 70).
+/// luminaire is accepted by the deterministic solves (docs/model.md eq. 71).
 pub const LUMINAIRE_MIN_CLEARANCE: f64 = 1.0 / 32.0;
 
 /// The receiver-side depth for a source: [`Accuracy::max_outer_depth`], plus up to
@@ -335,6 +335,48 @@ pub fn point_from_source(
     )
 }
 
+/// [`point_from_source`] and the penumbra of its visibility integral: the (0, 0) entry,
+/// taken with Θ = 1, of the cells whose Θ was left to their own points (the cells at the
+/// shadow-edge depth [`Accuracy::max_shadow_depth`] and below it, and those whose split
+/// the budget refused) and whose corners and Gauss points were partly hidden. The rule
+/// integrates such a cell between 0 and its unoccluded integral, and so does the exact Θ,
+/// so the cells' visibility can be off by at most that much in the (0, 0) entry, and in
+/// any other entry of a detector transfer (|T_ij| ≤ T₀₀): what a gather from a source
+/// behind an occluder adds to its error bound (docs/model.md eq. 69). 0 where Θ is not
+/// tested. The transfer is the one [`point_from_source`] gives, to the bit.
+pub fn point_from_source_with_penumbra(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+) -> (Mueller, f64) {
+    let (occ, check_visibility) = shaft(
+        geometry,
+        check_visibility,
+        &point_region(recv.position),
+        recv.normal,
+        recv.on,
+        src,
+    );
+    let (m, cut) = point_within(
+        recv,
+        response,
+        polarization,
+        src,
+        &geometry.exposed(src.on, &src.region),
+        &occ,
+        check_visibility,
+        acc,
+        acc.max_cells_per_point,
+        true,
+        &mut Work::default(),
+    );
+    (m, cut.penumbra)
+}
+
 /// [`point_from_source`] within the budget [`Accuracy::max_cells_per_point`], its cells
 /// and any exhausted budget added to `work`.
 #[allow(clippy::too_many_arguments)]
@@ -417,6 +459,7 @@ fn point_among_counted(
         check_visibility,
         acc,
         acc.max_cells_per_point,
+        false,
         work,
     );
     work.record(cut.exhausted, cut.unresolved, m[(0, 0)]);
@@ -424,7 +467,7 @@ fn point_among_counted(
 }
 
 /// Depth to which the pieces of a source cut by the receiving point's plane
-/// ([`Region::front_of`], eq. 71) are always split: the triangles of the cut take the
+/// ([`Region::front_of`], eq. 70) are always split: the triangles of the cut take the
 /// collapsed Gauss rule, which the distance/size thresholds (tuned on parallelograms)
 /// leave ~2e-4 off for a wall lamp across a tilted detector's horizon; split twice they
 /// are within 1.2e-6 of the closed form (eq. 67 over the cut polygon).
@@ -456,6 +499,12 @@ struct Cut {
     exhausted: bool,
     /// The (0, 0) contribution of the cells integrated whole for want of budget.
     unresolved: f64,
+    /// Whether `penumbra` is measured (corners tested, hidden points' transfers formed).
+    track: bool,
+    /// The (0, 0) entry with Θ = 1 of the cells integrated with Θ per point whose
+    /// corners and Gauss points were partly hidden
+    /// ([`point_from_source_with_penumbra`]).
+    penumbra: f64,
 }
 
 /// The integral over the source with at most `allowance` cells (cells added to `work`),
@@ -472,6 +521,7 @@ fn point_within(
     check_visibility: bool,
     acc: &Accuracy,
     allowance: u64,
+    track_penumbra: bool,
     work: &mut Work,
 ) -> (Mueller, Cut) {
     let mut sum = Mueller::zeros();
@@ -480,8 +530,11 @@ fn point_within(
         Response::Surface(_) => acc.max_inner_depth,
     };
     let mut budget = allowance.max(1);
-    let mut cut = Cut::default();
-    // Only what lies in front of the receiving point's plane is integrated (eq. 71); no
+    let mut cut = Cut {
+        track: track_penumbra,
+        ..Cut::default()
+    };
+    // Only what lies in front of the receiving point's plane is integrated (eq. 70); no
     // allocation where every piece lies wholly in front.
     let mut clipped: Option<Vec<Region>> = None;
     for (i, piece) in exposed.iter().enumerate() {
@@ -661,6 +714,19 @@ fn inner(
         }
     }
     let check_points = check_visibility && !all_seen;
+    // The penumbra of eq. 69: whether this cell's tested points (corners and Gauss points)
+    // are partly hidden, and its (0, 0) integral with Θ = 1.
+    let track = cut.track && check_points;
+    let (mut seen_points, mut hidden_points, mut open) = (0u32, 0u32, 0.0);
+    if track {
+        for (s, t) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+            if occ.visible(recv.position, recv.on, region.point(s, t), src.on) {
+                seen_points += 1;
+            } else {
+                hidden_points += 1;
+            }
+        }
+    }
     let before = sum[(0, 0)];
     let source_point = |p: DVec3| SurfacePoint {
         position: p,
@@ -677,9 +743,14 @@ fn inner(
             let Some((k, cos_i)) = kernel(recv, &source_point(p)) else {
                 return;
             };
+            if track {
+                open += unpolarized_transfer(response, polarization, cos_i, k)[0] * w;
+            }
             if check_points && !occ.visible(recv.position, recv.on, p, src.on) {
+                hidden_points += 1;
                 return;
             }
+            seen_points += 1;
             col += unpolarized_transfer(response, polarization, cos_i, k) * w;
         });
         for i in 0..4 {
@@ -690,11 +761,19 @@ fn inner(
             let Some(l) = response.link(recv, &source_point(p)) else {
                 return;
             };
+            if track {
+                open += transfer(response, polarization, Direction::Forward, &l)[(0, 0)] * w;
+            }
             if check_points && !occ.visible(recv.position, recv.on, p, src.on) {
+                hidden_points += 1;
                 return;
             }
+            seen_points += 1;
             *sum += transfer(response, polarization, Direction::Forward, &l) * w;
         });
+    }
+    if track && seen_points > 0 && hidden_points > 0 {
+        cut.penumbra += open.abs();
     }
     if forced {
         cut.exhausted = true;
@@ -901,6 +980,7 @@ pub fn region_from_source_with_moment(
             check_visibility,
             acc,
             allowance,
+            false,
             work,
         );
         left = left.saturating_sub(work.cells - before);

@@ -93,7 +93,7 @@ pub fn memory_limit(opts: &Options) -> u64 {
 /// Refuses a luminaire that faces a surface from closer than
 /// [`assembly::LUMINAIRE_MIN_CLEARANCE`] of its diameter, over that surface: the patch and
 /// element integrals of the light it puts there would be off by more than their rules aim
-/// for (docs/model.md eq. 70). A black surface is not checked: what it receives is never
+/// for (docs/model.md eq. 71). A black surface is not checked: what it receives is never
 /// used. Monte Carlo has no such limit.
 pub fn check_luminaire_clearance(scene: &Scene) -> Result<()> {
     for l in &scene.luminaires {
