@@ -47,7 +47,15 @@ pub struct Geometry {
     /// covers[p]: the faces of solids lying back to back on part p, as polygons
     /// counter-clockwise about p's normal (see [`Geometry::set_solid_faces`]).
     covers: Vec<Vec<Vec<DVec3>>>,
+    /// standing[p]: the parts that stand on part p across its interior (they touch p's
+    /// plane inside p from its front, and their plane cuts p): a shelf on a wall, a
+    /// box's side on the floor. Empty beyond [`STANDING_TABLE_MAX_PARTS`] parts.
+    standing: Vec<Vec<usize>>,
 }
+
+/// Up to this many parts the table of the parts standing on each part
+/// ([`Geometry::integration_pieces`]) is built (n² plane tests, 0.1 s at the limit).
+pub const STANDING_TABLE_MAX_PARTS: usize = 4096;
 
 /// Up to this many parts the part-pair table of [`Geometry::parts_clear`] is built.
 pub const CLEAR_TABLE_MAX_PARTS: usize = 128;
@@ -314,9 +322,13 @@ impl Geometry {
             pad,
             balls,
             covers: vec![Vec::new(); parts.len()],
+            standing: vec![Vec::new(); parts.len()],
         };
         let n = parts.len();
         let eps = g.eps;
+        if n <= STANDING_TABLE_MAX_PARTS {
+            g.standing = (0..n).map(|p| g.find_standing(p)).collect();
+        }
         // A convex enclosure seen from inside (every part in front of every other part's
         // plane): no part can block any segment between two of them.
         g.all_clear = (0..n).all(|c| {
@@ -390,6 +402,75 @@ impl Geometry {
     /// [`Geometry::set_solid_faces`]).
     pub fn is_covered(&self, p: usize) -> bool {
         self.covers.get(p).is_some_and(|c| !c.is_empty())
+    }
+
+    /// The parts c that stand on part p across its interior: c touches p's plane from
+    /// its front at a corner inside p, reaches in front of it, and c's plane cuts p.
+    fn find_standing(&self, p: usize) -> Vec<usize> {
+        let eps = self.eps;
+        let (np, rp) = &self.parts[p];
+        let op = rp.anchor();
+        (0..self.parts.len())
+            .filter(|&c| {
+                let (nc, rc) = &self.parts[c];
+                if c == p || rc.polygon().is_none() {
+                    return false;
+                }
+                let (lo, hi) = rp.plane_extent(rc.anchor(), *nc);
+                let (lo2, hi2) = rc.plane_extent(op, *np);
+                if !(lo < -eps && hi > eps && lo2.abs() <= eps && hi2 > eps) {
+                    return false;
+                }
+                let (corners, k) = rc.polygon().expect("a polygon");
+                let tol = eps / rp.diameter().max(f64::MIN_POSITIVE);
+                corners[..k]
+                    .iter()
+                    .any(|q| rp.plane_distance(*q).abs() <= eps && rp.contains_planar(*q, tol))
+            })
+            .collect()
+    }
+
+    /// The pieces an integral over `region` (lying on the parts `on`) runs over: the
+    /// exposed pieces ([`Geometry::exposed`]), each cut along the plane of every part
+    /// that stands on its part across it ([`Region::split_by_plane`]). On each side of
+    /// such a plane the visibility of what the region sees, and of the region from
+    /// elsewhere, changes smoothly; across it, it jumps (a shelf hides the wall above it
+    /// from the floor), and a Gauss rule over a cell the jump crosses is off by a share
+    /// of the cell: a dense patch of a wall cut by a shelf at half its height sent
+    /// 0.8729 of its light to the room through the receiver-side rule instead of
+    /// 0.8292 (docs/model.md eq. 72). Disk sectors are not cut.
+    pub fn integration_pieces<'r>(&self, on: &[usize], region: &'r Region) -> Cow<'r, [Region]> {
+        let mut pieces = self.exposed(on, region);
+        for &p in on {
+            let Some(list) = self.standing.get(p) else {
+                continue;
+            };
+            for &c in list {
+                let (nc, rc) = &self.parts[c];
+                let (clo, chi) = rc.bounds();
+                let mut next = Vec::new();
+                let mut changed = false;
+                for r in pieces.iter() {
+                    let (lo, hi) = r.bounds();
+                    let apart =
+                        (0..3).any(|i| lo[i] > chi[i] + self.eps || hi[i] < clo[i] - self.eps);
+                    match (!apart)
+                        .then(|| r.split_by_plane(rc.anchor(), *nc))
+                        .flatten()
+                    {
+                        Some(v) => {
+                            next.extend(v);
+                            changed = true;
+                        }
+                        None => next.push(*r),
+                    }
+                }
+                if changed {
+                    pieces = Cow::Owned(next);
+                }
+            }
+        }
+        pieces
     }
 
     /// The exposed pieces of `region`, which lies on the parts `on` (facing as they do):

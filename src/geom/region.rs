@@ -566,6 +566,55 @@ impl Region {
         Front::Pieces(pieces)
     }
 
+    /// The region cut along the plane through `o` with unit normal `n` into the pieces on
+    /// either side, or None when the plane does not cross it (within 1e-9 of its
+    /// diameter) or it is a disk sector. A parallelogram cut parallel to an edge gives
+    /// two parallelograms (the Gauss rules' best shape), any other cut the triangles of
+    /// [`Region::front_of`] on each side.
+    pub fn split_by_plane(&self, o: DVec3, n: DVec3) -> Option<Vec<Region>> {
+        self.polygon()?;
+        let eps = 1e-9 * self.diameter();
+        let (lo, hi) = self.plane_extent(o, n);
+        if lo >= -eps || hi <= eps {
+            return None;
+        }
+        if let Region::Parallelogram { origin, e1, e2 } = *self {
+            // Parallel to e1 (n ⊥ e1): the cut is at a fixed t along e2, and likewise.
+            let parallel = |a: DVec3, b: DVec3| -> Option<Vec<Region>> {
+                if n.dot(a).abs() > 1e-12 * a.length() {
+                    return None;
+                }
+                let t = (o - origin).dot(n) / b.dot(n);
+                (t > 0.0 && t < 1.0).then(|| {
+                    vec![
+                        Region::Parallelogram {
+                            origin,
+                            e1: if a == e1 { e1 } else { b * t },
+                            e2: if a == e1 { b * t } else { e2 },
+                        },
+                        Region::Parallelogram {
+                            origin: origin + b * t,
+                            e1: if a == e1 { e1 } else { b * (1.0 - t) },
+                            e2: if a == e1 { b * (1.0 - t) } else { e2 },
+                        },
+                    ]
+                })
+            };
+            if let Some(v) = parallel(e1, e2).or_else(|| parallel(e2, e1)) {
+                return Some(v);
+            }
+        }
+        let mut pieces = Vec::new();
+        for side in [n, -n] {
+            match self.front_of(o, side) {
+                Front::Whole => pieces.push(*self),
+                Front::Nothing => {}
+                Front::Pieces(p) => pieces.extend(p),
+            }
+        }
+        Some(pieces)
+    }
+
     /// (min, max) of (p − o)·n over the region, exact for sectors too (unlike
     /// [`Region::plane_extent`], which bounds a sector by its whole disk).
     fn exact_extent(&self, o: DVec3, n: DVec3) -> (f64, f64) {

@@ -366,7 +366,7 @@ pub fn point_from_source_with_penumbra(
         response,
         polarization,
         src,
-        &geometry.exposed(src.on, &src.region),
+        &geometry.integration_pieces(src.on, &src.region),
         &occ,
         check_visibility,
         acc,
@@ -454,7 +454,7 @@ fn point_among_counted(
         response,
         polarization,
         src,
-        &geometry.exposed(src.on, &src.region),
+        &geometry.integration_pieces(src.on, &src.region),
         occ,
         check_visibility,
         acc,
@@ -950,10 +950,10 @@ pub fn region_from_source_with_moment(
     // weigh the covered part by whichever of its points happen to fall there.
     let mut points = Vec::new();
     let max_outer = outer_depth(recv, src, acc);
-    for piece in geometry.exposed(recv.on, &recv.region).iter() {
+    for piece in geometry.integration_pieces(recv.on, &recv.region).iter() {
         outer(piece, src_c, src_d, acc, max_outer, 0, &mut points);
     }
-    let src_exposed = geometry.exposed(src.on, &src.region);
+    let src_exposed = geometry.integration_pieces(src.on, &src.region);
     let mut sum = Mueller::zeros();
     // Each added receiver-side level has up to four times the points, and the block's
     // budget grows with them.
