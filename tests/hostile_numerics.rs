@@ -388,25 +388,29 @@ fn a_tall_room_assembles_within_budget_and_closes() {
 /// A luminaire of radius 1 in the unit room (it covers the ceiling and reaches beyond
 /// the walls: 46 s in the issue, 205 s here at 2 divisions): the walls' shadow lines
 /// across it are refined for each of the 1024 receiver points of every patch. The budget
-/// cuts this short and says so. With black walls the floor centre receives the direct
+/// cuts this short and says so (the walls reflect: black receivers skip the luminaire
+/// integrals). With black walls the floor centre receives the direct
 /// term of the part of the lamp inside the room, the whole 1 × 1 ceiling of exitance
 /// M = 1/π: E = M · 4 · F(point → parallel 0.5 × 0.5 rectangle at its corner, height 1)
 /// (shared ORACLES.md). Tolerance: the reported unresolved share of the worst integral
 /// (the warning's bound on its relative error) plus 1e-4.
 #[test]
 fn a_huge_luminaire_is_cut_short_by_the_budget_with_a_warning() {
+    let opts = radiosity::Options::default();
+    let grey = room(&["mesh.divisions=1", "luminaires.0.radius=1.0"]);
+    let work = radiosity::solve(&grey, &opts).expect("solve").integration;
+    within_budget(&work, &opts.accuracy);
+    assert!(work.exhausted > 0, "{work:?}");
+    let warning = work.warning(&opts.accuracy).expect("a warning");
+    assert!(warning.contains("refinement budget") && warning.contains("--cell-budget"));
     let scene = room(&[
         "mesh.divisions=1",
         "luminaires.0.radius=1.0",
         "materials.wall.lambert=0.0",
     ]);
-    let opts = radiosity::Options::default();
     let sol = radiosity::solve(&scene, &opts).expect("solve");
     let work = sol.integration;
     within_budget(&work, &opts.accuracy);
-    assert!(work.exhausted > 0, "{work:?}");
-    let warning = work.warning(&opts.accuracy).expect("a warning");
-    assert!(warning.contains("refinement budget") && warning.contains("--cell-budget"));
     // F for a point below the corner of an a × b rectangle at height c (A = a/c, B = b/c).
     let corner = |a: f64, b: f64| {
         let (p, q) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
