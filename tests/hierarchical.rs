@@ -1167,3 +1167,38 @@ fn an_emitting_wall_behind_a_block_is_gathered_within_its_error_columns() {
     }
     assert_eq!(lit, 6);
 }
+
+/// A depth cap that stops the refinement leaves the two levels of eq. 68 with the same
+/// links, so E(ε) − E(4ε) cannot see their error (a unit box with a polarized lamp read
+/// 1.2% low with I_err = 0 at max_depth 0, 1.6% low with I_err = 2e-18 at 1, against
+/// Monte Carlo). The links the oracle would still refine are now counted and reported
+/// (`HierStats::capped_links`, a warning, summary.json); on the paper room at 4
+/// divisions every link is capped at depths 0 and 1, and none at the default depth.
+#[test]
+fn links_capped_by_the_largest_depth_are_counted_and_reported() {
+    let s = paper(&["mesh.divisions=4", "materials.wall.fresnel_fraction=0.3"]);
+    for max_depth in [0, 1] {
+        let h = HierOptions {
+            max_depth,
+            min_depth: 0,
+            ..HierOptions::default()
+        };
+        let sol = hierarchy::solve(&s, &opts(), &h, &Silent).unwrap();
+        println!(
+            "max_depth {max_depth}: {} of {} links capped",
+            sol.stats.capped_links, sol.stats.links
+        );
+        assert!(sol.stats.capped_links > 0, "max_depth {max_depth}");
+        let w = sol.stats.depth_warning(max_depth).expect("a warning");
+        assert!(
+            w.contains("largest depth") && w.contains("capped_links"),
+            "{w}"
+        );
+    }
+    let sol = hierarchy::solve(&s, &opts(), &HierOptions::default(), &Silent).unwrap();
+    assert_eq!(sol.stats.capped_links, 0);
+    assert!(sol
+        .stats
+        .depth_warning(HierOptions::default().max_depth)
+        .is_none());
+}

@@ -358,5 +358,8 @@ fn run_hierarchical(
         "wrote {}/{{detectors.csv, patches.csv, summary.json}}",
         out.display()
     );
+    if let Some(w) = sol.stats.depth_warning(h.max_depth) {
+        eprintln!("{w}");
+    }
     Ok(())
 }

@@ -208,6 +208,7 @@ impl SolveSummary {
                 importance: fine.importance,
                 clusters: st.clusters,
                 cluster_links: st.cluster_links,
+                capped_links: st.capped_links,
             }),
             ..Self::common(scene, overrides, opts, &fine.report, &fine.detectors)
         }
@@ -287,6 +288,11 @@ pub struct HierarchicalRecord {
     /// written before it).
     #[serde(default)]
     pub importance: f64,
+    /// Links kept coarser than the oracle asks because both their elements are at the
+    /// largest depth: their error is not in the error columns (absent, read as 0, in
+    /// summaries written before the count).
+    #[serde(default)]
+    pub capped_links: usize,
 }
 
 /// One detector's raw Monte Carlo sums.

@@ -241,7 +241,13 @@ pub struct Pair {
 /// The oracle's decision for a candidate pair.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Decision {
-    Link { visibility: f64, faint: bool },
+    /// `capped`: the oracle's estimate exceeds the threshold, but neither element may
+    /// split further ([`Hierarchy::max_depth`]).
+    Link {
+        visibility: f64,
+        faint: bool,
+        capped: bool,
+    },
     SplitRecv,
     SplitSrc,
 }
@@ -582,6 +588,7 @@ fn decide(
             scale * ((g_max - g_min) + if partial { g_mean } else { 0.0 }) + er.area * g_mean * db;
         if err <= threshold || (!can_r && !can_s) {
             return Decision::Link {
+                capped: err > threshold,
                 visibility: vis,
                 // Only where the estimate says something: all 25 kernels zero (points
                 // that miss each other's hemispheres) or no radiosity yet is no estimate.
@@ -622,7 +629,9 @@ pub fn refine_pairs(
         let mut next = Vec::new();
         for (&(r, s), d) in candidates.iter().zip(decisions) {
             match d {
-                Decision::Link { visibility, faint } => linked.push(Pair {
+                Decision::Link {
+                    visibility, faint, ..
+                } => linked.push(Pair {
                     recv: r,
                     src: s,
                     visibility,
@@ -687,6 +696,37 @@ pub fn needs_refinement(
             Some(l.visibility)
         ),
         Decision::Link { .. }
+    )
+}
+
+/// Whether the oracle would refine link `l` at `threshold` but neither of its elements
+/// may split ([`Hierarchy::max_depth`]): its error then exceeds what the threshold
+/// allows, and the difference of two levels (eq. 68) cannot see it, since both keep the
+/// link as it is.
+pub fn capped_by_depth(
+    ctx: &Context,
+    h: &Hierarchy,
+    l: &Link,
+    b_node: &[Stokes],
+    factors: &[f64],
+    threshold: f64,
+) -> bool {
+    let (er, es) = (&h.elements[l.recv], &h.elements[l.src]);
+    if er.depth < h.max_depth || es.depth < h.max_depth {
+        return false;
+    }
+    matches!(
+        decide(
+            ctx,
+            h,
+            l.recv,
+            l.src,
+            b_node,
+            factors,
+            threshold,
+            Some(l.visibility)
+        ),
+        Decision::Link { capped: true, .. }
     )
 }
 

@@ -190,6 +190,26 @@ pub struct HierStats {
     pub solve_seconds: f64,
     /// Iterations of all the solves so far.
     pub iterations: usize,
+    /// Links the oracle would refine at the level's threshold but whose elements are both
+    /// at [`HierOptions::max_depth`] ([`links::capped_by_depth`]): their error is not in
+    /// the error columns.
+    pub capped_links: usize,
+}
+
+impl HierStats {
+    /// The warning to give when some links were kept coarser than the oracle asks
+    /// because both their elements reached the largest depth (None otherwise).
+    pub fn depth_warning(&self, max_depth: u32) -> Option<String> {
+        (self.capped_links > 0).then(|| {
+            format!(
+                "warning: {} of {} links would be refined further, but both their elements \
+                 are at the largest depth ({max_depth}); their error is not in the error \
+                 columns (I_err..V_err), which may then read less than the true error. \
+                 Raise the largest depth (max_depth) or the tolerance eps; summary.json \"hierarchical\".\"capped_links\" has the count",
+                self.capped_links, self.links
+            )
+        })
+    }
 }
 
 pub struct HierSolution {
@@ -774,6 +794,21 @@ fn solve_levels(
             stats.cluster_links = c.links.len();
         }
         stats.memory_bytes = crate::radiosity::Operator::memory_bytes(&op);
+        stats.capped_links = if op.links.iter().any(|l| {
+            op.hierarchy.elements[l.recv].depth >= h.max_depth
+                && op.hierarchy.elements[l.src].depth >= h.max_depth
+        }) {
+            let factors = links::detector_factors(&ctx, &op.hierarchy, Vec::new());
+            let threshold = eps * total_flux;
+            op.links
+                .par_iter()
+                .filter(|l| {
+                    links::capped_by_depth(&ctx, &op.hierarchy, l, &b_node, &factors, threshold)
+                })
+                .count()
+        } else {
+            0
+        };
 
         let t1 = Instant::now();
         progress.begin("gather", scene.detectors.len() as u64, "detectors");
