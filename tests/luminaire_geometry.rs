@@ -343,3 +343,103 @@ fn a_lamp_closer_than_its_clearance_is_refused_by_the_deterministic_solves() {
     )
     .expect("Monte Carlo accepts the near lamp");
 }
+
+/// A black room of one-sided quads (each facing in) with a panel 0.2 above the ceiling
+/// quad, facing down onto its back, and a second panel inside under it.
+const PANEL_ABOVE_CEILING: &str = r#"
+[materials.black]
+lambert = 0.0
+[[surfaces]]
+name = "floor"
+type = "quad"
+origin = [0, 0, 0]
+edge1 = [2, 0, 0]
+edge2 = [0, 2, 0]
+material = "black"
+[[surfaces]]
+name = "ceiling"
+type = "quad"
+origin = [0, 0, 2]
+edge1 = [0, 2, 0]
+edge2 = [2, 0, 0]
+material = "black"
+[[luminaires]]
+name = "above"
+type = "rectangle"
+origin = [0.7, 0.7, 2.2]
+edge1 = [0, 0.6, 0]
+edge2 = [0.6, 0, 0]
+flux = 100
+[[luminaires]]
+name = "inside"
+type = "rectangle"
+origin = [0.7, 0.7, 1.9]
+edge1 = [0, 0.6, 0]
+edge2 = [0.6, 0, 0]
+flux = 100
+[[detectors]]
+name = "floor"
+type = "points"
+normal = [0, 0, 1]
+points = [[1.0, 1.0, 0.0], [0.3, 1.6, 0.0]]
+"#;
+
+/// Surfaces block light from both sides: a panel above a ceiling quad that faces down
+/// onto its back lights nothing below it in either deterministic method or in Monte
+/// Carlo (the floor reads the inside panel alone: the same as with the upper panel's
+/// flux set to a trace), and `check`'s warnings name it and the surface it shines onto.
+/// Tolerance: 1e-9 relative between the two deterministic runs (the same integrals of
+/// the inside panel; the upper one adds exactly 0), 4.5 se for Monte Carlo.
+#[test]
+fn a_panel_behind_a_ceiling_lights_nothing_and_is_named_by_check() {
+    let scene = load(PANEL_ABOVE_CEILING, &[]);
+    let alone = load(
+        PANEL_ABOVE_CEILING,
+        &["luminaires.0.flux=1e-30".to_string()],
+    );
+    let want = radiosity::solve(&alone, &Options::default())
+        .expect("dense")
+        .detectors;
+    let dense = radiosity::solve(&scene, &Options::default())
+        .expect("dense")
+        .detectors;
+    let hier = hierarchy::solve(
+        &scene,
+        &Options::default(),
+        &HierOptions::default(),
+        &Silent,
+    )
+    .expect("hierarchical")
+    .detectors;
+    let res = mc::run(
+        &scene,
+        &McOptions {
+            walks: 100_000,
+            seed: 2,
+            ..Default::default()
+        },
+    )
+    .expect("mc");
+    for i in 0..2 {
+        let w = want[i][0];
+        assert!(w > 0.0);
+        for (name, got) in [("dense", dense[i][0]), ("hierarchical", hier[i][0])] {
+            assert!(
+                (got - w).abs() <= 1e-9 * w,
+                "{name} detector {i}: {got} vs {w}"
+            );
+        }
+        let (m, se) = (res.irradiance[i][0], res.std_error[i][0]);
+        assert!(
+            (m - w).abs() <= 4.5 * se,
+            "mc detector {i}: {m} ± {se} vs {w}"
+        );
+    }
+    let warnings = scene.luminaire_warnings();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("'above'") && warnings[0].contains("back of surface 'ceiling"),
+        "{}",
+        warnings[0]
+    );
+}

@@ -6,6 +6,9 @@ use polarad::error::Result;
 pub fn run(a: &SceneArgs) -> Result<()> {
     let scene = a.load()?;
     print!("{}", scene.summary());
+    for w in scene.luminaire_warnings() {
+        eprintln!("warning: {w}");
+    }
     println!("ok");
     Ok(())
 }

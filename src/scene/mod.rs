@@ -285,6 +285,36 @@ impl Scene {
         &self.materials[self.patches[i].material]
     }
 
+    /// Warnings about luminaires whose light is likely lost: the axis from a luminaire's
+    /// centre along its normal meets the back of a surface first (surfaces block light
+    /// from both sides and reflect it from their front only: a panel above a ceiling
+    /// quad that faces down into the room lights nothing), or meets no surface at all
+    /// (the luminaire may lie outside the enclosure, or face out of an open scene).
+    pub fn luminaire_warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for l in &self.luminaires {
+            let (c, n) = (l.region.centroid(), l.normal);
+            let at = format!(
+                "luminaire '{}' at [{:.6}, {:.6}, {:.6}] facing [{:.6}, {:.6}, {:.6}]",
+                l.name, c.x, c.y, c.z, n.x, n.y, n.z
+            );
+            match self.geometry.closest_hit(c, n, &l.on_parts) {
+                Some(hit) if self.parts[hit.part].normal.dot(n) > 0.0 => out.push(format!(
+                    "{at} shines onto the back of surface '{}' {:.6} away: surfaces block \
+                     light from both sides and reflect it from their front only, so the light \
+                     it sends that way is lost; move it in front of that surface or turn it",
+                    self.parts[hit.part].name, hit.t
+                )),
+                Some(_) => {}
+                None => out.push(format!(
+                    "{at} meets no surface along its axis: it may lie outside the enclosure, \
+                     or face out of an open scene"
+                )),
+            }
+        }
+        out
+    }
+
     /// A short human-readable summary (what `polarad check` prints).
     pub fn summary(&self) -> String {
         let mut s = String::new();
@@ -326,10 +356,12 @@ impl Scene {
             lum
         );
         for l in &self.luminaires {
+            let (c, n) = (l.region.centroid(), l.normal);
             let _ = writeln!(
                 s,
-                "  {:<16} flux {:.6}  area {:.6}  stokes [{}, {}, {}, {}]",
-                l.name, l.flux, l.area, l.stokes[0], l.stokes[1], l.stokes[2], l.stokes[3]
+                "  {:<16} flux {:.6}  area {:.6}  stokes [{}, {}, {}, {}]  at [{:.6}, {:.6}, {:.6}] facing [{:.6}, {:.6}, {:.6}]",
+                l.name, l.flux, l.area, l.stokes[0], l.stokes[1], l.stokes[2], l.stokes[3],
+                c.x, c.y, c.z, n.x, n.y, n.z
             );
         }
         let _ = writeln!(
