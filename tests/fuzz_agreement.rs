@@ -9,6 +9,12 @@
 //! involved. The cases come from a fixed seed (the same every run); six of them run in a
 //! few seconds in --release. More: `PROPTEST_CASES=200 cargo test --release --test
 //! fuzz_agreement` (the seed stays fixed; set PROPTEST_RNG_SEED to change it).
+//!
+//! The second family adds the geometry where a Gauss rule over the whole source fails
+//! (docs/model.md eq. 70): a wall lamp seen by tilted detectors in the air, whose
+//! horizons cut it. (A shelf standing across a patch, eq. 72, has its own test in
+//! tests/attached_occluders.rs: in random rooms its coarse patches exhaust the
+//! refinement budget, and the reported unresolved share then swamps the tolerance.)
 
 use polarad::mc::{self, McOptions, Mode};
 use polarad::radiosity;
@@ -193,5 +199,154 @@ proptest! {
             }
         }
         prop_assert!(det.radiosity.iter().all(|b| b.iter().all(|x| x.is_finite())));
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Cut {
+    size: [f64; 3],
+    divisions: usize,
+    lambert: f64,
+    /// Wall lamp on x = 0: centre (y, z) and sides as fractions of the wall.
+    lamp: (f64, f64, f64, f64),
+    stokes: [f64; 3],
+    /// Detectors in the air above the lamp's height: position fractions, and the tilt
+    /// of the normal from +z towards the lamp's wall (−x) beyond the one whose horizon
+    /// passes through the lamp's centre, in degrees (so the horizon cuts the lamp).
+    points: [(f64, f64, f64, f64); 3],
+}
+
+fn cut_case() -> impl Strategy<Value = Cut> {
+    (
+        (
+            [0.8f64..2.0, 0.8f64..2.0, 0.8f64..2.0],
+            2usize..=4,
+            0.2f64..0.8,
+            (0.3f64..0.7, 0.2f64..0.45, 0.1f64..0.3, 0.1f64..0.3),
+            prop_oneof![
+                Just([0.0, 0.0, 0.0]),
+                ([-0.5f64..0.5, -0.5f64..0.5, -0.5f64..0.5])
+            ],
+        ),
+        ([
+            (0.3f64..0.8, 0.2f64..0.8, 0.6f64..0.9, -8.0f64..8.0),
+            (0.3f64..0.8, 0.2f64..0.8, 0.6f64..0.9, -8.0f64..8.0),
+            (0.3f64..0.8, 0.2f64..0.8, 0.6f64..0.9, -8.0f64..8.0),
+        ],),
+    )
+        .prop_map(
+            |((size, divisions, lambert, lamp, stokes), (points,))| Cut {
+                size,
+                divisions,
+                lambert,
+                lamp,
+                stokes,
+                points,
+            },
+        )
+}
+
+fn cut_scene_text(c: &Cut) -> String {
+    let [x, y, z] = c.size;
+    let (ly, lz, wy, wz) = c.lamp;
+    let (a, b) = (wy * y, wz * z);
+    let pts: Vec<String> = c
+        .points
+        .iter()
+        .map(|(u, v, w, _)| format!("[{:?}, {:?}, {:?}]", u * x, v * y, w * z))
+        .collect();
+    // One detector set per point: each has its own tilted normal.
+    let dets: Vec<String> = c
+        .points
+        .iter()
+        .zip(&pts)
+        .enumerate()
+        .map(|(i, ((u, _, w, dt), p))| {
+            // n = (−sin t, 0, cos t) has the lamp's centre (0, ·, lz·z) on its horizon
+            // at tan t = (w·z − lz·z)/(u·x).
+            let t = ((w - lz) * z).atan2(u * x) + dt.to_radians();
+            format!(
+                "[[detectors]]\nname = \"d{i}\"\ntype = \"points\"\npoints = [{p}]\nnormal = [{:?}, 0.0, {:?}]\n",
+                -t.sin(),
+                t.cos()
+            )
+        })
+        .collect();
+    format!(
+        r#"[mesh]
+divisions = {}
+
+[materials.wall]
+lambert = {:?}
+
+[[surfaces]]
+name = "room"
+type = "box"
+min = [0.0, 0.0, 0.0]
+max = [{x:?}, {y:?}, {z:?}]
+material = "wall"
+
+[[luminaires]]
+name = "lamp"
+type = "rectangle"
+origin = [0.0, {:?}, {:?}]
+edge1 = [0.0, {a:?}, 0.0]
+edge2 = [0.0, 0.0, {b:?}]
+flux = 1.0
+stokes = [1.0, {:?}, {:?}, {:?}]
+
+{}"#,
+        c.divisions,
+        c.lambert,
+        ly * y - 0.5 * a,
+        lz * z - 0.5 * b,
+        c.stokes[0],
+        c.stokes[1],
+        c.stokes[2],
+        dets.join("\n")
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: cases(),
+        rng_seed: seed(),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    /// The same tolerance as the convex rooms' (u is 0 here: nothing occludes), with
+    /// 4.5 se. Before the horizon cut (eq. 70) the tilted detectors' direct term was off
+    /// by up to 100%.
+    #[test]
+    fn cut_lamps_and_shelves_solve_and_patch_mode_mc_agree(c in cut_case()) {
+        let text = cut_scene_text(&c);
+        let scene = Scene::from_str(&text, Path::new("virtual/cut.toml"), &[])
+            .unwrap_or_else(|e| panic!("a generated scene must be valid: {e}\n{text}"));
+        let det = radiosity::solve(&scene, &radiosity::Options::default())
+            .unwrap_or_else(|e| panic!("solve: {e}\n{text}"));
+        let res = mc::run(&scene, &McOptions {
+            walks: 100_000,
+            seed: 4,
+            mode: Mode::Patches,
+            ..Default::default()
+        }).unwrap_or_else(|e| panic!("mc: {e}\n{text}"));
+        let u = det.integration.worst_unresolved;
+        for (i, (e, (m, se))) in det
+            .detectors
+            .iter()
+            .zip(res.irradiance.iter().zip(&res.std_error))
+            .enumerate()
+        {
+            for k in 0..4 {
+                prop_assert!(e[k].is_finite() && m[k].is_finite() && se[k].is_finite());
+                let tol = 4.5 * se[k] + (1e-4 + u) * e[0].abs();
+                prop_assert!(
+                    (m[k] - e[k]).abs() <= tol,
+                    "detector {i} component {k}: solve {}, mc {} ± {} (tol {tol})\n{text}",
+                    e[k], m[k], se[k]
+                );
+            }
+        }
     }
 }
