@@ -379,3 +379,50 @@ fn shards_merged_are_bit_identical_to_one_run() {
     assert_eq!(z.walks, 40000);
     assert!(!z.merge.unwrap().identical_to_single_run);
 }
+
+/// Inputs that made a comparison pass or mislead without a word: an infinite standard
+/// error (every z 0: "AGREE", exit 0, whatever the values), NaN values ("max |z| = inf"),
+/// a negative se (squared silently), a column given twice (the first one read), a zero
+/// normal. Each is now refused with the file, the row and the column.
+#[test]
+fn tables_with_non_finite_or_negative_spreads_or_twice_given_columns_are_refused() {
+    let head = "x,y,z,I,Q,U,V,I_se,Q_se,U_se,V_se";
+    let cases = [
+        (
+            format!("{head}\n0.3,0.5,0,123,-50,7,9,inf,inf,inf,inf\n"),
+            "column 'i_se' is inf",
+        ),
+        (
+            format!("{head}\n0.3,0.5,0,NaN,0,0,0,0.1,0,0,0\n"),
+            "column 'i' is NaN",
+        ),
+        (
+            format!("{head}\n0.3,0.5,0,0.4,0,0,0,-0.001,0,0,0\n"),
+            "column 'i_se' is -0.001",
+        ),
+        (
+            "x,y,z,I,I,Q,U,V\n0.3,0.5,0,999,0.4,0,0,0\n".to_string(),
+            "column 'i' appears twice",
+        ),
+        (
+            "x,y,z,nx,ny,nz,I,Q,U,V\n0.3,0.5,0,0,0,0,0.4,0,0,0\n".to_string(),
+            "the normal (nx, ny, nz) is zero",
+        ),
+    ];
+    for (text, want) in cases {
+        match compare::read_table_str(&text, "cand.csv") {
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(
+                    e.is_input() && msg.contains("cand.csv") && msg.contains(want),
+                    "{msg}"
+                );
+            }
+            Ok(_) => panic!("accepted:\n{text}"),
+        }
+    }
+    // A plain table with finite values and spreads still reads.
+    let ok = compare::read_table_str(&format!("{head}\n0.3,0.5,0,0.4,0,0,0,0.1,0,0,0\n"), "c")
+        .expect("a valid table");
+    assert_eq!(ok.rows.len(), 1);
+}

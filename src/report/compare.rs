@@ -89,6 +89,16 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
         .iter()
         .map(|h| h.to_ascii_lowercase())
         .collect();
+    // A column given twice would be read from its first place without a word.
+    for (i, h) in headers.iter().enumerate() {
+        if let Some(j) = headers[..i].iter().position(|g| g == h) {
+            return Err(Error::input(format!(
+                "{source}: column '{h}' appears twice (columns {} and {}); give each once",
+                j + 1,
+                i + 1
+            )));
+        }
+    }
     let col = |name: &str| headers.iter().position(|h| h == name);
     let need = |name: &str| {
         col(name).ok_or_else(|| {
@@ -153,11 +163,52 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
                 ))
             })
         };
-        let four = |c: Option<[usize; 4]>| -> Result<[f64; 4]> {
+        // Every value finite; standard errors and error columns also non-negative: an
+        // infinite or NaN σ would make every z 0 (or NaN) and the comparison pass.
+        let value = |c: usize, spread: bool| -> Result<f64> {
+            let v = num(c)?;
+            if !v.is_finite() || (spread && v < 0.0) {
+                return Err(Error::input(format!(
+                    "{source}: data row {}: column '{}' is {v}: {}",
+                    k + 1,
+                    headers[c],
+                    if spread {
+                        "a standard error or error column must be finite and non-negative"
+                    } else {
+                        "values must be finite"
+                    }
+                )));
+            }
+            Ok(v)
+        };
+        let four_of = |c: Option<[usize; 4]>, spread: bool| -> Result<[f64; 4]> {
             match c {
                 None => Ok([0.0; 4]),
-                Some(c) => Ok([num(c[0])?, num(c[1])?, num(c[2])?, num(c[3])?]),
+                Some(c) => Ok([
+                    value(c[0], spread)?,
+                    value(c[1], spread)?,
+                    value(c[2], spread)?,
+                    value(c[3], spread)?,
+                ]),
             }
+        };
+        let vector = |c: Option<[usize; 3]>, what: &str| -> Result<Option<[f64; 3]>> {
+            let Some(c) = c else { return Ok(None) };
+            let v = [
+                value(c[0], false)?,
+                value(c[1], false)?,
+                value(c[2], false)?,
+            ];
+            if v == [0.0; 3] {
+                return Err(Error::input(format!(
+                    "{source}: data row {}: the {what} ({}, {}, {}) is zero",
+                    k + 1,
+                    headers[c[0]],
+                    headers[c[1]],
+                    headers[c[2]]
+                )));
+            }
+            Ok(Some(v))
         };
         if let Some(fc) = frame_col {
             let text = rec.get(fc).unwrap_or("").to_string();
@@ -180,18 +231,16 @@ pub fn read_table_str(text: &str, source: &str) -> Result<Table> {
         rows.push(Row {
             row: k + 1,
             label: label.and_then(|c| rec.get(c)).unwrap_or("").to_string(),
-            pos: [num(pos[0])?, num(pos[1])?, num(pos[2])?],
-            normal: match normal {
-                Some(n) => Some([num(n[0])?, num(n[1])?, num(n[2])?]),
-                None => None,
-            },
-            s: four(Some(s))?,
-            se: four(se)?,
-            err: four(err)?,
-            direction: match direction {
-                Some(d) => Some([num(d[0])?, num(d[1])?, num(d[2])?]),
-                None => None,
-            },
+            pos: [
+                value(pos[0], false)?,
+                value(pos[1], false)?,
+                value(pos[2], false)?,
+            ],
+            normal: vector(normal, "normal")?,
+            s: four_of(Some(s), false)?,
+            se: four_of(se, true)?,
+            err: four_of(err, true)?,
+            direction: vector(direction, "direction")?,
         });
     }
     if rows.is_empty() {
