@@ -102,3 +102,30 @@ pub fn parse_at(path: &Path, line: usize, col: usize, msg: &str) -> Error {
         message: msg.to_string(),
     }
 }
+
+/// The text of a user's file, read no further than `limit` bytes: a regular file only
+/// (not a device, a FIFO or a directory: `/dev/zero` would be read without end), its size
+/// checked from its metadata first. The error is the reason, for the caller to place.
+pub fn read_text_within(path: &Path, limit: u64) -> std::result::Result<String, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("is not a regular file; only regular files are read".to_string());
+    }
+    if meta.len() > limit {
+        return Err(format!(
+            "is {} bytes, more than the limit of {limit} bytes",
+            meta.len()
+        ));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > limit {
+        return Err(format!(
+            "grew past the limit of {limit} bytes while it was read"
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text: {e}"))
+}

@@ -1243,3 +1243,17 @@ fn huge_coordinates_are_rejected_with_a_clear_message() {
         "{msg}"
     );
 }
+
+/// A scene path that is a device (or a FIFO, a directory) is refused before it is read:
+/// `/dev/zero` had been read without end (4.3 GB in 5 s), and so had compare's tables.
+#[test]
+fn a_device_is_refused_as_a_scene_file_and_as_a_table() {
+    let e = polarad::scene::Scene::load(std::path::Path::new("/dev/zero"), &[]).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        e.is_input() && msg.contains("/dev/zero") && msg.contains("regular file"),
+        "{msg}"
+    );
+    let e = polarad::report::compare::read_table(std::path::Path::new("/dev/zero")).unwrap_err();
+    assert!(e.to_string().contains("regular file"), "{e}");
+}

@@ -73,7 +73,8 @@ pub fn read_table(path: &Path) -> Result<Table> {
     } else {
         path.to_path_buf()
     };
-    let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
+    let text = crate::error::read_text_within(&file, crate::scene::limits::MAX_TABLE_BYTES)
+        .map_err(|e| Error::io(&file, format!("{e} (MAX_TABLE_BYTES)")))?;
     read_table_str(&text, &file.display().to_string())
 }
 

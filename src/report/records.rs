@@ -644,7 +644,8 @@ pub fn to_json<T: Serialize>(v: &T) -> Result<Vec<u8>> {
 
 /// A record read back from JSON, with the file named in the error.
 pub fn from_json<T: for<'de> Deserialize<'de>>(path: &std::path::Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::error::read_text_within(path, crate::scene::limits::MAX_TABLE_BYTES)
+        .map_err(|e| Error::io(path, format!("{e} (MAX_TABLE_BYTES)")))?;
     serde_json::from_str(&text).map_err(|e| Error::Parse {
         file: path.to_path_buf(),
         line: e.line(),

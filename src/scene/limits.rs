@@ -26,6 +26,13 @@ pub const MAX_DETECTORS: u64 = 1_000_000;
 /// near the disk stop being meaningful in f64 (the largest is [`MAX_COORDINATE`]).
 pub const MIN_RADIUS: f64 = 1e-9;
 
+/// Largest size of a scene file (bytes); only regular files are read.
+pub const MAX_SCENE_BYTES: u64 = 64 << 20;
+
+/// Largest size of a table or record `compare` and `merge` read (detectors.csv,
+/// summary.json, blocks.json): a million detectors' rows take about 250 MB.
+pub const MAX_TABLE_BYTES: u64 = 1 << 30;
+
 /// Largest size of an OBJ file (bytes); only regular files are read.
 pub const MAX_OBJ_BYTES: u64 = 256 << 20;
 

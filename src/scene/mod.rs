@@ -133,9 +133,9 @@ impl Scene {
 
     /// Reads, overrides (`PATH=VALUE` pairs) and validates a scene file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
+        let text = crate::error::read_text_within(path, limits::MAX_SCENE_BYTES).map_err(|e| {
             Error::input(format!(
-                "{}: cannot read the scene file: {e}",
+                "{}: cannot read the scene file: {e} (MAX_SCENE_BYTES)",
                 path.display()
             ))
         })?;
