@@ -133,6 +133,11 @@ fn every_solver_agrees_with_lu_on_an_assembled_system() {
         (SolverKind::Gmres, with(1, 1.2)),
         (SolverKind::Gmres, with(3, 1.2)),
         (SolverKind::GmresBj, with(5, 1.2)),
+        // Beyond the 216 unknowns: full GMRES on at most 217 vectors.
+        (
+            SolverKind::Gmres,
+            with(polarad::radiosity::solvers::MAX_GMRES_RESTART, 1.2),
+        ),
     ] {
         let r = solvers::solve_with_options(op, sys.rhs(), kind, 1e-10, &o, &Silent)
             .unwrap_or_else(|e| panic!("{} {o:?}: {e}", kind.name()));
@@ -539,4 +544,29 @@ fn solving_from_a_first_guess_meets_the_same_tolerance() {
         assert_eq!(done.iterations, 0);
         assert_eq!(done.x, reference.x);
     }
+}
+
+/// A GMRES restart length beyond any use is refused (a huge one had overflowed the
+/// workspace estimate and panicked allocating; 10⁸ had aborted on memory with 96
+/// unknowns); one above the number of unknowns runs as full GMRES (the solvers' test
+/// above solves with the largest length accepted).
+#[test]
+fn gmres_restart_lengths_are_bounded_and_cut_to_the_unknowns() {
+    use polarad::radiosity::solvers::{SolverOptions, MAX_GMRES_RESTART};
+    for m in [0, MAX_GMRES_RESTART + 1, usize::MAX] {
+        let o = SolverOptions {
+            gmres_restart: m,
+            ..SolverOptions::default()
+        };
+        let e = o.check().unwrap_err();
+        assert!(
+            e.is_input() && e.to_string().contains("MAX_GMRES_RESTART"),
+            "{e}"
+        );
+    }
+    let ok = SolverOptions {
+        gmres_restart: MAX_GMRES_RESTART,
+        ..SolverOptions::default()
+    };
+    ok.check().expect("the largest restart length is accepted");
 }

@@ -58,7 +58,8 @@ pub(crate) fn gmres(
     mut mon: Monitor,
 ) -> Result<Solved> {
     let n = op.nrows();
-    let m = m.max(1);
+    // A Krylov space holds at most n directions: m ≥ n is full GMRES.
+    let m = m.clamp(1, n.max(1));
     let bn = rhs_norm(b);
     let tol = mon.tol();
     let mut x = vec![0.0; n];

@@ -87,10 +87,12 @@ impl Default for SolverOptions {
 impl SolverOptions {
     /// Refuses (as bad input) a restart of 0 or an ω outside (0, 2).
     pub fn check(&self) -> Result<()> {
-        if self.gmres_restart == 0 {
-            return Err(Error::input(
-                "the GMRES restart length m must be at least 1",
-            ));
+        if self.gmres_restart == 0 || self.gmres_restart > MAX_GMRES_RESTART {
+            return Err(Error::input(format!(
+                "the GMRES restart length m must lie in 1..={MAX_GMRES_RESTART} \
+                 (MAX_GMRES_RESTART; m at or above the number of unknowns is full GMRES), not {}",
+                self.gmres_restart
+            )));
         }
         if !(self.sor_omega > 0.0 && self.sor_omega < 2.0) {
             return Err(Error::input(format!(
@@ -101,6 +103,10 @@ impl SolverOptions {
         Ok(())
     }
 }
+
+/// Largest GMRES restart length m: each of the m + 1 Krylov vectors takes 8 bytes per
+/// unknown, and a length beyond the unknowns is cut to their number (full GMRES).
+pub const MAX_GMRES_RESTART: usize = 10_000;
 
 /// A linear solver of A x = b.
 pub trait Solver: Sync {
