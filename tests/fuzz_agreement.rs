@@ -21,6 +21,7 @@ use polarad::radiosity;
 use polarad::scene::Scene;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
+use proptest::test_runner::TestCaseError;
 use std::path::Path;
 
 fn cases() -> u32 {
@@ -154,6 +155,36 @@ normal = [0.0, 0.0, 1.0]
     )
 }
 
+/// |E_mc,c − E_det,c| ≤ z·se_c + (1e-4 + u)·|E_det.I| at every detector and component,
+/// u the solve's reported unresolved share (see the first property's tolerance).
+fn agree(
+    det: &radiosity::Solution,
+    res: &mc::McResult,
+    z: f64,
+    text: &str,
+) -> Result<(), TestCaseError> {
+    let u = det.integration.worst_unresolved;
+    for (i, (e, (m, se))) in det
+        .detectors
+        .iter()
+        .zip(res.irradiance.iter().zip(&res.std_error))
+        .enumerate()
+    {
+        for k in 0..4 {
+            prop_assert!(e[k].is_finite() && m[k].is_finite() && se[k].is_finite());
+            let tol = z * se[k] + (1e-4 + u) * e[0].abs();
+            prop_assert!(
+                (m[k] - e[k]).abs() <= tol,
+                "detector {i} component {k}: solve {}, mc {} ± {} (tol {tol})\n{text}",
+                e[k],
+                m[k],
+                se[k]
+            );
+        }
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig {
         cases: cases(),
@@ -181,23 +212,7 @@ proptest! {
             mode: Mode::Patches,
             ..Default::default()
         }).unwrap_or_else(|e| panic!("mc: {e}\n{text}"));
-        let u = det.integration.worst_unresolved;
-        for (i, (e, (m, se))) in det
-            .detectors
-            .iter()
-            .zip(res.irradiance.iter().zip(&res.std_error))
-            .enumerate()
-        {
-            for k in 0..4 {
-                prop_assert!(e[k].is_finite() && m[k].is_finite() && se[k].is_finite());
-                let tol = 4.0 * se[k] + (1e-4 + u) * e[0].abs();
-                prop_assert!(
-                    (m[k] - e[k]).abs() <= tol,
-                    "detector {i} component {k}: solve {}, mc {} ± {} (tol {tol})\n{text}",
-                    e[k], m[k], se[k]
-                );
-            }
-        }
+        agree(&det, &res, 4.0, &text)?;
         prop_assert!(det.radiosity.iter().all(|b| b.iter().all(|x| x.is_finite())));
     }
 }
@@ -331,22 +346,6 @@ proptest! {
             mode: Mode::Patches,
             ..Default::default()
         }).unwrap_or_else(|e| panic!("mc: {e}\n{text}"));
-        let u = det.integration.worst_unresolved;
-        for (i, (e, (m, se))) in det
-            .detectors
-            .iter()
-            .zip(res.irradiance.iter().zip(&res.std_error))
-            .enumerate()
-        {
-            for k in 0..4 {
-                prop_assert!(e[k].is_finite() && m[k].is_finite() && se[k].is_finite());
-                let tol = 4.5 * se[k] + (1e-4 + u) * e[0].abs();
-                prop_assert!(
-                    (m[k] - e[k]).abs() <= tol,
-                    "detector {i} component {k}: solve {}, mc {} ± {} (tol {tol})\n{text}",
-                    e[k], m[k], se[k]
-                );
-            }
-        }
+        agree(&det, &res, 4.5, &text)?;
     }
 }

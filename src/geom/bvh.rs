@@ -53,6 +53,25 @@ pub struct Geometry {
     standing: Vec<Vec<usize>>,
 }
 
+/// Replaces each of `pieces` by what `cut` makes of it (None: the piece stays), keeping
+/// them borrowed where nothing is cut.
+fn replace_pieces(pieces: &mut Cow<'_, [Region]>, cut: impl Fn(&Region) -> Option<Vec<Region>>) {
+    let mut next = Vec::new();
+    let mut changed = false;
+    for r in pieces.iter() {
+        match cut(r) {
+            Some(v) => {
+                next.extend(v);
+                changed = true;
+            }
+            None => next.push(*r),
+        }
+    }
+    if changed {
+        *pieces = Cow::Owned(next);
+    }
+}
+
 /// Up to this many parts the table of the parts standing on each part
 /// ([`Geometry::integration_pieces`]) is built (n² plane tests, 0.1 s at the limit).
 pub const STANDING_TABLE_MAX_PARTS: usize = 4096;
@@ -448,26 +467,14 @@ impl Geometry {
             for &c in list {
                 let (nc, rc) = &self.parts[c];
                 let (clo, chi) = rc.bounds();
-                let mut next = Vec::new();
-                let mut changed = false;
-                for r in pieces.iter() {
+                replace_pieces(&mut pieces, |r| {
                     let (lo, hi) = r.bounds();
                     let apart =
                         (0..3).any(|i| lo[i] > chi[i] + self.eps || hi[i] < clo[i] - self.eps);
-                    match (!apart)
+                    (!apart)
                         .then(|| r.split_by_plane(rc.anchor(), *nc))
                         .flatten()
-                    {
-                        Some(v) => {
-                            next.extend(v);
-                            changed = true;
-                        }
-                        None => next.push(*r),
-                    }
-                }
-                if changed {
-                    pieces = Cow::Owned(next);
-                }
+                });
             }
         }
         pieces
@@ -488,20 +495,7 @@ impl Geometry {
                 continue;
             }
             for poly in list {
-                let mut next = Vec::new();
-                let mut changed = false;
-                for r in pieces.iter() {
-                    match cover::subtract(r, poly) {
-                        Some(v) => {
-                            next.extend(v);
-                            changed = true;
-                        }
-                        None => next.push(*r),
-                    }
-                }
-                if changed {
-                    pieces = Cow::Owned(next);
-                }
+                replace_pieces(&mut pieces, |r| cover::subtract(r, poly));
             }
         }
         pieces

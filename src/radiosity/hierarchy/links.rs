@@ -685,17 +685,29 @@ pub fn needs_refinement(
     threshold: f64,
 ) -> bool {
     !matches!(
-        decide(
-            ctx,
-            h,
-            l.recv,
-            l.src,
-            b_node,
-            factors,
-            threshold,
-            Some(l.visibility)
-        ),
+        decide_kept(ctx, h, l, b_node, factors, threshold),
         Decision::Link { .. }
+    )
+}
+
+/// The oracle's decision for a kept link, from the visibility it was linked with.
+fn decide_kept(
+    ctx: &Context,
+    h: &Hierarchy,
+    l: &Link,
+    b_node: &[Stokes],
+    factors: &[f64],
+    threshold: f64,
+) -> Decision {
+    decide(
+        ctx,
+        h,
+        l.recv,
+        l.src,
+        b_node,
+        factors,
+        threshold,
+        Some(l.visibility),
     )
 }
 
@@ -716,16 +728,7 @@ pub fn capped_by_depth(
         return false;
     }
     matches!(
-        decide(
-            ctx,
-            h,
-            l.recv,
-            l.src,
-            b_node,
-            factors,
-            threshold,
-            Some(l.visibility)
-        ),
+        decide_kept(ctx, h, l, b_node, factors, threshold),
         Decision::Link { capped: true, .. }
     )
 }
