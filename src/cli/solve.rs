@@ -1,5 +1,5 @@
-//! `polarad solve`: the deterministic solve; writes detectors.csv, patches.csv and
-//! summary.json.
+//! `polarad solve`: the deterministic solve; writes detectors.csv (with the error columns
+//! I_err..V_err of a second, coarser solve), patches.csv and summary.json.
 
 use super::{
     check_out_dir, check_tol, default_out, load_in_frame, parse_frame, progress::TerminalProgress,
@@ -25,8 +25,9 @@ pub struct SolveArgs {
     /// Default: gauss-seidel for --method dense, jacobi for --method hierarchical.
     #[arg(long)]
     pub solver: Option<String>,
-    /// Discretization: dense (uniform patches, 4N × 4N matrix) or hierarchical
-    /// (quadtree elements and links refined to --eps; adds I_err..V_err columns).
+    /// Discretization: dense (uniform patches, 4N × 4N matrix; I_err..V_err from a second
+    /// solve with about half the divisions per direction) or hierarchical (quadtree
+    /// elements and links refined to --eps; I_err..V_err from a second solve at 4 × eps).
     #[arg(long, default_value = "dense")]
     pub method: String,
     /// Refinement tolerance of --method hierarchical: a link's estimated flux error may be
@@ -179,11 +180,12 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         // Said before the work: nothing else is printed until the solve ends.
         eprintln!("{}", OCCLUDED_NOTE);
     }
-    let sol = radiosity::solve_with(&scene, &opts, &TerminalProgress::new(quiet))?;
-    let summary = SolveSummary::dense(&scene, &a.scene.set, &opts, &sol);
+    let (sol, err, coarse) =
+        radiosity::solve_with_error(&scene, &opts, &TerminalProgress::new(quiet))?;
+    let summary = SolveSummary::dense_with_error(&scene, &a.scene.set, &opts, &sol, &coarse);
     set.write(
         "detectors.csv",
-        &output::detectors_csv(&scene, &sol.detectors, None)?,
+        &output::detectors_csv_with_err(&scene, &sol.detectors, &err)?,
     )?;
     set.write("patches.csv", &output::patches_csv(&scene, &sol.radiosity)?)?;
     set.write("summary.json", &to_json(&summary)?)?;
@@ -197,6 +199,12 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         sol.assembly_seconds,
         sol.report.seconds,
         sol.gather_seconds
+    );
+    println!(
+        "error columns: the same scene cut with about half the divisions, {} patches, {:.2} s (I_err..V_err = {} x the difference, docs/model.md eq. 73)",
+        coarse.patches,
+        coarse.seconds,
+        radiosity::DENSE_ERR_FACTOR
     );
     print!(
         "{}",
@@ -216,6 +224,9 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     );
     if let Some(w) = sol.integration.warning(&opts.accuracy) {
         eprintln!("{w}");
+    }
+    if let Some(w) = coarse.solution.integration.warning(&opts.accuracy) {
+        eprintln!("the coarser solve of the error columns: {w}");
     }
     Ok(())
 }

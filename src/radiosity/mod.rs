@@ -6,6 +6,7 @@ pub mod bench;
 pub mod dense;
 pub mod export;
 pub mod hierarchy;
+pub mod levels;
 pub mod operator;
 pub mod solvers;
 
@@ -712,4 +713,57 @@ pub fn solve_system_with(
         matrix_bytes,
         integration,
     })
+}
+
+/// The factor of the dense solve's error columns (docs/model.md eq. 73):
+/// err = DENSE_ERR_FACTOR · |E(N) − E(N/2)|, E(N/2) the solve of [`Scene::coarsened`].
+pub const DENSE_ERR_FACTOR: f64 = 2.0;
+
+/// The coarser solve behind a dense solve's error columns ([`solve_with_error`]).
+#[derive(Clone, Debug)]
+pub struct CoarseSolve {
+    /// Patches of [`Scene::coarsened`].
+    pub patches: usize,
+    /// Its assembly, solve and gather.
+    pub seconds: f64,
+    pub solution: Solution,
+}
+
+/// [`solve_with`], then the same scene cut with about half the divisions per direction
+/// ([`Scene::coarsened`], about a quarter of the patches, a sixteenth of the assembly's
+/// blocks) for the error columns: per detector [`levels::two_level_error`] of E(N) and
+/// E(N/2) with [`DENSE_ERR_FACTOR`] (docs/model.md eq. 73). Returns the fine solution,
+/// the error columns and the coarse solve.
+pub fn solve_with_error(
+    scene: &Scene,
+    opts: &Options,
+    progress: &dyn Progress,
+) -> Result<(Solution, Vec<Stokes>, CoarseSolve)> {
+    let fine = solve_with(scene, opts, progress)?;
+    let t0 = Instant::now();
+    let coarse_scene = scene.coarsened();
+    let coarse = solve_with(&coarse_scene, opts, progress)?;
+    let coarse = CoarseSolve {
+        patches: coarse_scene.patches.len(),
+        seconds: t0.elapsed().as_secs_f64(),
+        solution: coarse,
+    };
+    let err = dense_error_columns(
+        &fine.detectors,
+        &coarse.solution.detectors,
+        opts.polarization,
+    );
+    Ok((fine, err, coarse))
+}
+
+/// The error columns of eq. 73 from the detectors of the fine and the coarser solve.
+pub fn dense_error_columns(
+    fine: &[Stokes],
+    coarse: &[Stokes],
+    polarization: Polarization,
+) -> Vec<Stokes> {
+    fine.iter()
+        .zip(coarse)
+        .map(|(f, c)| levels::two_level_error(f, c, DENSE_ERR_FACTOR, 0.0, polarization))
+        .collect()
 }

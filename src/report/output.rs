@@ -100,8 +100,9 @@ pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Resu
     csv_bytes(&header, rows)
 }
 
-/// detectors.csv of a hierarchical solve: the columns of [`detectors_csv`] and the error
-/// estimates I_err, Q_err, U_err, V_err (then `frame` for a fixed-axis frame).
+/// detectors.csv of a deterministic solve (dense, docs/model.md eq. 73; hierarchical,
+/// eq. 68): the columns of [`detectors_csv`] and the error estimates I_err, Q_err, U_err,
+/// V_err (then `frame` for a fixed-axis frame).
 pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Result<Vec<u8>> {
     scene.check_finite(e, "detector", "detectors.csv: the irradiance")?;
     scene.check_finite(err, "detector", "detectors.csv: the error estimate")?;

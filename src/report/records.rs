@@ -112,6 +112,24 @@ pub struct SolveSummary {
     /// before the budget existed, and for `--method hierarchical`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub integration: Option<IntegrationRecord>,
+    /// The coarser solve behind a dense solve's error columns (docs/model.md eq. 73;
+    /// absent in summaries written before the dense solve had them, and for
+    /// `--method hierarchical`, whose record is `hierarchical`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dense_error: Option<DenseErrorRecord>,
+}
+
+/// What summary.json records of the coarser solve behind a dense solve's error columns.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DenseErrorRecord {
+    /// err = factor · |E(N) − E(N/2)| (eq. 73).
+    pub factor: f64,
+    /// Patches of the coarser cut (each part with about half the divisions per direction).
+    pub coarse_patches: usize,
+    /// Its assembly, solve and gather.
+    pub coarse_seconds: f64,
+    /// Its integrals whose refinement budget ran out (0 in a normal scene).
+    pub coarse_budget_exhausted: u64,
 }
 
 impl SolveSummary {
@@ -150,6 +168,7 @@ impl SolveSummary {
             hierarchical: None,
             frame: scene.detector_frame().name(),
             integration: None,
+            dense_error: None,
         }
     }
 
@@ -167,6 +186,26 @@ impl SolveSummary {
             method: Some("dense".to_string()),
             integration: Some(IntegrationRecord::new(&sol.integration, &opts.accuracy)),
             ..Self::common(scene, overrides, opts, &sol.report, &sol.detectors)
+        }
+    }
+
+    /// The record of a dense solve with its error columns ([`crate::radiosity::solve_with_error`]):
+    /// [`SolveSummary::dense`] and what the coarser solve was.
+    pub fn dense_with_error(
+        scene: &Scene,
+        overrides: &[String],
+        opts: &crate::radiosity::Options,
+        sol: &crate::radiosity::Solution,
+        coarse: &crate::radiosity::CoarseSolve,
+    ) -> Self {
+        SolveSummary {
+            dense_error: Some(DenseErrorRecord {
+                factor: crate::radiosity::DENSE_ERR_FACTOR,
+                coarse_patches: coarse.patches,
+                coarse_seconds: coarse.seconds,
+                coarse_budget_exhausted: coarse.solution.integration.exhausted,
+            }),
+            ..Self::dense(scene, overrides, opts, sol)
         }
     }
 

@@ -23,7 +23,7 @@ pub use overrides::{apply_overrides, parse_override};
 
 use crate::error::{Error, Result};
 use crate::geom::bvh::Geometry;
-use crate::geom::mesh::PatchLayout;
+use crate::geom::mesh::{Layout, PatchLayout};
 use crate::geom::region::Region;
 use crate::optics::frames::{DetectorFrame, FrameConvention};
 use crate::optics::material::Material;
@@ -122,6 +122,44 @@ pub struct Scene {
     pub(crate) detector_frame: FrameConvention,
 }
 
+/// The geometry index over `parts`: their BVH, and which of them are faces of solid boxes
+/// (where one lies back to back on another part, a box standing on the floor, the part's
+/// covered points see nothing, eq. 52).
+pub(crate) fn parts_geometry(parts: &[Part], surfaces: &[Surface]) -> Geometry {
+    let regions: Vec<Region> = parts.iter().map(|p| p.region).collect();
+    let mut geometry = Geometry::build(&regions);
+    let solid: Vec<bool> = parts
+        .iter()
+        .map(|p| matches!(surfaces[p.surface].box_bounds, Some((_, _, false))))
+        .collect();
+    geometry.set_solid_faces(&solid);
+    geometry
+}
+
+/// The divisions of a part's [`Layout`] cut by [`Scene::coarsened`]: about half of `n`,
+/// rounded up, so that a part of one cell stays one cell.
+pub fn coarser_count(n: usize) -> usize {
+    n.div_ceil(2).max(1)
+}
+
+/// [`Layout`] with [`coarser_count`] divisions in each direction (about a quarter of the
+/// patches).
+pub fn coarser_layout(layout: Layout) -> Layout {
+    match layout {
+        Layout::Grid { n1, n2 } => Layout::Grid {
+            n1: coarser_count(n1),
+            n2: coarser_count(n2),
+        },
+        Layout::Triangles { n } => Layout::Triangles {
+            n: coarser_count(n),
+        },
+        Layout::Polar { rings, sectors } => Layout::Polar {
+            rings: coarser_count(rings),
+            sectors: coarser_count(sectors),
+        },
+    }
+}
+
 /// Rays [`Scene::check_steady_state`] shoots to look for an exit from a lossless scene.
 pub const STEADY_STATE_RAYS: usize = 4096;
 
@@ -152,6 +190,37 @@ impl Scene {
             overrides,
         };
         b.build(b.parse()?)
+    }
+
+    /// The same scene (surfaces, parts, materials, luminaires, detectors and their frame)
+    /// with each part cut anew with about half the divisions per direction
+    /// ([`coarser_layout`]: a grid n1 × n2 becomes ⌈n1/2⌉ × ⌈n2/2⌉, a triangle's n rows
+    /// ⌈n/2⌉, rings × sectors likewise; a part of one cell stays one cell), so about a
+    /// quarter of the patches. The dense solve's error columns compare the detectors of
+    /// both cuts (docs/model.md eq. 73).
+    pub fn coarsened(&self) -> Scene {
+        let mut parts = self.parts.clone();
+        let mut patches = Vec::new();
+        for (pi, part) in parts.iter_mut().enumerate() {
+            let layout = coarser_layout(part.layout.layout);
+            let material = self.surfaces[part.surface].material;
+            part.layout = PatchLayout::new(&part.region, layout, patches.len());
+            for r in PatchLayout::cut(&part.region, layout) {
+                patches.push(Patch::new(r, part.surface, pi, material, part.tangent));
+            }
+        }
+        Scene {
+            source: self.source.clone(),
+            materials: self.materials.clone(),
+            surfaces: self.surfaces.clone(),
+            geometry: parts_geometry(&parts, &self.surfaces),
+            parts,
+            patches,
+            luminaires: self.luminaires.clone(),
+            detectors: self.detectors.clone(),
+            detector_sets: self.detector_sets.clone(),
+            detector_frame: self.detector_frame,
+        }
     }
 
     /// Refuses a scene without a steady state before any work: every surface reflects all

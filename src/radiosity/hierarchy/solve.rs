@@ -18,7 +18,7 @@ use super::operator::HierarchicalOperator;
 use crate::error::{Error, Result};
 use crate::geom::bvh::Occluders;
 use crate::geom::region::Region;
-use crate::optics::stokes::{polarized_intensity, Mueller, Stokes};
+use crate::optics::stokes::{Mueller, Stokes};
 use crate::optics::Polarization;
 use crate::progress::{check_cancelled, Progress};
 use crate::radiosity::assembly::{
@@ -1104,24 +1104,16 @@ pub fn solve_with_error(
 /// all-leaf solve: the per-component differences missed Q, U, V at 13, 4, 14 of 61
 /// detectors, the length at none; I unchanged (docs/hierarchical-log.md, stop 29).
 /// With [`Polarization::Scalar`] (`--scalar`) Q = U = V = 0 at every level, exactly (only
-/// ρ11 is transported), so their columns are 0, not the gather bound.
+/// ρ11 is transported), so their columns are 0, not the gather bound. Formed by
+/// [`crate::radiosity::levels::two_level_error`], which the dense solve's error columns
+/// (eq. 73) share.
 pub fn error_columns(
     fine: &Stokes,
     coarse: &Stokes,
     gather_bound: f64,
     polarization: Polarization,
 ) -> Stokes {
-    let d = fine - coarse;
-    let polarized = match polarization {
-        Polarization::Polarized => polarized_intensity(&d) * ERR_FACTOR + gather_bound,
-        Polarization::Scalar => 0.0,
-    };
-    Stokes::new(
-        d[0].abs() * ERR_FACTOR + gather_bound,
-        polarized,
-        polarized,
-        polarized,
-    )
+    crate::radiosity::levels::two_level_error(fine, coarse, ERR_FACTOR, gather_bound, polarization)
 }
 
 #[cfg(test)]

@@ -13,8 +13,6 @@ use super::overrides::Line;
 use super::schema::SceneFile;
 use super::Scene;
 use crate::error::{at_span, line_col, parse_at, Error, Result};
-use crate::geom::bvh::Geometry;
-use crate::geom::region::Region;
 use crate::optics::stokes::{degree_of_polarization, Stokes};
 use glam::DVec3;
 use std::ops::Range;
@@ -204,15 +202,7 @@ impl Builder<'_> {
                 self.path.display()
             )));
         }
-        let regions: Vec<Region> = parts.iter().map(|p| p.region).collect();
-        let mut geometry = Geometry::build(&regions);
-        // Faces of solid boxes: where one lies back to back on another part (a box
-        // standing on the floor), the part's covered points see nothing (eq. 52).
-        let solid: Vec<bool> = parts
-            .iter()
-            .map(|p| matches!(surfaces[p.surface].box_bounds, Some((_, _, false))))
-            .collect();
-        geometry.set_solid_faces(&solid);
+        let geometry = super::parts_geometry(&parts, &surfaces);
         Ok(Scene {
             source: self.path.to_path_buf(),
             materials: materials.list,
