@@ -290,7 +290,14 @@ fn compare_converts_a_fixed_axis_candidate_where_the_light_has_one_direction() {
     let mcsv = std::fs::read_to_string(merid.join("detectors.csv")).unwrap();
     assert!(mcsv.lines().next().unwrap().ends_with(",V_se"));
     let scsv = std::fs::read_to_string(ax.join("detectors.csv")).unwrap();
-    assert!(scsv.lines().next().unwrap().ends_with(",V,frame"), "{scsv}");
+    // The solve's error columns (docs/model.md eq. 73) come before `frame`.
+    assert!(
+        scsv.lines()
+            .next()
+            .unwrap()
+            .ends_with(",V,I_err,Q_err,U_err,V_err,frame"),
+        "{scsv}"
+    );
     let col = |csv: &str, k: usize| -> Vec<String> {
         csv.lines()
             .skip(1)

@@ -73,6 +73,12 @@ pub const OCCLUDED_NOTE: &str = "note: parts of this scene hide one another, so 
     shadow-tests its pairs of patches, which can take minutes; --method hierarchical is made \
     for such scenes (README, \"Hierarchical radiosity\")";
 
+/// What `polarad solve --method dense` says when every part is one cell, so that the coarser cut is the
+/// scene's own and the error columns are 0 without the mesh being exact.
+pub const ONE_CELL_NOTE: &str = "note: every part is a single patch, so the coarser cut of the \
+    error columns is the same mesh and I_err..V_err are 0; they say nothing of the mesh's \
+    error here (cut the surfaces with divisions >= 2 for an estimate)";
+
 /// The discretization `polarad solve` uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
@@ -227,6 +233,9 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
     }
     if let Some(w) = coarse.solution.integration.warning(&opts.accuracy) {
         eprintln!("the coarser solve of the error columns: {w}");
+    }
+    if coarse.patches == scene.patches.len() {
+        eprintln!("{}", ONE_CELL_NOTE);
     }
     Ok(())
 }
