@@ -106,7 +106,7 @@ fn the_coarser_cut_halves_the_divisions_and_covers_the_same_parts() {
 /// (E(2N) − E(N) is about 0.3 × (E(N) − E(N/2)), docs/model.md eq. 73), but with the
 /// detector's place against the cut the two differences can change sign; the test below
 /// shows the bound failing with a smaller factor. err > 0 where the mesh matters: at every
-/// detector I_err exceeds 1e-6 of I (the N/2 and N solves differ by 0.01–5% of I there),
+/// detector I_err exceeds 1e-6 of I (the N/2 and N solves differ by 0.009–4.2% of I there),
 /// and Q_err is positive.
 #[test]
 fn error_columns_cover_the_difference_to_the_finer_solve() {
