@@ -611,7 +611,7 @@ impl Scene {
     /// "gmres", ...; default "gauss-seidel") to relative residual `tol`, gather the
     /// detectors. `method="hierarchical"`: the hierarchical solve refined to `eps`
     /// (default 1e-4; `solver` default "jacobi", "lu" refused), as `polarad solve
-    /// --method hierarchical`: `err` holds the I_err..V_err columns, `patches["B"]` the
+    /// --method hierarchical`: `err` holds the I_err..V_err columns (for both methods), `patches["B"]` the
     /// per-patch means of the leaves. `scalar`: intensity-only transport.
     /// `progress(phase, done, total, status)` is called a few times a second.
     /// Releases the GIL; Ctrl-C raises KeyboardInterrupt.
@@ -691,19 +691,23 @@ impl Scene {
             r.err = Some(stokes_array(py, &err).into_any().unbind());
             return Ok(r);
         }
-        let sol = run_long(py, progress.as_ref(), |p| {
-            radiosity::solve_with(scene, &opts, p)
+        // The error columns from a second solve at half the divisions (docs/model.md
+        // eq. 73), as the command line's `polarad solve` writes them.
+        let (sol, err, coarse) = run_long(py, progress.as_ref(), |p| {
+            radiosity::solve_with_error(scene, &opts, p)
         })?;
-        let summary = SolveSummary::dense(scene, &self.overrides, &opts, &sol);
+        let summary = SolveSummary::dense_with_error(scene, &self.overrides, &opts, &sol, &coarse);
         let summary = to_json_py(py, &summary)?;
-        self.result(
+        let mut r = self.result(
             py,
             "dense",
             &sol.detectors,
             None,
             Some(&sol.radiosity),
             summary,
-        )
+        )?;
+        r.err = Some(stokes_array(py, &err).into_any().unbind());
+        Ok(r)
     }
 
     /// Monte Carlo local estimates (`polarad mc`): `walks` random walks from seed
@@ -771,8 +775,8 @@ struct SolveResult {
     stokes: Py<PyAny>,
     /// (n, 4) float64 standard errors (Monte Carlo), or None.
     se: Option<Py<PyAny>>,
-    /// The error estimate where there is one: `se` for Monte Carlo, the I_err..V_err
-    /// columns (|E(eps) − E(4 eps)| × 2) for hierarchical, None for dense.
+    /// The error estimate: `se` for Monte Carlo, the I_err..V_err columns for the
+    /// deterministic solves (hierarchical: eq. 68, dense: eq. 73 of docs/model.md).
     err: Option<Py<PyAny>>,
     /// (n, 3) float64 detector positions.
     positions: Py<PyAny>,
@@ -1033,6 +1037,12 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
             Some(a) => Some(rows_of(a)?.iter().map(|v| four(v)).collect()),
             None => None,
         };
+        // A deterministic result's error columns (Monte Carlo's `err` is its `se`), read
+        // as the command line reads them from detectors.csv.
+        let err: Option<Vec<[f64; 4]>> = match (&r.se, &r.err) {
+            (None, Some(a)) => Some(rows_of(a)?.iter().map(|v| four(v)).collect()),
+            _ => None,
+        };
         let rows = (0..stokes.len())
             .map(|i| Row {
                 row: i + 1,
@@ -1041,7 +1051,7 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
                 normal: None,
                 s: stokes[i],
                 se: se.as_ref().map_or([0.0; 4], |v| v[i]),
-                err: [0.0; 4],
+                err: err.as_ref().map_or([0.0; 4], |v| v[i]),
                 direction: None,
             })
             .collect();
@@ -1049,7 +1059,7 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
             source: format!("<{what}: {} Result>", r.method),
             rows,
             has_se: se.is_some(),
-            has_err: false,
+            has_err: err.is_some(),
             frame: None,
         });
     }

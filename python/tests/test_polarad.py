@@ -161,7 +161,8 @@ def test_shapes_and_dtypes(scene, solved):
         (solved.patches["B"], (p, 4)),
     ]:
         assert isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == shape
-    assert solved.err is None and solved.se is None
+    # The dense solve carries its error columns (docs/model.md eq. 73), as detectors.csv.
+    assert solved.se is None and solved.err.shape == (n, 4) and solved.err.dtype == np.float64
     assert solved.method == "dense"
     assert len(solved.names) == n and set(solved.names) == {"floor_line", "floor_grid"}
     assert scene.detector_sets == {"floor_line": (0, 11), "floor_grid": (11, 411)}
