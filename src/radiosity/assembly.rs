@@ -353,24 +353,14 @@ pub fn point_from_source_with_penumbra(
     check_visibility: bool,
     acc: &Accuracy,
 ) -> (Mueller, f64) {
-    let (occ, check_visibility) = shaft(
-        geometry,
-        check_visibility,
-        &point_region(recv.position),
-        recv.normal,
-        recv.on,
-        src,
-    );
-    let (m, cut) = point_within(
+    let (m, cut) = point_shafted(
         recv,
         response,
         polarization,
         src,
-        &geometry.integration_pieces(src.on, &src.region),
-        &occ,
+        geometry,
         check_visibility,
         acc,
-        acc.max_cells_per_point,
         true,
         &mut Work::default(),
     );
@@ -390,6 +380,34 @@ pub fn point_from_source_counted(
     acc: &Accuracy,
     work: &mut Work,
 ) -> Mueller {
+    point_shafted(
+        recv,
+        response,
+        polarization,
+        src,
+        geometry,
+        check_visibility,
+        acc,
+        false,
+        work,
+    )
+    .0
+}
+
+/// The point integral with the occluders of the point's own shaft ([`shaft`]), the
+/// penumbra measured where `track_penumbra`.
+#[allow(clippy::too_many_arguments)]
+fn point_shafted(
+    recv: &SurfacePoint,
+    response: Response,
+    polarization: Polarization,
+    src: &Source,
+    geometry: &Geometry,
+    check_visibility: bool,
+    acc: &Accuracy,
+    track_penumbra: bool,
+    work: &mut Work,
+) -> (Mueller, Cut) {
     let (occ, check_visibility) = shaft(
         geometry,
         check_visibility,
@@ -407,6 +425,7 @@ pub fn point_from_source_counted(
         &occ,
         check_visibility,
         acc,
+        track_penumbra,
         work,
     )
 }
@@ -433,8 +452,10 @@ pub fn point_from_source_among(
         occ,
         !occ.none(),
         acc,
+        false,
         &mut Work::default(),
     )
+    .0
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -447,8 +468,9 @@ fn point_among_counted(
     occ: &Occluders,
     check_visibility: bool,
     acc: &Accuracy,
+    track_penumbra: bool,
     work: &mut Work,
-) -> Mueller {
+) -> (Mueller, Cut) {
     let (m, cut) = point_within(
         recv,
         response,
@@ -459,11 +481,11 @@ fn point_among_counted(
         check_visibility,
         acc,
         acc.max_cells_per_point,
-        false,
+        track_penumbra,
         work,
     );
     work.record(cut.exhausted, cut.unresolved, m[(0, 0)]);
-    m
+    (m, cut)
 }
 
 /// Depth to which the pieces of a source cut by the receiving point's plane
