@@ -120,3 +120,21 @@ pub fn check_threads(threads: Option<usize>) -> Result<Option<usize>> {
 
 /// See [`check_threads`].
 pub const MAX_THREADS_PER_CORE: usize = 4;
+
+/// The library's parameter names as this front end spells them (`target_err` →
+/// `--target-err`): the library names a parameter neutrally, each front end its own way.
+pub(crate) fn flag_spelling(e: Error) -> Error {
+    match e {
+        Error::Input(m) => {
+            let mut m = m;
+            for (name, flag) in [
+                ("target_err", "--target-err"),
+                ("max_seconds", "--max-seconds"),
+            ] {
+                m = m.replace(name, flag);
+            }
+            Error::Input(m)
+        }
+        other => other,
+    }
+}

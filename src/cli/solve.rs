@@ -11,7 +11,7 @@ use polarad::optics::Polarization;
 use polarad::radiosity::hierarchy::{self, HierOptions};
 use polarad::radiosity::{self, solvers::SolverKind};
 use polarad::report::output;
-use polarad::report::records::{to_json, SolveSummary};
+use polarad::report::records::{to_json, ErrorTargetRecord, SolveSummary};
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -28,8 +28,9 @@ pub struct SolveArgs {
     /// Discretization: dense (uniform patches, 4N × 4N matrix; I_err..V_err from a second
     /// solve with about half the divisions per direction) or hierarchical (quadtree
     /// elements and links refined to --eps; I_err..V_err from a second solve at 4 × eps).
-    #[arg(long, default_value = "dense")]
-    pub method: String,
+    /// Default: dense (hierarchical with --target-err).
+    #[arg(long, value_name = "dense|hierarchical")]
+    pub method: Option<String>,
     /// Refinement tolerance of --method hierarchical: a link's estimated flux error may be
     /// at most EPS × the emitted flux.
     #[arg(long)]
@@ -51,6 +52,15 @@ pub struct SolveArgs {
     /// flux, A the scene's area; docs/model.md eq. 64); 0 turns it off (default 4).
     #[arg(long, value_name = "C", allow_hyphen_values = true)]
     pub importance: Option<f64>,
+    /// Refine a hierarchical solve level by level (eps, eps/4, eps/16, ...) until every
+    /// detector's error columns I_err..V_err are at most R × its I, or a limit ends it
+    /// (--max-seconds, the memory limit, eps 1e-9, depth 12); says what was reached, also
+    /// in summary.json "error_target" (docs/model.md §18). Implies --method hierarchical.
+    #[arg(long, value_name = "R")]
+    pub target_err: Option<f64>,
+    /// With --target-err: start no level that is predicted to end past S seconds.
+    #[arg(long, value_name = "S")]
+    pub max_seconds: Option<f64>,
     /// Relative residual ‖b − A x‖/‖b‖ at which iterative solvers stop.
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
@@ -99,7 +109,33 @@ impl Method {
 }
 
 pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
-    let method = Method::parse(&a.method)?;
+    let method = match (a.method.as_deref(), a.target_err) {
+        (Some(m), _) => Method::parse(m)?,
+        (None, Some(_)) => Method::Hierarchical,
+        (None, None) => Method::Dense,
+    };
+    let target = match a.target_err {
+        Some(r) => {
+            if method != Method::Hierarchical {
+                return Err(Error::input(
+                    "--target-err refines a hierarchical solve (--method hierarchical); a dense solve's accuracy is set by the mesh (--set mesh.divisions=N), and its error columns say what it reached",
+                ));
+            }
+            Some(
+                hierarchy::ErrorTarget::new(r)
+                    .and_then(|t| t.with_max_seconds(a.max_seconds))
+                    .map_err(super::flag_spelling)?,
+            )
+        }
+        None => {
+            if a.max_seconds.is_some() {
+                return Err(Error::input(
+                    "--max-seconds limits a --target-err solve; give --target-err R with it",
+                ));
+            }
+            None
+        }
+    };
     if let Some(eps) = a.eps {
         if method != Method::Hierarchical {
             return Err(Error::input("--eps applies only to --method hierarchical"));
@@ -160,6 +196,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
             frame,
             solver,
             a.eps.unwrap_or(HierOptions::default().eps),
+            target,
             quiet,
         );
     }
@@ -291,6 +328,7 @@ fn run_hierarchical(
     frame: polarad::optics::frames::FrameConvention,
     solver: SolverKind,
     eps: f64,
+    target: Option<hierarchy::ErrorTarget>,
     quiet: bool,
 ) -> Result<()> {
     let scene = load_in_frame(&a.scene, frame)?;
@@ -315,18 +353,29 @@ fn run_hierarchical(
         ..depths(a.min_depth, a.max_depth)?
     };
     let t0 = std::time::Instant::now();
-    let (sol, err, coarse) =
-        hierarchy::solve_with_error(&scene, &opts, &h, &TerminalProgress::new(quiet))?;
+    let progress = TerminalProgress::new(quiet);
+    let (sol, err, coarse, targeted) = match target {
+        None => {
+            let (sol, err, coarse) = hierarchy::solve_with_error(&scene, &opts, &h, &progress)?;
+            (sol, err, coarse, None)
+        }
+        Some(t) => {
+            let r = hierarchy::solve_to_target(&scene, &opts, &h, t, &progress)?;
+            let record = ErrorTargetRecord::new(&r);
+            (r.fine, r.err, r.coarse, Some((record, r.memory_note)))
+        }
+    };
     let total_seconds = t0.elapsed().as_secs_f64();
-    let summary = SolveSummary::hierarchical(
+    let mut summary = SolveSummary::hierarchical(
         &scene,
         &a.scene.set,
         &opts,
-        eps,
+        sol.eps,
         &sol,
         &coarse,
         total_seconds,
     );
+    summary.error_target = targeted.as_ref().map(|(r, _)| r.clone());
     set.write(
         "detectors.csv",
         &output::detectors_csv_with_err(&scene, &sol.detectors, &err)?,
@@ -345,8 +394,25 @@ fn run_hierarchical(
             sol.stats.cluster_links
         );
     }
+    if let Some((t, _)) = &targeted {
+        for (k, l) in t.levels.iter().enumerate() {
+            println!(
+                "level {}: eps {:e}, max depth {}, {} leaves, {} links, largest err/I {}, {:.2} s",
+                k + 1,
+                l.eps,
+                l.max_depth,
+                l.leaves,
+                l.links,
+                l.worst_relative_err
+                    .map(|w| format!("{w:.3e}"))
+                    .unwrap_or_else(|| "-".to_string()),
+                l.seconds
+            );
+        }
+    }
+    let eps = sol.eps;
     println!(
-        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4, {} first column), {} cycles, {:.1} MiB; solver {}: {} iterations in the last solve ({} in all, each solve starting from the radiosities so far), residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the 4·eps solve for the error columns {:.2} s",
+        "hierarchical eps {eps:e}: {} elements, {} leaves, {} links ({} full 4x4, {} first column), {} cycles, {:.1} MiB; solver {}: {} iterations in the last solve ({} in all, each solve starting from the radiosities so far), residual {:.2e}; links {:.2} s, solve {:.2} s, gather {:.2} s; with the coarser level(s) for the error columns {:.2} s",
         sol.stats.elements,
         sol.stats.leaves,
         sol.stats.links,
@@ -378,7 +444,35 @@ fn run_hierarchical(
         "wrote {}/{{detectors.csv, patches.csv, summary.json}}",
         out.display()
     );
-    if let Some(w) = sol.stats.depth_warning(h.max_depth) {
+    if let Some((t, memory_note)) = &targeted {
+        let name = scene
+            .detectors
+            .get(t.worst_detector)
+            .map(|d| scene.detector_sets[d.set].name.as_str())
+            .unwrap_or("?");
+        println!(
+            "target-err {:e}: {}; stopped after {} levels: {}; largest {}_err/I = {:.3e} at detector {} ({name}); eps {:e}, max depth {}",
+            t.target_err,
+            if t.reached { "reached" } else { "NOT reached" },
+            t.levels.len(),
+            hierarchy::TargetStop::describe(t.stopped_by),
+            t.worst_component,
+            t.worst_relative_err,
+            t.worst_detector,
+            t.eps,
+            t.max_depth
+        );
+        if let Some(m) = memory_note {
+            eprintln!("note: {m}");
+        }
+        if !t.reached {
+            eprintln!(
+                "warning: the target {:e} was not reached; detectors.csv holds the last level, with its error columns",
+                t.target_err
+            );
+        }
+    }
+    if let Some(w) = sol.stats.depth_warning(sol.max_depth) {
         eprintln!("{w}");
     }
     Ok(())

@@ -117,6 +117,48 @@ pub struct SolveSummary {
     /// `--method hierarchical`, whose record is `hierarchical`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dense_error: Option<DenseErrorRecord>,
+    /// Set by `polarad solve --target-err`: the target, where the refinement stopped and
+    /// why, and its levels (docs/model.md §18).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error_target: Option<ErrorTargetRecord>,
+}
+
+/// What summary.json records of a `--target-err` solve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorTargetRecord {
+    /// R: every detector's error columns at most R × its I.
+    pub target_err: f64,
+    pub max_seconds: Option<f64>,
+    /// Whether every detector reached it.
+    pub reached: bool,
+    pub stopped_by: crate::radiosity::hierarchy::TargetStop,
+    /// The largest error column relative to its detector's I, at the end.
+    pub worst_relative_err: f64,
+    /// Its detector (row of detectors.csv, from 0) and component ("I", "Q", "U", "V").
+    pub worst_detector: usize,
+    pub worst_component: String,
+    /// The ε and largest depth the solve ended with (the error columns' coarser level is
+    /// `hierarchical.coarse_eps`).
+    pub eps: f64,
+    pub max_depth: u32,
+    pub levels: Vec<crate::radiosity::hierarchy::target::LevelRecord>,
+}
+
+impl ErrorTargetRecord {
+    pub fn new(t: &crate::radiosity::hierarchy::TargetSolution) -> Self {
+        ErrorTargetRecord {
+            target_err: t.target.relative,
+            max_seconds: t.target.max_seconds,
+            reached: t.reached(),
+            stopped_by: t.stop,
+            worst_relative_err: t.worst.relative,
+            worst_detector: t.worst.detector,
+            worst_component: ["I", "Q", "U", "V"][t.worst.component].to_string(),
+            eps: t.fine.eps,
+            max_depth: t.fine.max_depth,
+            levels: t.levels.clone(),
+        }
+    }
 }
 
 /// What summary.json records of the coarser solve behind a dense solve's error columns.
@@ -169,6 +211,7 @@ impl SolveSummary {
             frame: scene.detector_frame().name(),
             integration: None,
             dense_error: None,
+            error_target: None,
         }
     }
 
@@ -239,7 +282,7 @@ impl SolveSummary {
                 all_iterations: st.iterations,
                 cycles: st.cycles,
                 memory_bytes: st.memory_bytes,
-                coarse_eps: (4.0 * eps).min(0.5),
+                coarse_eps: coarse.eps,
                 coarse_links: coarse.stats.links,
                 total_seconds,
                 gather_transfers: fine.gather_transfers,

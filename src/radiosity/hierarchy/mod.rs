@@ -9,7 +9,8 @@
 //! - [`operator`]: the hierarchy as an [`crate::radiosity::Operator`] over the leaves
 //!   (apply = pull, gather, push), so the iterative solvers work on it unchanged;
 //! - [`solve`]: refine → solve → refine with the new radiosities, the detector gather
-//!   from the leaves, the scene patches' radiosities, and the error estimate.
+//!   from the leaves, the scene patches' radiosities, and the error estimate;
+//! - [`target`]: the solve refined level by level to an asked accuracy (`--target-err`).
 //!
 //! - [`clusters`]: a tree over the parts (Smits–Arvo–Greenberg, Sillion) whose clusters
 //!   link as one, intensity only (docs/model.md §11); used above
@@ -21,6 +22,7 @@ pub mod elements;
 pub mod links;
 pub mod operator;
 pub mod solve;
+pub mod target;
 
 pub use elements::{Element, Hierarchy, Moment};
 pub use links::{Block, Link};
@@ -29,3 +31,4 @@ pub use solve::{
     solve, solve_with_error, ClusterMode, HierOptions, HierSolution, HierStats, CLUSTER_AUTO_PARTS,
     MAX_DEPTH, MAX_PARTS,
 };
+pub use target::{solve_to_target, ErrorTarget, TargetSolution, TargetStop};

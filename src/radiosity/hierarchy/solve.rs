@@ -236,6 +236,10 @@ pub struct HierSolution {
     pub gather_factor: f64,
     /// [`HierOptions::importance`] of this solve (c of eq. 64).
     pub importance: f64,
+    /// The refinement tolerance ε this solution was refined to.
+    pub eps: f64,
+    /// The largest element depth of this solution's hierarchy.
+    pub max_depth: u32,
 }
 
 fn check_eps(eps: f64) -> Result<()> {
@@ -420,6 +424,60 @@ fn solve_levels(
     for &eps in levels {
         check_eps(eps)?;
     }
+    let mut next = levels.iter().map(|&eps| Level {
+        eps,
+        max_depth: h.max_depth,
+        gather_depth: gather_depth(opts),
+    });
+    let solved = solve_scheduled(scene, opts, h, &mut |_| next.next(), progress)?;
+    Ok(solved.solutions)
+}
+
+/// The settings of one level of [`solve_scheduled`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Level {
+    /// The level's refinement tolerance ε.
+    pub eps: f64,
+    /// Its largest element depth (at least the previous level's: elements are never
+    /// merged).
+    pub max_depth: u32,
+    /// The deepest shadow edges of the detector gather's integrals (eq. 69; at most
+    /// [`MAX_GATHER_DEPTH`]).
+    pub gather_depth: u32,
+}
+
+/// The deepest shadow edges of a default solve's detector gather (eq. 69): the dense
+/// rules'.
+pub(super) fn gather_depth(opts: &Options) -> u32 {
+    opts.accuracy
+        .max_shadow_depth
+        .max(GATHER_SHADOW_DEPTH.min(opts.accuracy.max_shadow_depth))
+}
+
+/// The deepest shadow edges a detector gather resolves (eq. 69): cells 2⁻¹⁸ of their
+/// element across.
+pub const MAX_GATHER_DEPTH: u32 = 18;
+
+/// What [`solve_scheduled`] returns: the last two levels' solutions (the last one
+/// alone if only one was solved), oldest first, and why it stopped early, if it did.
+pub(super) struct Scheduled {
+    pub solutions: Vec<HierSolution>,
+    /// The memory refusal of a level started after two had been solved: the solve then
+    /// ends with those two instead of failing.
+    pub memory_stop: Option<Error>,
+}
+
+/// Refines, solves and gathers level after level, each continuing from the previous
+/// one's hierarchy, links and radiosities, as long as `schedule` (handed the solutions
+/// so far, the last two at most) names another level ([`solve_levels`] for a fixed
+/// list).
+pub(super) fn solve_scheduled(
+    scene: &Scene,
+    opts: &Options,
+    h: &HierOptions,
+    schedule: &mut dyn FnMut(&[HierSolution]) -> Option<Level>,
+    progress: &dyn Progress,
+) -> Result<Scheduled> {
     crate::radiosity::check_luminaire_clearance(scene)?;
     let clustered = h.clusters.applies(scene.parts.len());
     check_parts(scene, clustered)?;
@@ -554,9 +612,24 @@ fn solve_levels(
     // level compares it with its own threshold instead of evaluating it again (on the
     // 20 480-triangle room the second pass over 87 000 leaves took about 7 of 118 s).
     let mut lum_trial: Vec<Option<f64>> = Vec::new();
-    let mut solutions = Vec::with_capacity(levels.len());
+    let mut solutions: Vec<HierSolution> = Vec::with_capacity(2);
     let mut gather_cache = vec![GatherCache::default(); scene.detectors.len()];
-    for (level, &eps) in levels.iter().enumerate() {
+    let mut level = 0;
+    while let Some(Level {
+        eps,
+        max_depth,
+        gather_depth,
+    }) = schedule(&solutions)
+    {
+        check_eps(eps)?;
+        if let Some(last) = solutions.last() {
+            // This level continues from the last one's hierarchy and links (the
+            // solution keeps its own).
+            hier = last.operator.hierarchy.clone();
+            all_links = last.operator.links.clone();
+        }
+        hier.max_depth = max_depth.clamp(hier.max_depth, MAX_DEPTH);
+        let max_depth = hier.max_depth;
         let threshold = eps * total_flux;
         let start_leaves = hier.leaves();
         fill_sources(&hier, &mut source, &start_leaves);
@@ -706,7 +779,7 @@ fn solve_levels(
             let need = HierarchicalOperator::bytes_for(all_links.len() + pairs.len(), hier.len())
                 + Clustering::bytes_for(all_cluster_links.len(), scene.parts.len());
             if need > limit {
-                return Err(Error::Memory {
+                let refusal = Error::Memory {
                     needed: need,
                     available: limit,
                     message: format!(
@@ -717,7 +790,14 @@ fn solve_levels(
                         need as f64 / (1u64 << 30) as f64,
                         limit as f64 / (1u64 << 30) as f64
                     ),
-                });
+                };
+                if solutions.len() >= 2 {
+                    return Ok(Scheduled {
+                        solutions,
+                        memory_stop: Some(refusal),
+                    });
+                }
+                return Err(refusal);
             }
             // Kept links whose source the refinement split transfer its children's
             // radiosities from now on (eq. 59).
@@ -769,12 +849,6 @@ fn solve_levels(
         stats.iterations += report.iterations - cycle_iterations;
         stats.solve_seconds += report.seconds - cycle_seconds;
         b_node = op.hierarchy.pull(&op.leaves, &op.leaf_values(&report.x));
-        // The next level continues from this one's hierarchy and links (the solution
-        // keeps its own).
-        if level + 1 < levels.len() {
-            hier = op.hierarchy.clone();
-            all_links = op.links.clone();
-        }
         let leaf_radiosity = op.leaf_values(&report.x);
         stats.elements = op.hierarchy.len();
         stats.leaves = op.leaves.len();
@@ -795,8 +869,8 @@ fn solve_levels(
         }
         stats.memory_bytes = crate::radiosity::Operator::memory_bytes(&op);
         stats.capped_links = if op.links.iter().any(|l| {
-            op.hierarchy.elements[l.recv].depth >= h.max_depth
-                && op.hierarchy.elements[l.src].depth >= h.max_depth
+            op.hierarchy.elements[l.recv].depth >= max_depth
+                && op.hierarchy.elements[l.src].depth >= max_depth
         }) {
             let factors = links::detector_factors(&ctx, &op.hierarchy, Vec::new());
             let threshold = eps * total_flux;
@@ -818,7 +892,7 @@ fn solve_levels(
             &op,
             &leaf_radiosity,
             opts,
-            gather_tol,
+            (gather_tol, gather_depth.min(MAX_GATHER_DEPTH)),
             &mut gather_cache,
             progress,
         );
@@ -845,9 +919,23 @@ fn solve_levels(
             gather_transfers,
             gather_factor: h.gather_factor,
             importance: h.importance,
+            eps,
+            max_depth,
         });
+        if solutions.len() > 2 {
+            solutions.remove(0);
+        }
+        level += 1;
     }
-    Ok(solutions)
+    if solutions.is_empty() {
+        return Err(Error::input(
+            "a hierarchical solve needs at least one level",
+        ));
+    }
+    Ok(Scheduled {
+        solutions,
+        memory_stop: None,
+    })
 }
 
 /// E at every detector (docs/model.md eq. 53): E_lum + Σ G_d,e B_e over a cut of the
@@ -867,7 +955,7 @@ fn gather(
     op: &HierarchicalOperator,
     b: &[Stokes],
     opts: &Options,
-    tol: f64,
+    (tol, deepest): (f64, u32),
     cache: &mut [GatherCache],
     progress: &dyn Progress,
 ) -> (Vec<Stokes>, Vec<f64>, u64) {
@@ -890,8 +978,8 @@ fn gather(
         max_shadow_depth: GATHER_SHADOW_DEPTH.min(opts.accuracy.max_shadow_depth),
         ..opts.accuracy
     };
-    // The deepest shadow edges of eq. 69: the dense rules'.
-    let deepest = opts.accuracy.max_shadow_depth.max(gacc.max_shadow_depth);
+    // The deepest shadow edges of eq. 69 (the dense rules' in a default solve).
+    let deepest = deepest.max(gacc.max_shadow_depth);
     // Per part: whether it radiates unpolarized light only (first columns, eq. 65).
     let unpolarized: Vec<bool> = (0..scene.parts.len())
         .map(|p| scene.part_material(p).radiates_unpolarized())
@@ -964,8 +1052,12 @@ fn gather(
                     if uncover == 0.0 {
                         return None;
                     }
+                    // Each shadow-edge depth beyond the dense rules' doubles the cells
+                    // along an edge, and so the budget of the point integral.
+                    let extra = depth.saturating_sub(opts.accuracy.max_shadow_depth);
                     let acc = Accuracy {
                         max_shadow_depth: depth,
+                        max_cells_per_point: gacc.max_cells_per_point << extra,
                         ..gacc
                     };
                     let (g, penumbra) = point_from_source_with_penumbra(
@@ -1186,7 +1278,7 @@ mod tests {
                 &sol.operator,
                 &sol.leaf_radiosity,
                 &opts,
-                tol,
+                (tol, gather_depth(&opts)),
                 cache,
                 &Silent,
             )
