@@ -1,4 +1,4 @@
-//! Cost of the polarized kernel against the intensity-only one (issue 9, "Kernel speed"):
+//! Cost of the polarized kernel against the intensity-only one (the "polarized kernel" target of docs/performance.md):
 //! the dense assembly of the paper room with Fresnel walls (a = 0.6), polarized and
 //! `--scalar`, in the same run; one `transfer` call each way; and its parts (the Fresnel
 //! entries, the link with its frame rotation).

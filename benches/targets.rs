@@ -3,12 +3,12 @@
 //!
 //! `cargo bench --bench targets [-- FILTER...]` runs each row's `polarad solve` command
 //! and, right before it, the baseline `polarad solve scenes/paper_room.toml --set
-//! mesh.divisions=16` (the dense paper room at 1 536 patches, a = 0), which the issue
-//! measured at 2.5 s. The machine is shared and its speed changes by 2× within an hour, so
+//! mesh.divisions=16` (the dense paper room at 1 536 patches, a = 0), which took 2.5 s
+//! on the machine the targets were set on. The machine is shared and its speed changes by 2× within an hour, so
 //! a row's time is quoted as its ratio to the baseline run just before it, and a target of
 //! T seconds becomes a ratio of T / 2.5 s. Each pair runs `POLARAD_TARGETS_ROUNDS` times
 //! (default 2); the row reports the median and range of its ratios, the seconds that
-//! ratio means on the issue's machine (ratio × 2.5 s), and the child's peak RSS (from
+//! ratio means at a 2.5 s baseline (ratio × 2.5 s), and the child's peak RSS (from
 //! `wait4`). FILTER words keep the rows whose case name contains one of them (`furniture`,
 //! `office`, ...). Not a criterion bench: one run of the boulder room takes half a minute,
 //! and criterion's ten samples per row would take half an hour.
@@ -17,13 +17,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-/// The issue's measurement of the baseline command, seconds.
+/// The baseline command's time on the machine the targets were set on, seconds.
 const BASELINE_SECONDS: f64 = 2.5;
 const BASELINE: &str = "solve scenes/paper_room.toml --set mesh.divisions=16";
 
 struct Row {
     case: &'static str,
-    /// The issue's target, seconds on its machine.
+    /// The target, seconds at a 2.5 s baseline.
     target_seconds: f64,
     /// The `polarad` arguments, as in the README's targets table (split at spaces).
     args: &'static str,
@@ -64,7 +64,7 @@ const ROWS: &[Row] = &[
     },
     Row {
         case: "paper room 128 x 128 per wall",
-        // The issue asks only that it runs inside 4 GB; no time target.
+        // The target is only that it runs inside 4 GB; no time target.
         target_seconds: f64::INFINITY,
         args: "solve scenes/paper_room.toml --method hierarchical --min-depth 7 --max-depth 7 \
                --set materials.wall.fresnel_fraction=0.6",
@@ -150,11 +150,11 @@ fn main() {
     }
     let out: PathBuf = std::env::temp_dir().join(format!("polarad-targets-{}", std::process::id()));
     println!(
-        "baseline: polarad {BASELINE} (the issue: {BASELINE_SECONDS} s); {rounds} round(s), \
+        "baseline: polarad {BASELINE} (targets set at {BASELINE_SECONDS} s); {rounds} round(s), \
          each row right after a baseline run"
     );
     println!(
-        "| case | baseline s | row s | ratio (median, range) | at the issue's 2.5 s | target | met | peak RSS |"
+        "| case | baseline s | row s | ratio (median, range) | at a 2.5 s baseline | target | met | peak RSS |"
     );
     println!("|---|---|---|---|---|---|---|---|");
     let mut failed = false;

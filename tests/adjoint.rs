@@ -419,7 +419,7 @@ fn target_se_runs_are_reproducible_and_reach_the_target() {
     }
 }
 
-/// The example scenes of scenes/ (issue 10: "on the scenes added to scenes/"): forward,
+/// The example scenes of scenes/ (the bundled scenes): forward,
 /// adjoint and combined agree in I, Q, U and V, continuous mode, with the grids cut to a
 /// few points for time: the metal room (conductor walls, a polarized panel, detectors on
 /// a wall), the furnished room (umbra under the table) and the mesh room (an OBJ

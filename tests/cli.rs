@@ -251,7 +251,7 @@ fn help_lists_subcommands() {
     assert_exit(&o, 2, "an unknown subcommand");
 }
 
-/// Issue 11: an `--out` that names an existing file is a bad argument (exit 2), found
+/// An `--out` that names an existing file is a bad argument (exit 2), found
 /// before any work; a huge `--threads` is clamped with a notice, not obeyed.
 #[test]
 fn out_naming_a_file_is_a_bad_argument_and_threads_are_clamped() {

@@ -178,7 +178,7 @@ fn same_cluster_links_for_one_and_two_threads() {
 }
 
 /// Clustered against continuous Monte Carlo (docs/model.md §11 lists what clusters
-/// lose). Measured on this room (one session, 10⁶ walks, seed 1): clustered at ε = 1e-4
+/// lose). Measured on this room (back to back, 10⁶ walks, seed 1): clustered at ε = 1e-4
 /// −0.19% on the floor line's mean (0.93% at most) and −0.18% on the floor grid's (0.74%);
 /// the unclustered solve at the same ε +0.50% (1.9%) and +0.04% (2.0%), at ε = 1e-3 up to
 /// 8% high in the boulder's shadow (docs/hierarchical-log.md, "Clusters"). With 2·10⁵ walks (relative se about 0.1–0.5%)
@@ -255,7 +255,7 @@ fn excess(s: &Scene, e: &[Stokes], err: &[Stokes], mc: &polarad::mc::McResult) -
 /// The detector test of docs/model.md eq. 64, unclustered at ε = 1e-3. Without it the
 /// boulder's lowest triangles take the floor's mean radiosity from coarse floor elements
 /// (each link's whole transfer is below ε·Φ) and the floor in the boulder's shadow comes
-/// out 6–8% above Monte Carlo, 3.5% beyond I_err + 3 se (10⁶ walks, one session; the ε and
+/// out 6–8% above Monte Carlo, 3.5% beyond I_err + 3 se (10⁶ walks, back to back; the ε and
 /// 4ε solves link those triangles alike). With c = 4 the floor line was within 1.05% of
 /// Monte Carlo and 45 of 46 detectors within I_err + 3 se. Asserted: with the default c
 /// the clustered test's bound (I_err + 3 se + 0.5% at ≥ 90% of the detectors), and with

@@ -350,12 +350,12 @@ fn read_errors(dir: &Path) -> Vec<[f64; 4]> {
         .collect()
 }
 
-/// Issue 9: `solve --method hierarchical` (default ε) against continuous Monte Carlo
+/// `solve --method hierarchical` (default ε) against continuous Monte Carlo
 /// (`mc`, forward walks, no patches) on the metal room (conductor walls: Q, U, V) and the
 /// furniture room (umbra under the table), in I, Q, U and V.
 ///
 /// Tolerance: the error columns estimate the discretization error (2·|E(ε) − E(4ε)|, not
-/// a bound), so the criterion is the issue's coverage: |E_h − E_mc| ≤ X_err + 2·se at ≥ 90%
+/// a bound), so the criterion is coverage: |E_h − E_mc| ≤ X_err + 2·se at ≥ 90%
 /// of the detectors in every component (2·se alone covers 95% of pure noise). Measured
 /// (1e6 and 2e6 walks): metal room I 57/61, Q, U, V 61/61; furniture room I 182/189,
 /// Q, U, V 189/189; the largest |diff|/(err + 2 se) 1.64. Fewer walks here (for CI time)

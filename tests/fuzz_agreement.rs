@@ -1,4 +1,4 @@
-//! Issue 11, the second property test: small valid random scenes, solved by the dense
+//! The second property test: small valid random scenes, solved by the dense
 //! deterministic scheme and by patch-mode Monte Carlo through the library API; both must
 //! give finite outputs, and they must agree within error estimates (docs/model.md §9).
 //!

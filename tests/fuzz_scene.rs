@@ -1,4 +1,4 @@
-//! Issue 11: a mutation fuzzer over the scene loader. The property: any byte string made
+//! A mutation fuzzer over the scene loader. The property: any byte string made
 //! from the corpus (tests/fixtures/fuzz/*.toml) by byte flips, truncations, insertions,
 //! line duplications and number replacements with extreme values gives either a scene or
 //! an input error that names the file (with line:column when it is about a value), never

@@ -212,7 +212,7 @@ fn receiver_slopes_bring_the_hierarchy_closer_to_the_all_leaf_solve() {
 /// paper room at 8 divisions with a 0.2 m cube floating in it (0.55–0.75 m on each axis,
 /// 0.35–0.55 m high), against the same room without it, at ε = 1e-4 (mean |ΔI|/I over
 /// the 375 detectors outside the cube's column against the all-leaf solve, every link at
-/// depth 3). Measured: 2.5e-5 with the cube, 1.6e-5 without (1.6 ×). At stop 29, when a
+/// depth 3). Measured: 2.5e-5 with the cube, 1.6e-5 without (1.6 ×). At 92329a4, when a
 /// link whose 16 rays all passed was integrated as unoccluded and links between parts
 /// that might hide each other got no receiver slope, 5.4e-4 with the cube (35 ×).
 /// Asserted: at most 2 × the room without the cube (the cube adds shadow edges, refined
@@ -324,11 +324,11 @@ fn uniform_hierarchy_is_the_dense_system() {
 /// - no detector off by more than 2 (X_err + q): eq. 68 is an estimate, not a bound
 ///   (measured at most 0.73 × on the mesh room and 0.72 × on the boxed room since every
 ///   link whose shaft holds an occluder integrates its visibility, docs/hierarchical-log.md
-///   stop 30; 1.07 × and 1.38 × before, when a link whose 16 rays all passed was
+///   (15f999a); 1.07 × and 1.38 × before, when a link whose 16 rays all passed was
 ///   integrated as unoccluded);
-/// - X_err + q covering ≥ 90% of the detectors (the issue's bar for the error columns) on
+/// - X_err + q covering ≥ 90% of the detectors (the bar for the error columns) on
 ///   every scene, the boxed room's 13 detectors on the floor around the box and on its
-///   top included (measured 13/13; 9/13 at stop 29, before the change above);
+///   top included (measured 13/13; 9/13 at 92329a4, before the change above);
 /// - q ≤ 1e-5·I where nothing hides anything (measured 1.2e-6·I: the link rules against
 ///   the dense ones), and ≤ 2e-2·I in the occluded rooms (measured 7.3e-4·I on the mesh
 ///   room; on the boxed room 1e-3·I over most of the floor and 1.0e-2·I 5 cm from the
@@ -339,7 +339,7 @@ fn uniform_hierarchy_is_the_dense_system() {
 ///   so the covered share of the light is lost), the hierarchy eq. 57 (an element's
 ///   whole flux leaves from its exposed part). Without eq. 57's factor the all-leaf
 ///   solve is within 1.6e-4·I of dense at all 13 detectors (a variant, not kept;
-///   docs/hierarchical-log.md, stop 29).
+///   docs/hierarchical-log.md, "The boxed room with 13 detectors").
 #[test]
 fn agrees_with_dense_on_the_same_finest_mesh() {
     let load = |f: &str, o: &[&str]| {
@@ -790,7 +790,7 @@ fn budget_of(h: &hierarchy::HierSolution) -> FluxBudget {
     }
 }
 
-/// Issue 9: in the closed paper room with ρ = 0.5 everywhere the flux leaving all
+/// In the closed paper room with ρ = 0.5 everywhere the flux leaving all
 /// surfaces is ρ Φ_d/(1 − ρ) = Φ_d, Φ_d the direct flux the leaves receive (itself 1 to
 /// the source terms' integration error). With each link handing its
 /// receiver the source's mean (eq. 46) the solve gave 0.99350 at ε = 1e-4: a leaf whose
@@ -825,7 +825,7 @@ fn the_closed_room_keeps_the_flux_balance() {
 /// The same closed room with a 0.4 × 0.4 × 0.3 box on its floor. Here the eq. 59 estimate
 /// of `the_closed_room_keeps_the_flux_balance` does not cover the error: at ε = 1e-4 the
 /// room leaves 0.998919 against a direct flux of 1.000260, −1.34e-3 against an estimate
-/// of 1.32e-3 (before stop 30, +1.26e-3 against 1.17e-3; 0.98966 before eqs. 58–59),
+/// of 1.32e-3 (before 15f999a, +1.26e-3 against 1.17e-3; 0.98966 before eqs. 58–59),
 /// because the box's shadows add the visibility's refinement error, which that estimate
 /// (the link model's order) does not see. That error is what the error columns estimate
 /// (docs/model.md eq. 68) from the two levels of one solve (`solve_with_error`: 4ε, then
@@ -834,7 +834,7 @@ fn the_closed_room_keeps_the_flux_balance() {
 /// rule, plus the eq. 59 estimate for the order error both levels share and the link
 /// integrals' 1e-5. Measured: −1.34e-3 against an estimate of 4.20e-3 (e(4ε) = −2.78e-3,
 /// eq. 59's part 1.31e-3). A bias that refinement does not shrink is the same at both
-/// levels and fails it; stop 29's (+1.26e-3, growing from +0.84e-3 at 4ε) passes too
+/// levels and fails it; 92329a4's (+1.26e-3, growing from +0.84e-3 at 4ε) passes too
 /// (estimate 1.42e-3), so the test does not tell the two visibility rules apart.
 #[test]
 fn the_closed_room_with_a_box_keeps_the_flux_balance() {
@@ -866,7 +866,7 @@ fn the_closed_room_with_a_box_keeps_the_flux_balance() {
     );
 }
 
-/// Diagnosis of the closed room's flux budget (issue 9), printed: the direct flux onto the
+/// Diagnosis of the closed room's flux budget, printed: the direct flux onto the
 /// leaves, the flux leaving, and the flux of one application of K_h to the solved B
 /// against ρ × the flux leaving, with the links as solved (eq. 59), with the shares β_c
 /// only, and with each source's mean (eq. 46). `EPS` (default 1e-4), `BOXED` set for the

@@ -1,4 +1,4 @@
-//! Issue 11: hostile but fair input gets a clear error (file:line:col, exit 2), never a
+//! Hostile but fair input gets a clear error (file:line:col, exit 2), never a
 //! panic, an abort, a hang or a NaN; and the output files of a run form a set. One test
 //! per class of finding; each failed before its fix.
 

@@ -1,6 +1,5 @@
-//! Issue 11, the numerical findings: NaN from a frame at the pole (finding 9), detectors
-//! very near a luminaire (finding 10) and the refinement budget of the assembly (finding
-//! 7). Each test failed before its fix. Run: `cargo test --release --test hostile_numerics`.
+//! Numerical corner cases: NaN from a frame at the pole, detectors very near a
+//! luminaire and the refinement budget of the assembly. Each test failed before its fix. Run: `cargo test --release --test hostile_numerics`.
 
 use polarad::error::Error;
 use polarad::mc::{self, Estimator, McOptions, Mode};
@@ -367,7 +366,7 @@ fn row_sums(scene: &Scene) -> (Vec<f64>, Work) {
 }
 
 /// A 1 × 1 × 1000 room at 2 divisions (24 patches of 0.5 × 500 m): split4 kept the
-/// cells 1000:1 and visited 786 million of them (53 s in the issue, 227 s here); the
+/// cells 1000:1 and visited 786 million of them (53 s and 227 s on two machines); the
 /// aspect-bounded split needs a hundredth, within the budget. Closure (eq. 27) checks the
 /// integrals: Σ_j F_ij = 1 in the closed room, so the row sums of K are ρ_d = 0.5.
 /// Tolerance 1e-3 of ρ_d: the closure error measured here is below 1e-4 (6e-6 for the
@@ -386,7 +385,7 @@ fn a_tall_room_assembles_within_budget_and_closes() {
 }
 
 /// A luminaire of radius 1 in the unit room (it covers the ceiling and reaches beyond
-/// the walls: 46 s in the issue, 205 s here at 2 divisions): the walls' shadow lines
+/// the walls: 46 s and 205 s on two machines at 2 divisions): the walls' shadow lines
 /// across it are refined for each of the 1024 receiver points of every patch. The budget
 /// cuts this short and says so (the walls reflect: black receivers skip the luminaire
 /// integrals). With black walls the floor centre receives the direct
@@ -434,7 +433,7 @@ fn a_huge_luminaire_is_cut_short_by_the_budget_with_a_warning() {
         .all(|e| e.iter().all(|x| x.is_finite())));
 }
 
-/// A luminaire inside a solid box (33 s in the issue): every receiver point tests 256
+/// A luminaire inside a solid box (33 s): every receiver point tests 256
 /// hidden cells of it, and the coarse patches next to the box refine its shadow lines.
 /// No block passes its budget, and no light leaves the box: every radiosity and
 /// irradiance is exactly 0 (the lamp's cells are all hidden, or behind the box's faces).
@@ -460,7 +459,7 @@ fn a_luminaire_inside_a_solid_box_stays_within_budget_and_dark() {
     assert!(sol.radiosity.iter().all(|e| *e == Stokes::zeros()));
 }
 
-/// A sliver triangle (600:1) in the unit room (15 s in the issue): it occludes, and its
+/// A sliver triangle (600:1) in the unit room (15 s): it occludes, and its
 /// thin shadows are refined from every receiver point. No block passes its budget; the
 /// sliver's own rows close (its front sees only the room: Σ_j F_ij = 1, so the row sum
 /// of K is ρ_d = 0.5) within the reported unresolved share plus 1e-3 (the closure

@@ -28,7 +28,7 @@ fn sweep_spec_parsing() {
         "x=a:1:0.1",
         "=0:1:0.5",
         "x=0:1:1e-9",
-        // More values than any integer holds (issue 11: these panicked in main.rs).
+        // More values than any integer holds (these once panicked in main.rs).
         "x=0:1:1e-20",
         "x=0:1e300:1",
         "x=0:1e308:1e-308",

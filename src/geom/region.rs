@@ -246,7 +246,7 @@ impl Region {
     /// [`Region::split4`] keeps the shape: a 0.5 × 500 patch (a wall of a 1 × 1 × 1000
     /// room) stays 1000:1 at every depth, so a cell near a point is split 2^depth times
     /// across its width for nothing, and the pie slices at a disk's centre double in
-    /// number at every level (issue 11, findings 7 and 10).
+    /// number at every level (tests/hostile_numerics.rs).
     pub fn split_adaptive(&self) -> [Region; 4] {
         let k = ELONGATED;
         match *self {

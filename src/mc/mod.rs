@@ -69,7 +69,7 @@ pub const MAX_COLLISIONS: u64 = 1_000_000;
 /// by one cosine-distributed ray per walk (docs/model.md eq. 50), instead of by the
 /// walks' start points: the local estimate Φ·k(r_d, r_0) of a start point r_0 has a
 /// second moment ~ 1/h² at a distance h (a detector 1e-6 below a lamp of radius 0.05
-/// read 0.17 ± 0.002 instead of 127.3: issue 11, finding 10), while the ray's estimate is
+/// read 0.17 ± 0.002 instead of 127.3, tests/hostile_numerics.rs), while the ray's estimate is
 /// bounded by the luminaire's exitance Φ/A.
 pub const NEAR_FIELD: f64 = 1.5;
 

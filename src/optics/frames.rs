@@ -55,7 +55,7 @@ pub fn rotation_between(x1: DVec3, x2: DVec3, d: DVec3) -> Rotator {
 /// s = ((n1 × d) × (n2 × d))·d / |d| (the same values as eq. 8 by Lagrange's identity),
 /// not from the dot-product form of eq. 8: near a pole (d almost along parallel normals)
 /// (n1·n2)|d|² and (n1·d)(n2·d) agree to every digit, their difference rounds to 0 and
-/// c = s = 0 gave cos 2φ = 0/0 = NaN (issue 11, finding 9). The cross products keep their
+/// c = s = 0 gave cos 2φ = 0/0 = NaN (tests/hostile_numerics.rs). The cross products keep their
 /// relative accuracy however small they are.
 #[inline]
 pub fn meridian_rotation(n1: DVec3, t1: DVec3, n2: DVec3, t2: DVec3, d: DVec3) -> Rotator {
@@ -265,7 +265,7 @@ mod tests {
         }
     }
 
-    /// Issue 11, finding 9: a direction 1e-8 off parallel normals (a detector on the axis
+    /// A direction 1e-8 off parallel normals (a detector on the axis
     /// of a tiny disk) gave c = s = 0 in the dot-product form of eq. 8, hence NaN.
     #[test]
     fn near_pole_rotation_is_finite_and_matches_the_frames() {

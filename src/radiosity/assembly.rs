@@ -288,7 +288,7 @@ pub const MAX_NEAR_FIELD_LEVELS: u32 = 50;
 /// refines the cells there until they are about h across, and the frame-pole rule splits
 /// the cells holding a pole to the largest depth: with a fixed depth, cells of D·2^-10
 /// stop both before the peak is resolved once h ≪ D·2^-10 (a detector 1e-6 below a lamp
-/// of radius 0.05 read 0.24 instead of 127.3: issue 11, finding 10). With the extra levels
+/// of radius 0.05 read 0.24 instead of 127.3, tests/hostile_numerics.rs). With the extra levels
 /// the smallest cells are at most h/128, so the integral is resolved as it is at h ~ D
 /// (the problem is self-similar in h). Patch receivers keep the fixed depth: their points
 /// are the outer rule's Gauss points, never that close to another plane.

@@ -305,7 +305,7 @@ impl Scene {
     /// detector (`per = "detector"`) or per patch (`per = "patch"`), `what` says what they
     /// are ("the solve's irradiance"). The error (exit code 1) names the first bad value:
     /// its component, the detector or patch, and where it is. No output file may hold
-    /// such a number (issue 11, finding 9).
+    /// such a number (tests/hostile_numerics.rs).
     pub fn check_finite(&self, values: &[Stokes], per: &str, what: &str) -> Result<()> {
         const NAMES: [&str; 4] = ["I", "Q", "U", "V"];
         for (i, v) in values.iter().enumerate() {

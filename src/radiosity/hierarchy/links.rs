@@ -256,14 +256,14 @@ enum Decision {
 /// receiver point; the dense rules allow 131 072 and 16 384). The oracle bounds a partly
 /// visible link's whole transfer by ε·Φ, so its shadow need not be resolved finely, and
 /// each cell casts a ray per Gauss point: on the office (270 parts) the dense budget made
-/// linking at ε = 3e-2 take 115 s, 1 024 cells 25 s (`--min-depth 0`, same session).
+/// linking at ε = 3e-2 take 115 s, 1 024 cells 25 s (`--min-depth 0`, back to back).
 /// Unoccluded links keep the dense budget: touching walls need it (the paper room's
 /// all-leaf hierarchy matches the dense system to 1e-7, tested).
 pub const SHADOWED_CELLS_PER_BLOCK: u64 = 1024;
 
 /// What a clustered solve ([`Context::clustered`]) allows a link integrated with
 /// visibility: 256 source cells, shadow edges to depth 1, a 3 × 3 shadow probe. Boulder
-/// room with a 1 280-triangle mesh (ε = 1e-4, one session, against the unclustered solve
+/// room with a 1 280-triangle mesh (ε = 1e-4, back to back, against the unclustered solve
 /// at the dense link rules): with [`SHADOWED_CELLS_PER_BLOCK`] and its rules linking took
 /// 7.8 s and the detectors moved by +0.033% on average (0.095% at most); with these 4.5 s
 /// and +0.036% (0.095%).
@@ -942,7 +942,7 @@ fn slope(h: &Hierarchy, s: usize, children: &[usize; 4], beta: &[f64; 4]) -> [f6
 /// tested inside the integral unless the two elements provably see each other whole
 /// (their parts do, or the shaft between them is empty); clustered solves
 /// ([`Context::occluded_links_integrate_visibility`] false) also skip it where the 16
-/// rays of [`visibility`] all pass. Stop 30 (docs/hierarchical-log.md): integrating every
+/// rays of [`visibility`] all pass. Since 15f999a (2026-12-24; docs/hierarchical-log.md) integrating every
 /// occluded link took the furniture room from 0.31% / 0.97% / 0.58% to 0.24% / 0.76% /
 /// 0.25% of Monte Carlo at ε = 1e-4 (largest single detector outside the umbra / in it /
 /// on the work plane), at 1.08 × the time (5.57 s against 5.14 s, interleaved). A link
@@ -987,7 +987,7 @@ pub fn block(
     // two elements. Anything else integrates Θ, however many of the oracle's 16 rays
     // passed (a pair whose rays all pass may still be partly hidden: integrated as
     // unoccluded, such links sent the boxed closed room 0.13% more flux than it received,
-    // docs/hierarchical-log.md, stop 30), and then its slope is that of the shadowed field.
+    // docs/hierarchical-log.md, 15f999a), and then its slope is that of the shadowed field.
     let check = if ctx.occluded_links_integrate_visibility {
         !clear && !shaft_is_empty(ctx, h, r, s)
     } else {

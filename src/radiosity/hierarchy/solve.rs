@@ -116,9 +116,9 @@ impl HierOptions {
 /// (its whole transfer counts as its error), so its shadow need not be resolved: the
 /// penumbrae are refined by splitting elements. Furniture room (ε = 1e-4): depth 6 with
 /// 4 096 cells per link took 28.6 s of linking, depth 2 with 1 024 cells
-/// ([`links::SHADOWED_CELLS_PER_BLOCK`]) and a 5 × 5 probe 4.1 s (one session); depth 0
+/// ([`links::SHADOWED_CELLS_PER_BLOCK`]) and a 5 × 5 probe 4.1 s (back to back); depth 0
 /// without the probe cut the partly visible links' CPU time from 8.5 to 1.5 s at
-/// `--importance 0.5` (same session; whole solve 18.4 → 14.3 s), the detectors moving
+/// `--importance 0.5` (back to back; whole solve 18.4 → 14.3 s), the detectors moving
 /// by less than 0.01% on average (0.02% at most); office 0.056% at most, boulder room
 /// 0.012%.
 pub const LINK_SHADOW_DEPTH: u32 = 0;
@@ -141,7 +141,7 @@ pub const SOURCE_LUMINAIRE_DEPTH: u32 = 2;
 pub const GATHER_SHADOW_DEPTH: u32 = 4;
 
 /// The default c of docs/model.md eq. 64. Measured against Monte Carlo (10⁶ walks, 4·10⁶
-/// on the office; one session, quiet machine; I, mean / largest deviation;
+/// on the office; back to back, quiet machine; I, mean / largest deviation;
 /// docs/hierarchical-log.md, "Refining for the detectors"), with the 4ε → ε levels of [`solve_with_error`]:
 /// 80-triangle boulder room unclustered at ε = 1e-3, floor line −0.15% / 1.05% with c = 4
 /// (+0.11% / 1.46% with 8, −0.20% / 0.73% with 2; +1.88% / 8.19% before eq. 64);
@@ -1102,7 +1102,7 @@ pub fn solve_with_error(
 /// error does not; the length does not depend on the frame. Metal room, depth capped at
 /// 8 × 8 per face (test `agrees_with_dense_on_the_same_finest_mesh`), against the
 /// all-leaf solve: the per-component differences missed Q, U, V at 13, 4, 14 of 61
-/// detectors, the length at none; I unchanged (docs/hierarchical-log.md, stop 29).
+/// detectors, the length at none; I unchanged (docs/hierarchical-log.md, b884884).
 /// With [`Polarization::Scalar`] (`--scalar`) Q = U = V = 0 at every level, exactly (only
 /// ρ11 is transported), so their columns are 0, not the gather bound. Formed by
 /// [`crate::radiosity::levels::two_level_error`], which the dense solve's error columns
