@@ -1,5 +1,5 @@
-//! The speed and memory targets of `--method hierarchical` (README, "Hierarchical
-//! radiosity", the targets table) as ratios against a baseline measured in the same run.
+//! The speed and memory targets of `--method hierarchical` (docs/performance.md,
+//! "The targets") as ratios against a baseline measured in the same run.
 //!
 //! `cargo bench --bench targets [-- FILTER...]` runs each row's `polarad solve` command
 //! and, right before it, the baseline `polarad solve scenes/paper_room.toml --set
@@ -25,7 +25,7 @@ struct Row {
     case: &'static str,
     /// The target, seconds at a 2.5 s baseline.
     target_seconds: f64,
-    /// The `polarad` arguments, as in the README's targets table (split at spaces).
+    /// The `polarad` arguments, as in docs/performance.md's targets table (split at spaces).
     args: &'static str,
 }
 

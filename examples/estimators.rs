@@ -1,5 +1,5 @@
-//! Forward vs adjoint vs combined on the paper room's 11 floor_line points (the README's
-//! Monte Carlo table): se·√N at x = 0.05 and at the centre, and the wall-clock time to
+//! Forward vs adjoint vs combined on the paper room's 11 floor_line points (docs/performance.md,
+//! "Estimators to 10⁻³"): se·√N at x = 0.05 and at the centre, and the wall-clock time to
 //! bring every point to a relative standard error (on I) of `target`.
 //!
 //!   cargo run --release --example estimators -- [fresnel_fraction] [target] [estimators]

@@ -145,8 +145,8 @@ fn metal_room_agrees_and_is_polarized() {
 
 #[test]
 fn furniture_room_checks() {
-    // The default-accuracy solve takes minutes here (shadow refinement, see README
-    // "Example scenes"); the agreement test below runs at lower shadow depths.
+    // The default-accuracy solve takes minutes here (shadow refinement, see
+    // docs/guide/scenes.md); the agreement test below runs at lower shadow depths.
     let out = polarad(&["check", "scenes/furniture_room.toml"]);
     assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
 }
@@ -163,7 +163,7 @@ fn mesh_room_checks() {
 /// The office (270 planar parts, 4 luminaires, steel cabinets) and the boulder room (a
 /// 20 480-triangle OBJ) load and check; the boulder's 20 486 parts are more than the
 /// hierarchical method takes with `--clusters off`, which it says (exit 1) instead of
-/// starting 4·10⁸ part pairs (clustered, the default there, it takes about a minute: the README's targets); Monte Carlo runs on it (its BVH), and the granite's Fresnel
+/// starting 4·10⁸ part pairs (clustered, the default there, it takes about a minute: docs/performance.md); Monte Carlo runs on it (its BVH), and the granite's Fresnel
 /// share polarizes the floor's light (Q at more than 4 se somewhere on the floor line).
 #[test]
 fn office_and_boulder_rooms() {

@@ -197,7 +197,7 @@ proptest! {
     /// |E_mc,c − E_det,c| ≤ 4·se_c + (1e-4 + u)·|E_det.I|. 4·se is the statistical
     /// allowance (two-sided 6e-5 per component); 1e-4·|E.I| is the deterministic
     /// quadrature's (its rules aim at ~1e-5; closure in the unit cube is within 6e-6,
-    /// README), and u the solve's reported unresolved share when a refinement budget ran
+    /// docs/validation.md), and u the solve's reported unresolved share when a refinement budget ran
     /// out (0 in these convex rooms).
     #[test]
     fn random_rooms_solve_and_patch_mode_mc_agree(c in case()) {

@@ -257,7 +257,7 @@ const OFFSETS: [f64; 4] = [0.0, 0.03, 0.05, 0.08];
 /// `Region::split_adaptive`).
 ///
 /// Tolerance: relative 1e-4 of the on-axis value Φ/A. The adaptive rules keep the error
-/// near 1e-6 per piece and README's point-to-disk oracles are within 2e-5; here the
+/// near 1e-6 per piece and docs/validation.md's point-to-disk oracles are within 2e-5; here the
 /// largest error measured is 9e-6 (on the axis at z = 1e-3), so 1e-4 is 10 times the
 /// measured error and far below the errors of the finding (15% and 100%).
 #[test]
@@ -370,7 +370,7 @@ fn row_sums(scene: &Scene) -> (Vec<f64>, Work) {
 /// aspect-bounded split needs a hundredth, within the budget. Closure (eq. 27) checks the
 /// integrals: Σ_j F_ij = 1 in the closed room, so the row sums of K are ρ_d = 0.5.
 /// Tolerance 1e-3 of ρ_d: the closure error measured here is below 1e-4 (6e-6 for the
-/// cube's square patches, README); 500 m patches seen from 0.5 m are the extreme case
+/// cube's square patches, docs/validation.md); 500 m patches seen from 0.5 m are the extreme case
 /// the outer rule (depth 2, order 8) allows.
 #[test]
 fn a_tall_room_assembles_within_budget_and_closes() {

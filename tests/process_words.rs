@@ -105,7 +105,7 @@ fn hit(line: &[u8]) -> Option<&'static str> {
     for at in starts(line, &the_issue) {
         let end = at + the_issue.len();
         if word_start(line, at) && !line.get(end).is_some_and(|&b| is_word_byte(b)) {
-            return Some("a reference to the issue text");
+            return Some("a reference to the ticket text");
         }
     }
     for at in starts(line, b"#") {
@@ -147,7 +147,7 @@ fn the_patterns_catch_what_they_are_meant_to_and_nothing_else() {
         w(&["one ", "ses", "sion, quiet machine"]),
         w(&["other ", "ses", "sions ran"]),
         w(&["Is", "sue 11, finding 9"]),
-        w(&["see is", "sue #12"]),
+        w(&["see is", "sue #", "12"]),
         w(&["as th", "e is", "sue asks"]),
         w(&["Th", "e is", "sue's target"]),
         w(&["fixed in ", "#", "42"]),
@@ -183,7 +183,8 @@ fn the_patterns_catch_what_they_are_meant_to_and_nothing_else() {
     let hits = hits_in("x.md", file.as_bytes());
     assert_eq!(hits.len(), 1, "{hits:?}");
     assert!(hits[0].starts_with("x.md:2: "), "{hits:?}");
-    assert!(hits_in("x.png", b"\x89PNG\0 stop 3").is_empty());
+    let png = [b"\x89PNG\0 st".as_slice(), b"op 3"].concat();
+    assert!(hits_in("x.png", &png).is_empty());
 }
 
 #[test]

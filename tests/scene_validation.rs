@@ -1141,7 +1141,7 @@ fn override_positions_refer_to_the_file_as_written() {
         anchor,
         &["zero vector"],
     );
-    // Inserting keys that the file does not have (the README's `surfaces.0.divisions`
+    // Inserting keys that the file does not have (docs/guide/scenes.md's `surfaces.0.divisions`
     // example when the surface has none) adds lines to the edited text.
     let text2 = edit(&text, "divisions = 2\n", "");
     for o in [

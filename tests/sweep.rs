@@ -170,7 +170,7 @@ fn paper_experiment_files_and_claims() {
     // The a = 0.2 and a = 0.6 differences against a = 0: deterministic and Monte Carlo must
     // agree within their error estimates: 4 standard errors of the MC ratio plus the
     // deterministic discretization error of a relative difference (the default mesh is
-    // 0.08% low at a = 0, README; the difference of two such errors is below 1e-3).
+    // 0.08% low at a = 0, docs/validation.md; the difference of two such errors is below 1e-3).
     let r0 = &report.rows[0];
     let (m0, s0) = r0.mc.unwrap();
     for a in [0.2, 0.6] {

@@ -75,7 +75,7 @@ class Result:
     def __len__(self) -> int: ...
 
 class Scene:
-    """A validated scene (README "Scene files")."""
+    """A validated scene (docs/reference/scene-format.md)."""
 
     @staticmethod
     def load(path: StrPath, set: Overrides = None) -> "Scene":

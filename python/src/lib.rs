@@ -411,7 +411,7 @@ fn mc_options(
 // Scene
 // ---------------------------------------------------------------------------------------
 
-/// A validated scene (see the README's "Scene files"). Build one with `Scene.load`,
+/// A validated scene (see docs/reference/scene-format.md). Build one with `Scene.load`,
 /// `Scene.from_str` or `Scene.from_dict`.
 #[pyclass(module = "polarad._polarad", frozen)]
 struct Scene {
@@ -1077,7 +1077,7 @@ fn table_of(py: Python<'_>, x: &Bound<'_, PyAny>, what: &str) -> PyResult<Table>
 /// `Result`, a result directory (its detectors.csv) or a CSV `x,y,z,I,Q,U,V[,I_se..]
 /// [,I_err..][,nx,ny,nz]`, rows matched by position within `pos_tol`; `frame` is the
 /// candidate's Stokes frame ("meridian", "flip-u", "flip-v", or "axis:X,Y,Z", which a CSV
-/// must make convertible with dx,dy,dz and nx,ny,nz columns, README). Returns a dict:
+/// must make convertible with dx,dy,dz and nx,ny,nz columns, docs/guide/checking-your-mc.md). Returns a dict:
 /// `components` {I, Q, U, V: {n, mean_abs_ref, mean_abs_cand, max_abs_z, max_at_row,
 /// rms_diff_pct, within_2sigma, chi2, p_value, floored}}, `max_abs_z`, `mean_abs_i`,
 /// `sigma_floor`, `matched`, `unmatched_reference` / `unmatched_candidate` (row

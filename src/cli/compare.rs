@@ -30,7 +30,7 @@ pub struct CompareArgs {
     /// negated), or axis:X,Y,Z (Q, U against the plane through a fixed axis and the
     /// propagation direction): compared as is with a reference in the same axis frame
     /// (`polarad mc|solve --frame axis:X,Y,Z`), else only for rows that give their one
-    /// direction of light (dx,dy,dz); see README. Default: the frame the candidate's
+    /// direction of light (dx,dy,dz); see docs/guide/checking-your-mc.md. Default: the frame the candidate's
     /// `frame` column declares, else meridian.
     #[arg(long)]
     pub frame: Option<String>,

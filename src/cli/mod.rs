@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args, Clone)]
 pub struct SceneArgs {
-    /// The scene file (TOML; see README.md for the format).
+    /// The scene file (TOML; see docs/reference/scene-format.md for the format).
     pub scene: PathBuf,
     /// Override a value of the scene file, e.g. --set materials.wall.fresnel_fraction=0.3
     /// (array entries by index: --set surfaces.0.divisions=4). Repeatable.

@@ -71,7 +71,7 @@ pub struct SolveArgs {
 /// furniture room did not finish in 10 minutes; `--method hierarchical` takes 4 s).
 pub const OCCLUDED_NOTE: &str = "note: parts of this scene hide one another, so the dense method \
     shadow-tests its pairs of patches, which can take minutes; --method hierarchical is made \
-    for such scenes (README, \"Hierarchical radiosity\")";
+    for such scenes (docs/guide/deterministic.md)";
 
 /// What `polarad solve --method dense` says when every part is one cell, so that the coarser cut is the
 /// scene's own and the error columns are 0 without the mesh being exact.

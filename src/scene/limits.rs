@@ -1,5 +1,5 @@
 //! The limits (and defaults) of the scene format, named once: validation checks against
-//! these constants and its messages quote them. README.md ("Limits") lists them.
+//! these constants and its messages quote them. docs/reference/exit-codes-and-limits.md lists them.
 
 /// Largest coordinate magnitude accepted (areas and kernels stay far from overflow).
 pub const MAX_COORDINATE: f64 = 1e12;

@@ -2,7 +2,7 @@
 //! [`Scene`] with its parts, patches, luminaires, detectors and geometry index.
 //!
 //! Every error names the file and the line and column of the offending value (or the
-//! offending item), and says what is allowed. The format is documented in README.md.
+//! offending item), and says what is allowed. The format is documented in docs/reference/scene-format.md.
 //!
 //! - [`schema`]: the file format as serde reads it (every value with its position);
 //! - [`overrides`]: `--set PATH=VALUE` on the text, keeping its line numbers;

@@ -4,7 +4,7 @@
 //! (faer 0.24's `matrix_free::bicgstab` returned Ok with a relative residual of 0.9 on
 //! this system in our tests, so the textbook recurrence is used instead. faer 0.24.4 is
 //! the newest release; with `InitialGuessStatus::Zero` it never sets r = b and iterates
-//! on uninitialized scratch memory: see `examples/faer_bicgstab_repro.rs` and README.md.)
+//! on uninitialized scratch memory: see `examples/faer_bicgstab_repro.rs` and docs/reference/known-issues.md.)
 
 use super::precond::{self, BlockJacobi};
 use super::{SolverOptions, checked_residual, dot, norm, rhs_norm, Monitor, Solved, Solver};
