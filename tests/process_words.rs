@@ -109,11 +109,13 @@ fn hit(line: &[u8]) -> Option<&'static str> {
         }
     }
     for at in starts(line, b"#") {
-        let digits = line[at + 1..].iter().take_while(|b| b.is_ascii_digit()).count();
+        let digits = line[at + 1..]
+            .iter()
+            .take_while(|b| b.is_ascii_digit())
+            .count();
         let after = line.get(at + 1 + digits);
         let before_ok = at == 0 || matches!(line[at - 1], b' ' | b'\t' | b'(' | b',' | b'[');
-        if before_ok && (1..=4).contains(&digits) && !after.is_some_and(|&b| is_word_byte(b))
-        {
+        if before_ok && (1..=4).contains(&digits) && !after.is_some_and(|&b| is_word_byte(b)) {
             return Some("a ticket number");
         }
     }
