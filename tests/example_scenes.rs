@@ -145,8 +145,8 @@ fn metal_room_agrees_and_is_polarized() {
 
 #[test]
 fn furniture_room_checks() {
-    // The default-accuracy solve takes minutes here (shadow refinement, see README
-    // "Example scenes"); the agreement test below runs at lower shadow depths.
+    // The default-accuracy solve takes minutes here (shadow refinement, see
+    // docs/guide/scenes.md); the agreement test below runs at lower shadow depths.
     let out = polarad(&["check", "scenes/furniture_room.toml"]);
     assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
 }
@@ -163,7 +163,7 @@ fn mesh_room_checks() {
 /// The office (270 planar parts, 4 luminaires, steel cabinets) and the boulder room (a
 /// 20 480-triangle OBJ) load and check; the boulder's 20 486 parts are more than the
 /// hierarchical method takes with `--clusters off`, which it says (exit 1) instead of
-/// starting 4·10⁸ part pairs (clustered, the default there, it takes about a minute: the README's targets); Monte Carlo runs on it (its BVH), and the granite's Fresnel
+/// starting 4·10⁸ part pairs (clustered, the default there, it takes about a minute: docs/performance.md); Monte Carlo runs on it (its BVH), and the granite's Fresnel
 /// share polarizes the floor's light (Q at more than 4 se somewhere on the floor line).
 #[test]
 fn office_and_boulder_rooms() {
@@ -350,12 +350,12 @@ fn read_errors(dir: &Path) -> Vec<[f64; 4]> {
         .collect()
 }
 
-/// Issue 9: `solve --method hierarchical` (default ε) against continuous Monte Carlo
+/// `solve --method hierarchical` (default ε) against continuous Monte Carlo
 /// (`mc`, forward walks, no patches) on the metal room (conductor walls: Q, U, V) and the
 /// furniture room (umbra under the table), in I, Q, U and V.
 ///
 /// Tolerance: the error columns estimate the discretization error (2·|E(ε) − E(4ε)|, not
-/// a bound), so the criterion is the issue's coverage: |E_h − E_mc| ≤ X_err + 2·se at ≥ 90%
+/// a bound), so the criterion is coverage: |E_h − E_mc| ≤ X_err + 2·se at ≥ 90%
 /// of the detectors in every component (2·se alone covers 95% of pure noise). Measured
 /// (1e6 and 2e6 walks): metal room I 57/61, Q, U, V 61/61; furniture room I 182/189,
 /// Q, U, V 189/189; the largest |diff|/(err + 2 se) 1.64. Fewer walks here (for CI time)

@@ -28,7 +28,7 @@ fn sweep_spec_parsing() {
         "x=a:1:0.1",
         "=0:1:0.5",
         "x=0:1:1e-9",
-        // More values than any integer holds (issue 11: these panicked in main.rs).
+        // More values than any integer holds (these once panicked in main.rs).
         "x=0:1:1e-20",
         "x=0:1e300:1",
         "x=0:1e308:1e-308",
@@ -170,7 +170,7 @@ fn paper_experiment_files_and_claims() {
     // The a = 0.2 and a = 0.6 differences against a = 0: deterministic and Monte Carlo must
     // agree within their error estimates: 4 standard errors of the MC ratio plus the
     // deterministic discretization error of a relative difference (the default mesh is
-    // 0.08% low at a = 0, README; the difference of two such errors is below 1e-3).
+    // 0.08% low at a = 0, docs/validation.md; the difference of two such errors is below 1e-3).
     let r0 = &report.rows[0];
     let (m0, s0) = r0.mc.unwrap();
     for a in [0.2, 0.6] {
