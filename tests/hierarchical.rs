@@ -8,6 +8,8 @@ use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::{self, Options};
 use polarad::scene::Scene;
 use std::path::Path;
+
+mod common;
 use std::time::Instant;
 
 fn paper(overrides: &[&str]) -> Scene {
@@ -1087,20 +1089,6 @@ fn faint_links_err_by_less_than_their_budget() {
     check("scenes/furniture_room.toml", 1e-3, 1);
 }
 
-/// The irradiance at `p` (normal `n`) from the convex polygon with corners
-/// `v` (in order, wholly in view of `p`, radiance M/π with exitance M = 1): Lambert's
-/// contour integral (1/2π) |Σ_i γ_i n·u_i|, written out here so the reference does not
-/// share the library's code (docs/model.md eq. 67 states the same formula).
-fn lambert_polygon(p: glam::DVec3, n: glam::DVec3, v: &[glam::DVec3]) -> f64 {
-    let mut sum = 0.0;
-    for i in 0..v.len() {
-        let (a, b) = (v[i] - p, v[(i + 1) % v.len()] - p);
-        let c = a.cross(b);
-        sum += c.length().atan2(a.dot(b)) * n.dot(c) / c.length();
-    }
-    sum.abs() / (2.0 * std::f64::consts::PI)
-}
-
 /// A glowing wall (exitance 1, nothing reflects) on the plane y = 2, x ∈ [0, 2],
 /// z ∈ [0, 1.5], behind a black block [0, 2] × [1.2, 1.3] × [0, 0.6] as wide as the
 /// wall (tests/fixtures/glowing_wall.toml). A detector at (1, y₀, z₀) sees the wall above
@@ -1122,7 +1110,6 @@ fn lambert_polygon(p: glam::DVec3, n: glam::DVec3, v: &[glam::DVec3]) -> f64 {
 /// between ε and 4ε).
 #[test]
 fn an_emitting_wall_behind_a_block_is_gathered_within_its_error_columns() {
-    use glam::DVec3;
     let s = Scene::load(Path::new("tests/fixtures/glowing_wall.toml"), &[]).unwrap();
     let o = Options {
         solver: SolverKind::Jacobi,
@@ -1132,23 +1119,7 @@ fn an_emitting_wall_behind_a_block_is_gathered_within_its_error_columns() {
         hierarchy::solve_with_error(&s, &o, &HierOptions::default(), &Silent).unwrap();
     let mut lit = 0;
     for (k, d) in s.detectors.iter().enumerate() {
-        let (y0, z0) = (d.position.y, d.position.z);
-        // The block's top edge the grazing rays pass: y = 1.2 for a detector below the
-        // block's top, y = 1.3 above it.
-        let edge = if z0 < 0.6 { 1.2 } else { 1.3 };
-        let z_min = z0 + (0.6 - z0) * (2.0 - y0) / (edge - y0);
-        let exact = if z_min >= 1.5 {
-            0.0
-        } else {
-            let z = z_min.max(0.0);
-            let v = [
-                DVec3::new(0.0, 2.0, z),
-                DVec3::new(2.0, 2.0, z),
-                DVec3::new(2.0, 2.0, 1.5),
-                DVec3::new(0.0, 2.0, 1.5),
-            ];
-            lambert_polygon(d.position, d.normal, &v)
-        };
+        let exact = common::glowing_wall_exact(d.position, d.normal);
         let (e, ie) = (fine.detectors[k][0], err[k][0]);
         println!(
             "detector {k} at {:?}: hierarchical {e:.6} exact {exact:.6} ({:+.2e}) I_err {ie:.2e}",

@@ -44,3 +44,42 @@ pub const CONDUCTOR_POLARIZED: [&str; 3] = [
     "materials.wall.ior=[0.2, 3.0]",
     "luminaires.0.stokes=[1, 1, 0, 0]",
 ];
+
+/// The irradiance at `p` (normal `n`) from the convex polygon with corners
+/// `v` (in order, wholly in view of `p`, radiance M/π with exitance M = 1): Lambert's
+/// contour integral (1/2π) |Σ_i γ_i n·u_i|, written out here so the reference does not
+/// share the library's code (docs/model.md eq. 67 states the same formula).
+pub fn lambert_polygon(p: glam::DVec3, n: glam::DVec3, v: &[glam::DVec3]) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..v.len() {
+        let (a, b) = (v[i] - p, v[(i + 1) % v.len()] - p);
+        let c = a.cross(b);
+        sum += c.length().atan2(a.dot(b)) * n.dot(c) / c.length();
+    }
+    sum.abs() / (2.0 * std::f64::consts::PI)
+}
+
+/// The exact irradiance at a detector of tests/fixtures/glowing_wall.toml: a glowing wall
+/// (exitance 1, nothing reflects) on the plane y = 2, x ∈ [0, 2], z ∈ [0, 1.5], behind a
+/// black block [0, 2] × [1.2, 1.3] × [0, 0.6] as wide as the wall. A detector at
+/// (1, y₀, z₀) sees the wall above a horizontal line z_min, where its rays graze the
+/// block's top edge (the front edge y = 1.2 for z₀ < 0.6, the back edge y = 1.3 above),
+/// so the exact irradiance is the point-to-rectangle form factor of x ∈ [0, 2],
+/// z ∈ [z_min, 1.5]; 0 where that line lies above the wall's top.
+pub fn glowing_wall_exact(position: glam::DVec3, normal: glam::DVec3) -> f64 {
+    use glam::DVec3;
+    let (y0, z0) = (position.y, position.z);
+    let edge = if z0 < 0.6 { 1.2 } else { 1.3 };
+    let z_min = z0 + (0.6 - z0) * (2.0 - y0) / (edge - y0);
+    if z_min >= 1.5 {
+        return 0.0;
+    }
+    let z = z_min.max(0.0);
+    let v = [
+        DVec3::new(0.0, 2.0, z),
+        DVec3::new(2.0, 2.0, z),
+        DVec3::new(2.0, 2.0, 1.5),
+        DVec3::new(0.0, 2.0, 1.5),
+    ];
+    lambert_polygon(position, normal, &v)
+}

@@ -272,7 +272,8 @@ pub fn solve_to_target(
                 }
             }
         };
-        if let Some(limit) = target.max_seconds {
+        // The first two levels are the error columns' least: the limit applies after.
+        if let (Some(limit), Some(_)) = (target.max_seconds, worst) {
             if now + predicted_seconds(&levels) > limit {
                 stop = Some(TargetStop::MaxSeconds);
                 return None;
