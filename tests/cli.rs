@@ -556,6 +556,8 @@ fn dense_solve_of_an_occluded_scene_points_to_the_hierarchy() {
         let o = polarad(&[
             "solve",
             scene,
+            "--method",
+            "dense",
             "--set",
             "mesh.divisions=1",
             "--out",
@@ -571,5 +573,51 @@ fn dense_solve_of_an_occluded_scene_points_to_the_hierarchy() {
     );
     let open = run("scenes/paper_room.toml", "paper");
     assert!(!open.contains("hide one another"), "{open}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without `--method` the scene chooses (`Method::auto`): the paper room, a convex
+/// enclosure, is solved dense, the stacked boxes (parts hiding one another) hierarchical,
+/// and stdout says which and why; summary.json records the method that ran. A flag that
+/// one method alone takes chooses it.
+#[test]
+fn the_default_method_is_chosen_for_the_scene() {
+    let dir = std::env::temp_dir().join(format!("polarad-auto-{}", std::process::id()));
+    let run = |scene: &str, extra: &[&str], tag: &str| {
+        let out = dir.join(tag);
+        let mut args = vec!["solve", scene, "--set", "mesh.divisions=1", "--out"];
+        let o = out.to_str().unwrap().to_string();
+        args.push(&o);
+        args.extend(extra);
+        let r = polarad(&args);
+        assert_exit(&r, 0, scene);
+        let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+        (
+            stdout(&r),
+            v["method"].as_str().unwrap_or("dense").to_string(),
+        )
+    };
+    let (said, method) = run("scenes/paper_room.toml", &[], "paper");
+    assert!(
+        said.contains("method dense (auto: no part of the scene hides another"),
+        "{said}"
+    );
+    assert_eq!(method, "dense");
+    let (said, method) = run("tests/fixtures/stacked_boxes.toml", &[], "boxes");
+    assert!(
+        said.contains("method hierarchical (auto: parts of the scene hide one another"),
+        "{said}"
+    );
+    assert_eq!(method, "hierarchical");
+    let (said, method) = run("scenes/paper_room.toml", &["--eps", "1e-3"], "eps");
+    assert!(!said.contains("auto:"), "{said}");
+    assert_eq!(method, "hierarchical");
+    let (_, method) = run(
+        "tests/fixtures/stacked_boxes.toml",
+        &["--solver", "lu"],
+        "lu",
+    );
+    assert_eq!(method, "dense");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -15,9 +15,9 @@ use polarad::optics::stokes::Stokes;
 use polarad::optics::Polarization;
 use polarad::progress::Progress;
 use polarad::radiosity::hierarchy::{self, HierOptions};
-use polarad::radiosity::{self, solvers::SolverKind};
+use polarad::radiosity::{self, method::Method, solvers::SolverKind};
 use polarad::report::compare::{self, CompareOptions, Frame, Row, Table};
-use polarad::report::records::{McSummary, SolveSummary};
+use polarad::report::records::{ErrorTargetRecord, McSummary, SolveSummary};
 use polarad::report::sweep::{sweep_mc, sweep_solve, SweepSpec};
 use polarad::scene::Scene as CoreScene;
 use pyo3::create_exception;
@@ -364,22 +364,9 @@ fn parse_estimator(py: Python<'_>, s: &str) -> PyResult<Estimator> {
     })
 }
 
-/// The discretization of `Scene.solve`.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Method {
-    Dense,
-    Hierarchical,
-}
-
-fn parse_method(py: Python<'_>, method: &str) -> PyResult<Method> {
-    match method {
-        "dense" => Ok(Method::Dense),
-        "hierarchical" => Ok(Method::Hierarchical),
-        other => Err(input(
-            py,
-            format!("method must be 'dense' or 'hierarchical', got '{other}'"),
-        )),
-    }
+/// `Scene.solve`'s method: the library's names (`auto` gives None).
+fn parse_method(py: Python<'_>, method: &str) -> PyResult<Option<Method>> {
+    Method::parse(method).map_err(|e| to_py(py, e))
 }
 
 fn mc_options(
@@ -606,16 +593,22 @@ impl Scene {
         )
     }
 
-    /// The deterministic solve (`polarad solve`). `method="dense"`: assemble the dense
-    /// patch system, solve it with `solver` ("lu", "jacobi", "gauss-seidel", "bicgstab",
-    /// "gmres", ...; default "gauss-seidel") to relative residual `tol`, gather the
-    /// detectors. `method="hierarchical"`: the hierarchical solve refined to `eps`
-    /// (default 1e-4; `solver` default "jacobi", "lu" refused), as `polarad solve
-    /// --method hierarchical`: `err` holds the I_err..V_err columns (for both methods), `patches["B"]` the
-    /// per-patch means of the leaves. `scalar`: intensity-only transport.
-    /// `progress(phase, done, total, status)` is called a few times a second.
+    /// The deterministic solve (`polarad solve`). `method="auto"` (the default) takes
+    /// dense where no part of the scene hides another and hierarchical otherwise, as the
+    /// command line does (hierarchical when `eps` or `target_err` is given, dense with
+    /// `solver="lu"`). `method="dense"`: assemble the dense patch system, solve it with
+    /// `solver` ("lu", "jacobi", "gauss-seidel", "bicgstab", "gmres", ...; default
+    /// "gauss-seidel") to relative residual `tol`, gather the detectors.
+    /// `method="hierarchical"`: the hierarchical solve refined to `eps` (default 1e-4;
+    /// `solver` default "jacobi", "lu" refused), as `polarad solve --method
+    /// hierarchical`; with `target_err=R` refined level by level until every detector's
+    /// error columns are at most R × its I (`max_seconds`: start no level predicted to end
+    /// past it), as `polarad solve --target-err`: the summary's "error_target" says what
+    /// was reached. `err` holds the I_err..V_err columns (for both methods),
+    /// `patches["B"]` the per-patch means of the leaves. `scalar`: intensity-only
+    /// transport. `progress(phase, done, total, status)` is called a few times a second.
     /// Releases the GIL; Ctrl-C raises KeyboardInterrupt.
-    #[pyo3(signature = (method="dense", solver=None, tol=1e-10, scalar=false, eps=None, progress=None))]
+    #[pyo3(signature = (method="auto", solver=None, tol=1e-10, scalar=false, eps=None, target_err=None, max_seconds=None, progress=None))]
     #[allow(clippy::too_many_arguments)]
     fn solve(
         &self,
@@ -625,14 +618,23 @@ impl Scene {
         tol: f64,
         scalar: bool,
         eps: Option<f64>,
+        target_err: Option<f64>,
+        max_seconds: Option<f64>,
         progress: Option<Py<PyAny>>,
     ) -> PyResult<SolveResult> {
-        let method = parse_method(py, method)?;
-        let kind = match (solver, method) {
-            (Some(s), _) => SolverKind::parse(s).map_err(|e| to_py(py, e))?,
-            (None, Method::Dense) => SolverKind::GaussSeidel,
-            (None, Method::Hierarchical) => SolverKind::Jacobi,
+        let given = parse_method(py, method)?;
+        let method = given.unwrap_or(if eps.is_some() || target_err.is_some() {
+            Method::Hierarchical
+        } else if solver == Some("lu") {
+            Method::Dense
+        } else {
+            Method::auto(&self.inner).0
+        });
+        let kind = match solver {
+            Some(s) => SolverKind::parse(s).map_err(|e| to_py(py, e))?,
+            None => method.default_solver(),
         };
+        method.check_solver(kind).map_err(|e| to_py(py, e))?;
         check_tol(py, tol)?;
         if eps.is_some() && method != Method::Hierarchical {
             return Err(input(
@@ -640,6 +642,30 @@ impl Scene {
                 "eps applies only to method='hierarchical'".into(),
             ));
         }
+        let target = match target_err {
+            Some(r) => {
+                if method != Method::Hierarchical {
+                    return Err(input(
+                        py,
+                        "target_err refines a hierarchical solve (method='hierarchical'); a dense solve's accuracy is set by the mesh".into(),
+                    ));
+                }
+                Some(
+                    hierarchy::ErrorTarget::new(r)
+                        .and_then(|t| t.with_max_seconds(max_seconds))
+                        .map_err(|e| to_py(py, e))?,
+                )
+            }
+            None => {
+                if max_seconds.is_some() {
+                    return Err(input(
+                        py,
+                        "max_seconds limits a target_err solve; give target_err with it".into(),
+                    ));
+                }
+                None
+            }
+        };
         let polarization = Polarization::from_scalar_flag(scalar);
         let opts = radiosity::Options {
             solver: kind,
@@ -656,29 +682,36 @@ impl Scene {
                     format!("eps must lie in (0, 0.25) (the error columns also solve at 4 × eps), got {eps}"),
                 ));
             }
-            if kind == SolverKind::Lu {
-                return Err(input(
-                    py,
-                    "solver lu needs a dense matrix; with method='hierarchical' choose jacobi, bicgstab or gauss-seidel".into(),
-                ));
-            }
             let h = HierOptions {
                 eps,
                 ..Default::default()
             };
             let t0 = Instant::now();
-            let (fine, err, coarse) = run_long(py, progress.as_ref(), |p| {
-                hierarchy::solve_with_error(scene, &opts, &h, p)
-            })?;
-            let summary = SolveSummary::hierarchical(
+            let (fine, err, coarse, record) = match target {
+                None => {
+                    let (fine, err, coarse) = run_long(py, progress.as_ref(), |p| {
+                        hierarchy::solve_with_error(scene, &opts, &h, p)
+                    })?;
+                    (fine, err, coarse, None)
+                }
+                Some(t) => {
+                    let r = run_long(py, progress.as_ref(), |p| {
+                        hierarchy::solve_to_target(scene, &opts, &h, t, p)
+                    })?;
+                    let record = ErrorTargetRecord::new(&r);
+                    (r.fine, r.err, r.coarse, Some(record))
+                }
+            };
+            let mut summary = SolveSummary::hierarchical(
                 scene,
                 &self.overrides,
                 &opts,
-                eps,
+                fine.eps,
                 &fine,
                 &coarse,
                 t0.elapsed().as_secs_f64(),
             );
+            summary.error_target = record;
             let summary = to_json_py(py, &summary)?;
             let mut r = self.result(
                 py,

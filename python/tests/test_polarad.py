@@ -77,6 +77,24 @@ def test_solve_matches_cli(tmp_path, solved, scene):
     assert solved.summary["overrides"] == scene.overrides
 
 
+def test_target_err_and_auto_match_cli(tmp_path):
+    # The glowing wall (lit past a block): `auto` takes the hierarchical method there,
+    # and a target the default levels meet stops after them, in both front ends alike.
+    glow = ROOT / "tests" / "fixtures" / "glowing_wall.toml"
+    out = tmp_path / "target"
+    run_cli("solve", str(glow), "--target-err", "1e-2", "--out", str(out))
+    s = polarad.Scene.load(glow)
+    r = s.solve(target_err=1e-2)
+    rows, cols = read_detectors(out / "detectors.csv")
+    assert np.array_equal(cols(["I", "Q", "U", "V"]), r.stokes)
+    assert np.array_equal(cols(["I_err", "Q_err", "U_err", "V_err"]), r.err)
+    t = r.summary["error_target"]
+    assert t["reached"] is True and t["stopped_by"] == "reached" and len(t["levels"]) == 2
+    auto = s.solve()
+    assert auto.method == "hierarchical"
+    assert np.array_equal(auto.stokes, r.stokes)
+
+
 def test_hierarchical_solve_matches_cli(tmp_path, scene):
     out = tmp_path / "hier"
     run_cli(
@@ -264,12 +282,18 @@ def test_bad_arguments(scene):
         scene.solve(solver="nope")
     with pytest.raises(polarad.SceneError, match="tol"):
         scene.solve(tol=0.0)
-    with pytest.raises(polarad.SceneError, match="method must be 'dense' or 'hierarchical'"):
+    with pytest.raises(polarad.SceneError, match="unknown method 'sparse'; choose one of: auto, dense, hierarchical"):
         scene.solve(method="sparse")
     with pytest.raises(polarad.SceneError, match="lu needs a dense matrix"):
         scene.solve(method="hierarchical", solver="lu")
     with pytest.raises(polarad.SceneError, match="eps applies only"):
-        scene.solve(eps=1e-3)
+        scene.solve(method="dense", eps=1e-3)
+    with pytest.raises(polarad.SceneError, match="target_err refines a hierarchical solve"):
+        scene.solve(method="dense", target_err=1e-3)
+    with pytest.raises(polarad.SceneError, match="target_err must lie in"):
+        scene.solve(target_err=0.0)
+    with pytest.raises(polarad.SceneError, match="max_seconds limits a target_err solve"):
+        scene.solve(max_seconds=10.0)
     with pytest.raises(polarad.SceneError, match="eps must lie in"):
         scene.solve(method="hierarchical", eps=0.5)
     with pytest.raises(polarad.SceneError, match="mode"):

@@ -74,7 +74,9 @@ pub fn run(a: &ExportArgs, quiet: bool) -> Result<()> {
             a.format
         )));
     }
-    let method = Method::parse(&a.method)?;
+    let method = Method::parse(&a.method)?.ok_or_else(|| {
+        Error::input("polarad export writes one system: choose --method dense or hierarchical")
+    })?;
     if a.eps.is_some() && method != Method::Hierarchical {
         return Err(Error::input("--eps applies only to --method hierarchical"));
     }

@@ -28,8 +28,10 @@ pub struct SolveArgs {
     /// Discretization: dense (uniform patches, 4N × 4N matrix; I_err..V_err from a second
     /// solve with about half the divisions per direction) or hierarchical (quadtree
     /// elements and links refined to --eps; I_err..V_err from a second solve at 4 × eps).
-    /// Default: dense (hierarchical with --target-err).
-    #[arg(long, value_name = "dense|hierarchical")]
+    /// Default: auto, dense where no part of the scene hides another, hierarchical
+    /// otherwise (and with any flag only the hierarchical method takes; dense with
+    /// --cell-budget or --solver lu).
+    #[arg(long, value_name = "auto|dense|hierarchical")]
     pub method: Option<String>,
     /// Refinement tolerance of --method hierarchical: a link's estimated flux error may be
     /// at most EPS × the emitted flux.
@@ -89,34 +91,32 @@ pub const ONE_CELL_NOTE: &str = "note: every part is a single patch, so the coar
     error columns is the same mesh and I_err..V_err are 0; they say nothing of the mesh's \
     error here (cut the surfaces with divisions >= 2 for an estimate)";
 
-/// The discretization `polarad solve` uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Method {
-    Dense,
-    Hierarchical,
-}
-
-impl Method {
-    pub fn parse(s: &str) -> Result<Method> {
-        match s {
-            "dense" => Ok(Method::Dense),
-            "hierarchical" | "hr" => Ok(Method::Hierarchical),
-            _ => Err(Error::input(format!(
-                "unknown method '{s}'; choose one of: dense, hierarchical"
-            ))),
-        }
-    }
-}
+pub use polarad::radiosity::method::Method;
 
 pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
-    let method = match (a.method.as_deref(), a.target_err) {
-        (Some(m), _) => Method::parse(m)?,
-        (None, Some(_)) => Method::Hierarchical,
-        (None, None) => Method::Dense,
+    // The method given, or implied by a flag that only one method takes; None: `auto`,
+    // chosen for the scene once it is loaded (`Method::auto`).
+    let given = match a.method.as_deref() {
+        Some(m) => Method::parse(m)?,
+        None => None,
     };
+    let hierarchical_flags = a.target_err.is_some()
+        || a.eps.is_some()
+        || a.min_depth.is_some()
+        || a.max_depth.is_some()
+        || a.clusters.is_some()
+        || a.importance.is_some();
+    let dense_flags = a.cell_budget.is_some() || a.solver.as_deref() == Some("lu");
+    let method = given.or(if hierarchical_flags {
+        Some(Method::Hierarchical)
+    } else if dense_flags {
+        Some(Method::Dense)
+    } else {
+        None
+    });
     let target = match a.target_err {
         Some(r) => {
-            if method != Method::Hierarchical {
+            if method != Some(Method::Hierarchical) {
                 return Err(Error::input(
                     "--target-err refines a hierarchical solve (--method hierarchical); a dense solve's accuracy is set by the mesh (--set mesh.divisions=N), and its error columns say what it reached",
                 ));
@@ -137,7 +137,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         }
     };
     if let Some(eps) = a.eps {
-        if method != Method::Hierarchical {
+        if method != Some(Method::Hierarchical) {
             return Err(Error::input("--eps applies only to --method hierarchical"));
         }
         if !(eps.is_finite() && eps > 0.0 && eps < 0.25) {
@@ -146,18 +146,18 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
             )));
         }
     }
-    if method != Method::Hierarchical && (a.min_depth.is_some() || a.max_depth.is_some()) {
+    if method != Some(Method::Hierarchical) && (a.min_depth.is_some() || a.max_depth.is_some()) {
         return Err(Error::input(
             "--min-depth and --max-depth apply only to --method hierarchical",
         ));
     }
-    if method != Method::Hierarchical && a.clusters.is_some() {
+    if method != Some(Method::Hierarchical) && a.clusters.is_some() {
         return Err(Error::input(
             "--clusters applies only to --method hierarchical",
         ));
     }
     if let Some(c) = a.importance {
-        if method != Method::Hierarchical {
+        if method != Some(Method::Hierarchical) {
             return Err(Error::input(
                 "--importance applies only to --method hierarchical",
             ));
@@ -168,19 +168,9 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
             )));
         }
     }
-    let solver = match (&a.solver, method) {
-        (Some(s), _) => SolverKind::parse(s)?,
-        (None, Method::Dense) => SolverKind::GaussSeidel,
-        (None, Method::Hierarchical) => SolverKind::Jacobi,
-    };
-    if method == Method::Hierarchical && solver == SolverKind::Lu {
-        return Err(Error::input(
-            "solver lu needs a dense matrix; with --method hierarchical choose jacobi, bicgstab or gauss-seidel",
-        ));
-    }
     check_tol(a.tol)?;
     if let Some(b) = a.cell_budget {
-        if method != Method::Dense {
+        if method != Some(Method::Dense) {
             return Err(Error::input("--cell-budget applies only to --method dense"));
         }
         if !(1024..=1u64 << 40).contains(&b) {
@@ -190,17 +180,33 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         }
     }
     let frame = parse_frame(&a.frame)?;
+    let scene = load_in_frame(&a.scene, frame)?;
+    let method = match method {
+        Some(m) => m,
+        None => {
+            let (m, why) = Method::auto(&scene);
+            println!(
+                "method {} (auto: {why}; --method dense or hierarchical chooses)",
+                m.name()
+            );
+            m
+        }
+    };
+    let solver = match &a.solver {
+        Some(s) => SolverKind::parse(s)?,
+        None => method.default_solver(),
+    };
+    method.check_solver(solver)?;
     if method == Method::Hierarchical {
         return run_hierarchical(
             a,
-            frame,
+            scene,
             solver,
             a.eps.unwrap_or(HierOptions::default().eps),
             target,
             quiet,
         );
     }
-    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()
@@ -325,13 +331,12 @@ pub(crate) fn depths(min: Option<u32>, max: Option<u32>) -> Result<HierOptions> 
 /// and the gather bound (docs/model.md eq. 68, `hierarchy::error_columns`).
 fn run_hierarchical(
     a: &SolveArgs,
-    frame: polarad::optics::frames::FrameConvention,
+    scene: polarad::scene::Scene,
     solver: SolverKind,
     eps: f64,
     target: Option<hierarchy::ErrorTarget>,
     quiet: bool,
 ) -> Result<()> {
-    let scene = load_in_frame(&a.scene, frame)?;
     let out = a
         .out
         .clone()

@@ -7,6 +7,7 @@ pub mod dense;
 pub mod export;
 pub mod hierarchy;
 pub mod levels;
+pub mod method;
 pub mod operator;
 pub mod solvers;
 
