@@ -426,3 +426,146 @@ fn tables_with_non_finite_or_negative_spreads_or_twice_given_columns_are_refused
         .expect("a valid table");
     assert_eq!(ok.rows.len(), 1);
 }
+
+// ---------------------------------------------------------------------------------------
+// Matching rows by position
+// ---------------------------------------------------------------------------------------
+
+fn row(k: usize, pos: [f64; 3], normal: Option<[f64; 3]>) -> compare::Row {
+    compare::Row {
+        row: k + 1,
+        label: String::new(),
+        pos,
+        normal,
+        s: [k as f64, 0.0, 0.0, 0.0],
+        se: [0.0; 4],
+        err: [0.0; 4],
+        direction: None,
+    }
+}
+
+fn table(rows: Vec<compare::Row>) -> compare::Table {
+    compare::Table {
+        source: "virtual".into(),
+        rows,
+        has_se: false,
+        has_err: false,
+        frame: None,
+    }
+}
+
+/// The matching of every pair of rows, as `compare` made it before the grid: each
+/// reference row takes the nearest unused candidate within the tolerance (normals
+/// agreeing), the lowest index among equally near ones.
+fn brute(r: &compare::Table, c: &compare::Table, tol: f64) -> Vec<(usize, usize)> {
+    let agree = |a: Option<[f64; 3]>, b: Option<[f64; 3]>| match (a, b) {
+        (Some(a), Some(b)) => {
+            let dot: f64 = (0..3).map(|k| a[k] * b[k]).sum();
+            let n = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            dot > 0.999 * n(a) * n(b)
+        }
+        _ => true,
+    };
+    let mut used = vec![false; c.rows.len()];
+    let mut out = Vec::new();
+    for (i, rr) in r.rows.iter().enumerate() {
+        let mut best: Option<(f64, usize)> = None;
+        for (j, cr) in c.rows.iter().enumerate() {
+            let d: f64 = (0..3).map(|k| (rr.pos[k] - cr.pos[k]).powi(2)).sum();
+            if !used[j] && agree(rr.normal, cr.normal) && d <= tol * tol {
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, j));
+                }
+            }
+        }
+        if let Some((_, j)) = best {
+            used[j] = true;
+            out.push((i, j));
+        }
+    }
+    out
+}
+
+/// A small deterministic generator (SplitMix64), so that the test needs no seed file.
+struct Mix(u64);
+impl Mix {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// `compare` matched rows in quadratic time (160 000 detectors against themselves: 48 s).
+/// The grid gives the matching of every pair on crowded, tied and repeated positions, at
+/// cell edges, with normals and tolerance 0; and on 50 000 well separated rows it makes
+/// about one distance test per row (every pair: 2.5e9).
+#[test]
+fn rows_are_matched_as_by_every_pair_in_about_linear_work() {
+    let mut g = Mix(11);
+    for &tol in &[1e-5, 0.05, 0.0, 0.3] {
+        // Points on a coarse lattice (so that ties and cell edges occur), jittered ones,
+        // repeated ones with opposite normals.
+        let mut rp = Vec::new();
+        let mut cp = Vec::new();
+        for k in 0..1500 {
+            let lat = |g: &mut Mix| (g.next() * 8.0).floor() * 0.05;
+            let p = [lat(&mut g), lat(&mut g), lat(&mut g)];
+            let n = if g.next() < 0.3 {
+                Some([0.0, 0.0, if g.next() < 0.5 { 1.0 } else { -1.0 }])
+            } else {
+                None
+            };
+            rp.push(row(k, p, n));
+            let jitter = if g.next() < 0.5 { 0.0 } else { 0.03 * (g.next() - 0.5) };
+            let q = [p[0] + jitter, p[1], p[2] - jitter];
+            cp.push(row(k, q, n.map(|v| [v[0], v[1], -v[2]]).filter(|_| g.next() < 0.5)));
+        }
+        let (r, c) = (table(rp), table(cp));
+        let m = compare::match_rows(&r, &c, tol);
+        let want = brute(&r, &c, tol);
+        assert_eq!(m.pairs, want, "tol {tol}");
+        let matched_c: std::collections::BTreeSet<usize> = want.iter().map(|p| p.1).collect();
+        let unmatched: Vec<usize> = (0..c.rows.len()).filter(|j| !matched_c.contains(j)).collect();
+        assert_eq!(m.unmatched_candidate, unmatched);
+        assert_eq!(m.pairs.len() + m.unmatched_reference.len(), r.rows.len());
+    }
+
+    // 50 000 detectors 0.01 apart, the candidate shuffled and moved by up to 2e-6.
+    let n = 50_000usize;
+    let side = 37usize; // 37³ > 50 000
+    let rp: Vec<_> = (0..n)
+        .map(|k| {
+            let p = [
+                (k % side) as f64 * 0.01,
+                (k / side % side) as f64 * 0.01,
+                (k / side / side) as f64 * 0.01,
+            ];
+            row(k, p, None)
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = (g.next() * (i + 1) as f64) as usize;
+        order.swap(i, j);
+    }
+    let cp: Vec<_> = order
+        .iter()
+        .map(|&k| {
+            let p = rp[k].pos;
+            let d = 2e-6 * (g.next() - 0.5);
+            row(k, [p[0] + d, p[1] - d, p[2] + d], None)
+        })
+        .collect();
+    let (r, c) = (table(rp), table(cp));
+    let m = compare::match_rows(&r, &c, 1e-5);
+    assert!(m.unmatched_reference.is_empty() && m.unmatched_candidate.is_empty());
+    for &(i, j) in &m.pairs {
+        assert_eq!(order[j], i, "reference row {i} matched candidate {j}");
+    }
+    // Each reference row sees its own cell neighbourhood only: its one candidate (rows
+    // 0.01 apart, cells ~1e-5 wide).
+    assert_eq!(m.distance_tests, n as u64);
+}

@@ -543,7 +543,7 @@ fn killed_runs_leave_the_old_set_whole_and_no_litter() {
     let old = snapshot(&out);
     assert_eq!(
         old.iter().map(|x| x.0.as_str()).collect::<Vec<_>>(),
-        ["detectors.csv", "summary.json"]
+        [".polarad-output", "detectors.csv", "summary.json"]
     );
 
     // SIGINT and SIGTERM during the run: the old set stays, nothing else is left.
@@ -571,7 +571,7 @@ fn killed_runs_leave_the_old_set_whole_and_no_litter() {
     let new = snapshot(&out);
     assert_eq!(
         new.iter().map(|x| x.0.as_str()).collect::<Vec<_>>(),
-        ["detectors.csv", "summary.json"]
+        [".polarad-output", "detectors.csv", "summary.json"]
     );
     assert_ne!(new, old);
 
@@ -588,7 +588,7 @@ fn killed_runs_leave_the_old_set_whole_and_no_litter() {
     assert!(s.status.success(), "{}", stderr(&s));
     assert_eq!(
         names(&out),
-        ["detectors.csv", "patches.csv", "summary.json"]
+        [".polarad-output", "detectors.csv", "patches.csv", "summary.json"]
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -103,12 +103,9 @@ pub fn run(a: &BenchArgs, quiet: bool) -> Result<()> {
     let op = system.operator();
     let rho = spectral_radius(op, 5000);
     let rows = bench::bench_solvers(op, system.rhs(), &kinds, a.tol, a.repeat, &sopts)?;
-    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
-    output::write_atomic(
-        &out.join("bench.csv"),
-        &bench::bench_csv(&rows, system.unknowns())?,
-    )?;
-    output::write_atomic(&out.join("history.csv"), &bench::history_csv(&rows)?)?;
+    let set = output::OutputSet::begin(&out)?;
+    set.write("bench.csv", &bench::bench_csv(&rows, system.unknowns())?)?;
+    set.write("history.csv", &bench::history_csv(&rows)?)?;
     let summary = BenchSummary {
         scene: scene.source.display().to_string(),
         overrides: a.scene.set.clone(),
@@ -124,7 +121,7 @@ pub fn run(a: &BenchArgs, quiet: bool) -> Result<()> {
         neumann_bound: 1.0 / (1.0 - rho.estimate),
         assembly_seconds,
     };
-    output::write_atomic(&out.join("bench.json"), &to_json(&summary)?)?;
+    set.write("bench.json", &to_json(&summary)?)?;
     let series = |time: bool| -> Vec<Series> {
         rows.iter()
             .filter(|r| !r.history.is_empty())
@@ -141,7 +138,7 @@ pub fn run(a: &BenchArgs, quiet: bool) -> Result<()> {
             .collect()
     };
     let plotted = log_y_pair(
-        &out.join("convergence"),
+        &set.path("convergence"),
         &["svg", "png"],
         &format!(
             "{} ({} unknowns, ρ(K) ≈ {:.4})",
@@ -158,6 +155,8 @@ pub fn run(a: &BenchArgs, quiet: bool) -> Result<()> {
         &series(false),
         &series(true),
     );
+    // A figure that could not be drawn does not hold back the tables.
+    set.commit()?;
     println!(
         "{} patches ({} unknowns), assembly {:.2} s; ρ(K) ≈ {:.6}{}, 1/(1 − ρ) = {:.2}; tol {:.0e}, {} repeats",
         system.patches(),

@@ -42,6 +42,17 @@ pub struct CompareArgs {
     pub out: Option<PathBuf>,
 }
 
+/// `x` as given on the command line, but in exponent form when plain digits would be long
+/// (`--max-z 1e-300` printed 300 digits).
+fn short(x: f64) -> String {
+    let plain = format!("{x}");
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{x:e}")
+    }
+}
+
 pub fn run(a: &CompareArgs) -> Result<i32> {
     let given = a.frame.as_deref().map(Frame::parse).transpose()?;
     if !(a.max_z.is_finite() && a.max_z > 0.0) {
@@ -52,6 +63,8 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
     }
     if let Some(out) = &a.out {
         super::check_out_dir(out)?;
+        // compare.* are written as a set, which replaces --out whole.
+        output::check_out_not_input(out, &[&a.reference, &a.candidate])?;
     }
     let r = compare::read_table(&a.reference)?;
     let c = compare::read_table(&a.candidate)?;
@@ -91,7 +104,7 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
     println!(
         "matched {} rows (position tolerance {}); mean |I_ref| = {:.6e}",
         cmp.pairs.len(),
-        a.pos_tol,
+        short(a.pos_tol),
         cmp.mean_abs_i
     );
     println!(
@@ -142,10 +155,8 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
         }
     }
     if let Some(out) = &a.out {
-        output::write_atomic(
-            &out.join("compare.csv"),
-            &compare::compare_csv(&r, &c, &cmp, frame)?,
-        )?;
+        let set = output::OutputSet::begin(out)?;
+        set.write("compare.csv", &compare::compare_csv(&r, &c, &cmp, frame)?)?;
         let n = cmp.pairs.len() as f64;
         let mut series: Vec<Series> = (0..4)
             .map(|k| Series {
@@ -169,13 +180,14 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
             });
         }
         plot::line_chart(
-            &out.join("compare"),
+            &set.path("compare"),
             &["svg", "png"],
             &format!("candidate − reference, z by matched row (|z| clipped at {PLOT_CLIP})"),
             "matched row",
             "z = difference / σ",
             &series,
         )?;
+        set.commit()?;
         println!(
             "wrote {}/{{compare.csv, compare.svg, compare.png}}",
             out.display()
@@ -183,10 +195,18 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
     }
     let worst = cmp.max_abs_z();
     if worst > a.max_z {
-        println!("DIFFERENT: max |z| = {worst:.3} > --max-z {}", a.max_z);
+        println!(
+            "DIFFERENT: max |z| = {} > --max-z {}",
+            format!("{worst:.3}"),
+            short(a.max_z)
+        );
         Ok(EXIT_DIFFERENT)
     } else {
-        println!("AGREE: max |z| = {worst:.3} <= --max-z {}", a.max_z);
+        println!(
+            "AGREE: max |z| = {} <= --max-z {}",
+            format!("{worst:.3}"),
+            short(a.max_z)
+        );
         Ok(0)
     }
 }

@@ -215,7 +215,11 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
     let Some(set) = set else {
         return Err(Error::failure("only rank 0 writes the results"));
     };
-    if r.walks < 2 {
+    // A shard of one walk (the last block of a run of 4096·k + 1 walks) has no standard
+    // error of its own, but its tallies are what a merge needs: it is written without
+    // detectors.csv. A whole run of one walk is refused.
+    let one_walk_shard = r.walks < 2 && a.blocks.is_some();
+    if r.walks < 2 && !one_walk_shard {
         // Its standard errors would be infinite, and no infinity is written.
         return Err(Error::input(format!(
             "--walks {}: this run has {} walk, and standard errors need at least 2; nothing is written",
@@ -281,10 +285,13 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
         };
         set.write("blocks.json", &to_json(&rec)?)?;
     }
-    set.write(
-        "detectors.csv",
-        &output::detectors_csv(&scene, &r.irradiance, Some(&r.std_error))?,
-    )?;
+    let se = (!one_walk_shard).then_some(r.std_error.as_slice());
+    if !one_walk_shard {
+        set.write(
+            "detectors.csv",
+            &output::detectors_csv(&scene, &r.irradiance, se)?,
+        )?;
+    }
     set.write("summary.json", &to_json(&summary)?)?;
     println!(
         "{} walks, {} collisions, {} local estimates in {:.2} s ({:.3e} local estimates/s)",
@@ -292,7 +299,7 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
     );
     print!(
         "{}",
-        output::detector_table(&scene, &r.irradiance, Some(&r.std_error), 24)
+        output::detector_table(&scene, &r.irradiance, se, 24)
     );
     super::print_frame(&scene);
     set.commit()?;
@@ -342,10 +349,17 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
             "shard: blocks {}..{} of {total_blocks} (seed {}, --walks {}); merge the shards with `polarad merge`",
             range.start, range.end, a.seed, walks
         );
-        println!(
-            "wrote {}/{{detectors.csv, summary.json, blocks.json}}",
-            out.display()
-        );
+        if one_walk_shard {
+            println!(
+                "note: a shard of 1 walk has no standard error, so no detectors.csv; its tallies are in blocks.json for `polarad merge`"
+            );
+            println!("wrote {}/{{summary.json, blocks.json}}", out.display());
+        } else {
+            println!(
+                "wrote {}/{{detectors.csv, summary.json, blocks.json}}",
+                out.display()
+            );
+        }
     } else {
         println!("wrote {}/{{detectors.csv, summary.json}}", out.display());
     }

@@ -95,16 +95,48 @@ fn load(dir: &Path) -> Result<Input> {
             .map_err(|e| Error::input(format!("{}: blocks.json: {e}", dir.display())))?;
         let indices: Vec<u64> = chunks.iter().map(|b| b.index).collect();
         let walks: u64 = chunks.iter().map(|b| b.tally.count).sum();
-        let sorted = indices.windows(2).all(|w| w[0] < w[1]);
-        let inside = indices.iter().all(|&i| i >= range.start && i < range.end);
-        if walks != summary.walks || !sorted || !inside {
-            return Err(Error::input(format!(
-                "{}: blocks.json does not match summary.json (its blocks hold {walks} walks, the summary {} in blocks {}..{})",
-                dir.display(),
-                summary.walks,
-                range.start,
-                range.end
+        let mismatch = |what: String| {
+            Error::input(format!(
+                "{}: blocks.json does not match summary.json: {what}",
+                dir.display()
+            ))
+        };
+        if let Some(w) = indices.windows(2).find(|w| w[0] >= w[1]) {
+            return Err(mismatch(format!(
+                "its blocks must be listed once each in increasing order, but block {} follows block {}",
+                w[1], w[0]
             )));
+        }
+        if let Some(i) = indices
+            .iter()
+            .find(|&&i| i < range.start || i >= range.end)
+        {
+            return Err(mismatch(format!(
+                "it holds block {i}, outside the summary's blocks {}..{}",
+                range.start, range.end
+            )));
+        }
+        if walks != summary.walks {
+            return Err(mismatch(format!(
+                "its blocks hold {walks} walks, the summary {}",
+                summary.walks
+            )));
+        }
+        // Each block of the range (all but the run's last hold BLOCK_WALKS walks).
+        for b in chunks.iter().filter(|b| b.tally.uniform()) {
+            let full = if b.index + 1 == range.total {
+                range
+                    .run_walks
+                    .saturating_sub(b.index.saturating_mul(mc::BLOCK_WALKS))
+            } else {
+                mc::BLOCK_WALKS
+            };
+            if b.tally.count != full {
+                return Err(mismatch(format!(
+                    "block {} holds {} walks; block {} of a run of {} walks has {full}",
+                    b.index, b.tally.count, b.index, range.run_walks
+                )));
+            }
         }
         (chunks, indices, true)
     } else {
@@ -149,6 +181,9 @@ fn intervals(missing: &[u64]) -> Vec<(u64, u64)> {
 
 pub fn run(a: &MergeArgs) -> Result<()> {
     check_out_dir(&a.out)?;
+    // The output set replaces --out whole: an input there would be lost.
+    let inputs: Vec<&Path> = a.dirs.iter().map(PathBuf::as_path).collect();
+    output::check_out_not_input(&a.out, &inputs)?;
     let inputs: Vec<Input> = a.dirs.iter().map(|d| load(d)).collect::<Result<_>>()?;
     let first = &inputs[0];
     let nd = first.summary.tallies.per_detector.len();

@@ -89,16 +89,11 @@ pub fn check_walks(walks: u64) -> Result<()> {
     Ok(())
 }
 
-/// Refuses an output path that exists and is not a directory (a bad argument, exit 2),
-/// before any work is done.
+/// Refuses, before any work is done, an output path that polarad may not replace (a bad
+/// argument, exit 2): a file, `.` or `/`, a symbolic link to nothing, or a directory that
+/// is neither empty nor marked as polarad's (`polarad::report::output::check_out`).
 pub fn check_out_dir(out: &Path) -> Result<()> {
-    if out.exists() && !out.is_dir() {
-        return Err(Error::input(format!(
-            "--out {}: exists and is not a directory",
-            out.display()
-        )));
-    }
-    Ok(())
+    polarad::report::output::check_out(out)
 }
 
 /// The worker-thread count: at least 1, at most [`MAX_THREADS_PER_CORE`] per core (more

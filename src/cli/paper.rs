@@ -25,13 +25,17 @@ pub struct PaperArgs {
 pub fn run(a: &PaperArgs, quiet: bool) -> Result<()> {
     check_walks(a.walks)?;
     check_out_dir(&a.out)?;
+    let set = polarad::report::output::OutputSet::begin(&a.out)?;
     let opts = paper::PaperOptions {
         scene: a.scene.clone().unwrap_or_else(paper::default_scene),
-        out: a.out.clone(),
+        // Written as a set: into its temporary directory, then swapped in.
+        out: set.dir().to_path_buf(),
         walks: a.walks,
         seed: a.seed,
     };
     let r = paper::run(&opts, &TerminalProgress::new(quiet))?;
+    let tmp = set.dir().to_path_buf();
+    set.commit()?;
     println!(
         "The seed paper's room ({}, {} patches): floor-centre illuminance against the Fresnel fraction a",
         opts.scene.display(),
@@ -40,6 +44,7 @@ pub fn run(a: &PaperArgs, quiet: bool) -> Result<()> {
     print!("{}", paper::table_text(&r.rows));
     println!("finished in {:.1} s; wrote:", r.seconds);
     for f in &r.files {
+        let f = f.strip_prefix(&tmp).map_or(f.clone(), |rel| a.out.join(rel));
         println!("  {}", f.display());
     }
     Ok(())

@@ -346,6 +346,37 @@ pub struct DetectorTally {
     pub count: Option<u64>,
 }
 
+/// Refuses raw sums that no walks can have given (an edited or damaged file): a sum or sum
+/// of squares that is not finite, a negative sum of squares, or one below sum²/count, the
+/// least any `count` real scores with that sum reach (Cauchy–Schwarz). Such sums gave a
+/// standard error of 0 (the variance is clamped at 0), and a merge called them exact.
+/// The slack 1e-9 relative covers the rounding of summing ≤ 2^30 squares in blocks of
+/// [`crate::mc::BLOCK_WALKS`] (each sum carries a relative error of at most about
+/// (4096 + blocks) · 2^-53 ≈ 1e-12).
+pub fn check_sums(what: &str, count: u64, sum: &[f64; 4], sum_sq: &[f64; 4]) -> Result<()> {
+    for k in 0..4 {
+        let (s, s2) = (sum[k], sum_sq[k]);
+        let c = ["I", "Q", "U", "V"][k];
+        if !(s.is_finite() && s2.is_finite()) || s2 < 0.0 {
+            return Err(Error::input(format!(
+                "{what}: component {c} has sum {s} and sum_sq {s2}; sums must be finite and sum_sq >= 0"
+            )));
+        }
+        if count > 0 && s2 < (s * s / count as f64) * (1.0 - 1e-9) {
+            return Err(Error::input(format!(
+                "{what}: component {c} has sum_sq {s2}, below sum²/count = {} for sum {s} over {count} walks, which no walks can give (an edited file?)",
+                s * s / count as f64
+            )));
+        }
+        if count == 0 && (s != 0.0 || s2 != 0.0) {
+            return Err(Error::input(format!(
+                "{what}: component {c} has sums {s}, {s2} from 0 walks"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// The raw tallies of a Monte Carlo run: enough to merge runs and form errors again.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TallyRecord {
@@ -379,6 +410,8 @@ impl TallyRecord {
                     d.detector
                 )));
             }
+            let n = d.count.unwrap_or(self.count).min(self.count);
+            check_sums(&format!("tally row {i}"), n, &d.sum, &d.sum_sq)?;
             t.sum[i] = Stokes::from(d.sum);
             t.sum_sq[i] = Stokes::from(d.sum_sq);
             t.counts[i] = match d.count {
@@ -605,6 +638,15 @@ impl BlockRecord {
                 self.index,
                 self.sum.len()
             )));
+        }
+        for d in 0..detectors {
+            let n = self.counts.as_ref().map_or(self.count, |c| c[d]);
+            check_sums(
+                &format!("block {}, detector {d}", self.index),
+                n,
+                &self.sum[d],
+                &self.sum_sq[d],
+            )?;
         }
         Ok(crate::mc::BlockTally {
             index: self.index,
