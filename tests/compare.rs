@@ -472,10 +472,9 @@ fn brute(r: &compare::Table, c: &compare::Table, tol: f64) -> Vec<(usize, usize)
         let mut best: Option<(f64, usize)> = None;
         for (j, cr) in c.rows.iter().enumerate() {
             let d: f64 = (0..3).map(|k| (rr.pos[k] - cr.pos[k]).powi(2)).sum();
-            if !used[j] && agree(rr.normal, cr.normal) && d <= tol * tol {
-                if best.is_none_or(|(bd, _)| d < bd) {
-                    best = Some((d, j));
-                }
+            let open = !used[j] && agree(rr.normal, cr.normal) && d <= tol * tol;
+            if open && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, j));
             }
         }
         if let Some((_, j)) = best {
@@ -519,16 +518,26 @@ fn rows_are_matched_as_by_every_pair_in_about_linear_work() {
                 None
             };
             rp.push(row(k, p, n));
-            let jitter = if g.next() < 0.5 { 0.0 } else { 0.03 * (g.next() - 0.5) };
+            let jitter = if g.next() < 0.5 {
+                0.0
+            } else {
+                0.03 * (g.next() - 0.5)
+            };
             let q = [p[0] + jitter, p[1], p[2] - jitter];
-            cp.push(row(k, q, n.map(|v| [v[0], v[1], -v[2]]).filter(|_| g.next() < 0.5)));
+            cp.push(row(
+                k,
+                q,
+                n.map(|v| [v[0], v[1], -v[2]]).filter(|_| g.next() < 0.5),
+            ));
         }
         let (r, c) = (table(rp), table(cp));
         let m = compare::match_rows(&r, &c, tol);
         let want = brute(&r, &c, tol);
         assert_eq!(m.pairs, want, "tol {tol}");
         let matched_c: std::collections::BTreeSet<usize> = want.iter().map(|p| p.1).collect();
-        let unmatched: Vec<usize> = (0..c.rows.len()).filter(|j| !matched_c.contains(j)).collect();
+        let unmatched: Vec<usize> = (0..c.rows.len())
+            .filter(|j| !matched_c.contains(j))
+            .collect();
         assert_eq!(m.unmatched_candidate, unmatched);
         assert_eq!(m.pairs.len() + m.unmatched_reference.len(), r.rows.len());
     }

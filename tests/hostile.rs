@@ -588,7 +588,12 @@ fn killed_runs_leave_the_old_set_whole_and_no_litter() {
     assert!(s.status.success(), "{}", stderr(&s));
     assert_eq!(
         names(&out),
-        [".polarad-output", "detectors.csv", "patches.csv", "summary.json"]
+        [
+            ".polarad-output",
+            "detectors.csv",
+            "patches.csv",
+            "summary.json"
+        ]
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -114,7 +114,11 @@ fn user_files_with_polarad_names_are_never_replaced() {
             vec!["-q", "export", ROOM, "--set", SMALL, "--out", s(&mine)],
         ] {
             let o = polarad(&cmd);
-            assert_exit(&o, 2, &format!("{} into a directory holding {name}", cmd[1]));
+            assert_exit(
+                &o,
+                2,
+                &format!("{} into a directory holding {name}", cmd[1]),
+            );
             let e = text(&o.stderr);
             assert!(
                 e.contains(&format!("holds '{name}'")) && e.contains(MARKER),
@@ -139,7 +143,11 @@ fn user_files_with_polarad_names_are_never_replaced() {
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
     let o = mc(&out, "1000", &[]);
     assert_exit(&o, 2, "a result with a file added");
-    assert!(text(&o.stderr).contains("holds 'notes.txt'"), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("holds 'notes.txt'"),
+        "{}",
+        text(&o.stderr)
+    );
     std::fs::remove_file(out.join("notes.txt")).unwrap();
     let before = read(&out.join("summary.json"));
     std::fs::write(out.join("detectors.csv"), "my own numbers\n").unwrap();
@@ -175,7 +183,11 @@ fn a_symlinked_out_is_followed_and_kept() {
     assert_exit(&mc(&target, "1000", &[]), 0, "mc into the target");
     let old = read(&target.join("summary.json"));
     std::os::unix::fs::symlink(&target, &link).unwrap();
-    assert_exit(&mc(&link, "2000", &["--seed", "5"]), 0, "mc through the link");
+    assert_exit(
+        &mc(&link, "2000", &["--seed", "5"]),
+        0,
+        "mc through the link",
+    );
     assert!(std::fs::symlink_metadata(&link)
         .unwrap()
         .file_type()
@@ -191,14 +203,22 @@ fn a_symlinked_out_is_followed_and_kept() {
     std::fs::write(user.join("summary.json"), "mine").unwrap();
     let ulink = d.join("ulink");
     std::os::unix::fs::symlink(&user, &ulink).unwrap();
-    assert_exit(&mc(&ulink, "1000", &[]), 2, "mc through a link to a user directory");
+    assert_exit(
+        &mc(&ulink, "1000", &[]),
+        2,
+        "mc through a link to a user directory",
+    );
     assert_eq!(read(&user.join("summary.json")), "mine");
     // To nothing: refused, nothing made.
     let dangling = d.join("dangling");
     std::os::unix::fs::symlink(d.join("nowhere"), &dangling).unwrap();
     let o = mc(&dangling, "1000", &[]);
     assert_exit(&o, 2, "mc through a dangling link");
-    assert!(text(&o.stderr).contains("symbolic link"), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("symbolic link"),
+        "{}",
+        text(&o.stderr)
+    );
     assert!(!d.join("nowhere").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -227,12 +247,24 @@ fn compare_writes_a_set_and_never_over_user_files_or_its_inputs() {
     for out in [&a, &b] {
         let o = polarad(&["compare", s(&a), s(&b), "--out", s(out)]);
         assert_exit(&o, 2, "compare --out one of its inputs");
-        assert!(text(&o.stderr).contains("is the input"), "{}", text(&o.stderr));
+        assert!(
+            text(&o.stderr).contains("is the input"),
+            "{}",
+            text(&o.stderr)
+        );
     }
     assert_eq!(read(&a.join("detectors.csv")), before);
 
     let out = d.join("cmp");
-    let o = polarad(&["compare", s(&a), s(&b), "--out", s(&out), "--max-z", "1e-300"]);
+    let o = polarad(&[
+        "compare",
+        s(&a),
+        s(&b),
+        "--out",
+        s(&out),
+        "--max-z",
+        "1e-300",
+    ]);
     assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
     assert_eq!(
         names(&out),
@@ -261,7 +293,11 @@ fn merge_never_writes_over_an_input() {
     for out in [s(&a), other.as_str()] {
         let o = polarad(&["-q", "merge", s(&a), s(&s2), "--out", out]);
         assert_exit(&o, 2, "merge --out an input");
-        assert!(text(&o.stderr).contains("is the input"), "{}", text(&o.stderr));
+        assert!(
+            text(&o.stderr).contains("is the input"),
+            "{}",
+            text(&o.stderr)
+        );
     }
     assert_eq!(read(&a.join("blocks.json")), blocks);
     let o = polarad(&["-q", "merge", s(&a), s(&s2), "--out", s(&d.join("m"))]);
@@ -280,7 +316,11 @@ fn merge_names_what_is_wrong_and_takes_one_walk_shards() {
     assert_exit(&mc(&s0, "4097", &["--blocks", "0..1"]), 0, "shard 0..1");
     let o = mc(&s1, "4097", &["--blocks", "1..2"]);
     assert_exit(&o, 0, "a shard of one walk");
-    assert!(text(&o.stdout).contains("no detectors.csv"), "{}", text(&o.stdout));
+    assert!(
+        text(&o.stdout).contains("no detectors.csv"),
+        "{}",
+        text(&o.stdout)
+    );
     assert_eq!(names(&s1), [MARKER, "blocks.json", "summary.json"]);
     assert_exit(&mc(&full, "4097", &[]), 0, "the whole run");
     let m = d.join("m");
@@ -299,12 +339,18 @@ fn merge_names_what_is_wrong_and_takes_one_walk_shards() {
         std::fs::copy(s0.join(f), bad.join(f)).unwrap();
     }
     let blocks = read(&s0.join("blocks.json"));
-    std::fs::write(bad.join("blocks.json"), blocks.replace("\"index\": 0", "\"index\": 1"))
-        .unwrap();
+    std::fs::write(
+        bad.join("blocks.json"),
+        blocks.replace("\"index\": 0", "\"index\": 1"),
+    )
+    .unwrap();
     let o = polarad(&["-q", "merge", s(&bad), s(&s1), "--out", s(&d.join("x"))]);
     assert_exit(&o, 2, "an edited block index");
     let e = text(&o.stderr);
-    assert!(e.contains("block 1, outside the summary's blocks 0..1"), "{e}");
+    assert!(
+        e.contains("block 1, outside the summary's blocks 0..1"),
+        "{e}"
+    );
 
     // A negative sum of squares.
     let mut rec: BlocksRecord = from_json(&s0.join("blocks.json")).unwrap();
@@ -317,7 +363,10 @@ fn merge_names_what_is_wrong_and_takes_one_walk_shards() {
     let o = polarad(&["-q", "merge", s(&bad), s(&s1), "--out", s(&d.join("x"))]);
     assert_exit(&o, 2, "a negative sum_sq");
     let e = text(&o.stderr);
-    assert!(e.contains("block 0, detector 3") && e.contains("sum_sq"), "{e}");
+    assert!(
+        e.contains("block 0, detector 3") && e.contains("sum_sq"),
+        "{e}"
+    );
     assert!(!d.join("x").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -393,8 +442,11 @@ fn a_lock_is_taken_over_only_from_a_run_known_to_be_dead() {
     drop(held);
 
     // A run on another machine (another boot id): never taken over; the message says how.
-    std::fs::write(&lock, lock_text("node7", "00000000-0000-0000-0000-000000000000", 12))
-        .unwrap();
+    std::fs::write(
+        &lock,
+        lock_text("node7", "00000000-0000-0000-0000-000000000000", 12),
+    )
+    .unwrap();
     let o = mc(&out, "1000", &[]);
     assert_exit(&o, 1, "mc while a run of another machine holds the lock");
     let e = text(&o.stderr);
@@ -500,7 +552,10 @@ fn sighup_cleans_up_and_nohup_is_respected() {
     wait_for(&d.join(".out.lock"), &mut child);
     unsafe { libc::kill(child.id() as i32, libc::SIGHUP) };
     std::thread::sleep(Duration::from_millis(300));
-    assert!(child.try_wait().unwrap().is_none(), "an ignored SIGHUP ended the run");
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "an ignored SIGHUP ended the run"
+    );
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
     child.wait().unwrap();
     assert_eq!(names(&d), ["out"]);

@@ -297,10 +297,7 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
         "{} walks, {} collisions, {} local estimates in {:.2} s ({:.3e} local estimates/s)",
         r.walks, r.collisions, r.local_estimates, r.seconds, summary.local_estimates_per_second
     );
-    print!(
-        "{}",
-        output::detector_table(&scene, &r.irradiance, se, 24)
-    );
+    print!("{}", output::detector_table(&scene, &r.irradiance, se, 24));
     super::print_frame(&scene);
     set.commit()?;
     if let Some(o) = &outcome {

@@ -107,10 +107,7 @@ fn load(dir: &Path) -> Result<Input> {
                 w[1], w[0]
             )));
         }
-        if let Some(i) = indices
-            .iter()
-            .find(|&&i| i < range.start || i >= range.end)
-        {
+        if let Some(i) = indices.iter().find(|&&i| i < range.start || i >= range.end) {
             return Err(mismatch(format!(
                 "it holds block {i}, outside the summary's blocks {}..{}",
                 range.start, range.end

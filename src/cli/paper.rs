@@ -44,7 +44,9 @@ pub fn run(a: &PaperArgs, quiet: bool) -> Result<()> {
     print!("{}", paper::table_text(&r.rows));
     println!("finished in {:.1} s; wrote:", r.seconds);
     for f in &r.files {
-        let f = f.strip_prefix(&tmp).map_or(f.clone(), |rel| a.out.join(rel));
+        let f = f
+            .strip_prefix(&tmp)
+            .map_or(f.clone(), |rel| a.out.join(rel));
         println!("  {}", f.display());
     }
     Ok(())

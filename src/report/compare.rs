@@ -605,9 +605,8 @@ pub fn match_rows(r: &Table, c: &Table, pos_tol: f64) -> Matching {
                             }
                             tests += 1;
                             let d = dist2(rr.pos, cr.pos);
-                            let better = best.is_none_or(|(bd, bj)| {
-                                d.total_cmp(&bd).then(j.cmp(&bj)).is_lt()
-                            });
+                            let better = best
+                                .is_none_or(|(bd, bj)| d.total_cmp(&bd).then(j.cmp(&bj)).is_lt());
                             if d <= tol2 && better {
                                 best = Some((d, j));
                             }

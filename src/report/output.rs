@@ -343,7 +343,10 @@ fn resolve(out: &Path, create: bool) -> Result<PathBuf> {
         Ok(p) => Ok(p.join(name)),
         // No parent yet: nothing there to check.
         Err(_) if !create => Ok(out.to_path_buf()),
-        Err(e) => Err(Error::io(parent, format!("cannot resolve the directory: {e}"))),
+        Err(e) => Err(Error::io(
+            parent,
+            format!("cannot resolve the directory: {e}"),
+        )),
     }
 }
 
