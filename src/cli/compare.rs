@@ -196,17 +196,12 @@ pub fn run(a: &CompareArgs) -> Result<i32> {
     let worst = cmp.max_abs_z();
     if worst > a.max_z {
         println!(
-            "DIFFERENT: max |z| = {} > --max-z {}",
-            format!("{worst:.3}"),
+            "DIFFERENT: max |z| = {worst:.3} > --max-z {}",
             short(a.max_z)
         );
         Ok(EXIT_DIFFERENT)
     } else {
-        println!(
-            "AGREE: max |z| = {} <= --max-z {}",
-            format!("{worst:.3}"),
-            short(a.max_z)
-        );
+        println!("AGREE: max |z| = {worst:.3} <= --max-z {}", short(a.max_z));
         Ok(0)
     }
 }

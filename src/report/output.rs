@@ -668,6 +668,18 @@ enum Verdict {
     Held(String),
 }
 
+/// Removes the stale lock at `path` if it is still the file judged (`held`), not one
+/// another run has put there since.
+fn remove_judged(path: &Path, held: &Option<std::fs::File>) {
+    use std::os::unix::fs::MetadataExt;
+    let Some(f) = held else { return };
+    if let (Ok(a), Ok(b)) = (f.metadata(), std::fs::symlink_metadata(path)) {
+        if a.ino() == b.ino() && a.dev() == b.dev() {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
 impl Lock {
     fn acquire(shown: &Path, path: &Path) -> Result<Lock> {
         let me = Owner::me();
@@ -679,6 +691,10 @@ impl Lock {
                 format!("cannot take the lock of --out {}: {e}", shown.display()),
             )
         };
+        // The stale lock judged, kept open (and flocked) until this run's lock is in
+        // place: a run judging it at the same time then finds it held, or finds another
+        // file at the path and leaves that alone.
+        let mut held: Option<std::fs::File> = None;
         for attempt in 0..2 {
             let file = std::fs::File::create(&private).map_err(io)?;
             let res = (&file).write_all(text.as_bytes());
@@ -697,10 +713,8 @@ impl Lock {
                     })
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    match Self::judge(shown, path, &me) {
-                        Verdict::Stale if attempt == 0 => {
-                            let _ = std::fs::remove_file(path);
-                        }
+                    match Self::judge(shown, path, &me, &mut held) {
+                        Verdict::Stale if attempt == 0 => remove_judged(path, &held),
                         Verdict::Stale => {
                             return Err(Error::failure(format!(
                                 "--out {}: another polarad run took the lock {} just now; wait for it or choose another --out",
@@ -732,10 +746,8 @@ impl Lock {
                             });
                         }
                         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                            match Self::judge(shown, path, &me) {
-                                Verdict::Stale if attempt == 0 => {
-                                    let _ = std::fs::remove_file(path);
-                                }
+                            match Self::judge(shown, path, &me, &mut held) {
+                                Verdict::Stale if attempt == 0 => remove_judged(path, &held),
                                 Verdict::Stale => {
                                     return Err(Error::failure(format!(
                                         "--out {}: another polarad run took the lock {} just now; wait for it or choose another --out",
@@ -754,8 +766,9 @@ impl Lock {
         unreachable!("the loop returns on its second pass")
     }
 
-    /// Whether the lock at `path` can be known to be left by a dead run.
-    fn judge(shown: &Path, path: &Path, me: &Owner) -> Verdict {
+    /// Whether the lock at `path` can be known to be left by a dead run; the file read is
+    /// left open in `held` (flocked when that told it was dead).
+    fn judge(shown: &Path, path: &Path, me: &Owner, held: &mut Option<std::fs::File>) -> Verdict {
         use std::io::Read;
         let mut text = String::new();
         let file = match std::fs::File::open(path) {
@@ -772,6 +785,7 @@ impl Lock {
         };
         let _ = (&file).take(4096).read_to_string(&mut text);
         let free = try_flock(&file);
+        *held = Some(file);
         let remove = format!(
             "if you know that no polarad run is writing to {}, remove {}",
             shown.display(),
