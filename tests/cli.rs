@@ -480,12 +480,12 @@ fn solve_hierarchical_depth_flags() {
             "--clusters must be auto, on or off, got \"maybe\"",
         ),
         (
-            vec!["--clusters", "on"],
+            vec!["--method", "dense", "--clusters", "on"],
             2,
             "--clusters applies only to --method hierarchical",
         ),
         (
-            vec!["--min-depth", "2"],
+            vec!["--method", "dense", "--min-depth", "2"],
             2,
             "apply only to --method hierarchical",
         ),
@@ -495,7 +495,7 @@ fn solve_hierarchical_depth_flags() {
             "--importance must be a finite number >= 0, got -1",
         ),
         (
-            vec!["--importance", "8"],
+            vec!["--method", "dense", "--importance", "8"],
             2,
             "--importance applies only to --method hierarchical",
         ),
