@@ -11,30 +11,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{assert_exit, polarad};
+
 const ROOM: &str = "scenes/paper_room.toml";
 const SMALL: &str = "mesh.divisions=2";
 const MARKER: &str = ".polarad-output";
 
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary")
-}
-
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
-}
-
-fn assert_exit(o: &Output, code: i32, what: &str) {
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
-        text(&o.stdout),
-        text(&o.stderr)
-    );
 }
 
 fn scratch(tag: &str) -> PathBuf {

@@ -7,9 +7,9 @@ use polarad::radiosity::solvers::SolverKind;
 use polarad::radiosity::Options;
 use polarad::scene::Scene;
 use std::path::Path;
-use std::process::Command;
 
 mod common;
+use common::polarad;
 
 fn opts() -> Options {
     Options {
@@ -102,14 +102,6 @@ fn a_time_limit_ends_the_walk_with_the_levels_it_has() {
     assert!(!t.reached());
     assert_eq!(t.levels.len(), 2);
     assert!(t.worst.relative > 1e-9);
-}
-
-fn polarad(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
 }
 
 /// The command line: --target-err implies the hierarchical method and records what it

@@ -713,17 +713,7 @@ impl Lock {
                     })
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    match Self::judge(shown, path, &me, &mut held) {
-                        Verdict::Stale if attempt == 0 => remove_judged(path, &held),
-                        Verdict::Stale => {
-                            return Err(Error::failure(format!(
-                                "--out {}: another polarad run took the lock {} just now; wait for it or choose another --out",
-                                shown.display(),
-                                path.display()
-                            )))
-                        }
-                        Verdict::Held(msg) => return Err(Error::failure(msg)),
-                    }
+                    Self::clear_stale(shown, path, &me, &mut held, attempt)?
                 }
                 // No hard links here (some network or FUSE file systems): an exclusive
                 // create, then the content (a reader in between finds it incomplete and
@@ -746,17 +736,7 @@ impl Lock {
                             });
                         }
                         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                            match Self::judge(shown, path, &me, &mut held) {
-                                Verdict::Stale if attempt == 0 => remove_judged(path, &held),
-                                Verdict::Stale => {
-                                    return Err(Error::failure(format!(
-                                        "--out {}: another polarad run took the lock {} just now; wait for it or choose another --out",
-                                        shown.display(),
-                                        path.display()
-                                    )))
-                                }
-                                Verdict::Held(msg) => return Err(Error::failure(msg)),
-                            }
+                            Self::clear_stale(shown, path, &me, &mut held, attempt)?
                         }
                         Err(e) => return Err(io(e)),
                     }
@@ -764,6 +744,29 @@ impl Lock {
             }
         }
         unreachable!("the loop returns on its second pass")
+    }
+
+    /// The lock at `path` exists: removes it if it is judged stale on the first attempt
+    /// (the caller tries again); otherwise the refusal.
+    fn clear_stale(
+        shown: &Path,
+        path: &Path,
+        me: &Owner,
+        held: &mut Option<std::fs::File>,
+        attempt: usize,
+    ) -> Result<()> {
+        match Self::judge(shown, path, me, held) {
+            Verdict::Stale if attempt == 0 => {
+                remove_judged(path, held);
+                Ok(())
+            }
+            Verdict::Stale => Err(Error::failure(format!(
+                "--out {}: another polarad run took the lock {} just now; wait for it or choose another --out",
+                shown.display(),
+                path.display()
+            ))),
+            Verdict::Held(msg) => Err(Error::failure(msg)),
+        }
     }
 
     /// Whether the lock at `path` can be known to be left by a dead run; the file read is

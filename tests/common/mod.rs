@@ -83,3 +83,23 @@ pub fn glowing_wall_exact(position: glam::DVec3, normal: glam::DVec3) -> f64 {
     ];
     lambert_polygon(position, normal, &v)
 }
+
+/// Runs the `polarad` binary of this build from the repository root.
+pub fn polarad(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_polarad"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("cannot run the polarad binary")
+}
+
+/// Asserts the exit code of a run, showing its stdout and stderr when it differs.
+pub fn assert_exit(o: &std::process::Output, code: i32, what: &str) {
+    assert_eq!(
+        o.status.code(),
+        Some(code),
+        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
