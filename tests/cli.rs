@@ -621,3 +621,29 @@ fn the_default_method_is_chosen_for_the_scene() {
     assert_eq!(method, "dense");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The memory guard reads the address-space limit (`ulimit -v`), not only MemAvailable:
+/// a dense solve whose matrix (3.5 GiB at 30 divisions) exceeds the limit is refused with
+/// the memory message and exit 1, where it used to abort in the allocator (SIGABRT,
+/// exit 134) on a machine with enough MemAvailable.
+#[test]
+fn a_dense_solve_over_the_address_space_limit_is_refused_not_aborted() {
+    let out = std::env::temp_dir().join(format!("polarad-ulimit-{}", std::process::id()));
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 2500000 && exec {} solve scenes/paper_room.toml --method dense --set mesh.divisions=30 -q --out {}",
+            env!("CARGO_BIN_EXE_polarad"),
+            out.display()
+        ))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_exit(&o, 1, "solve under ulimit -v");
+    let err = stderr(&o);
+    assert!(
+        err.contains("needs 3.48 GiB") && err.contains("allowed"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}

@@ -73,13 +73,7 @@ pub struct Solution {
     pub integration: Work,
 }
 
-/// MemAvailable from /proc/meminfo, in bytes.
-pub fn available_memory() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
+pub use crate::scene::limits::available_memory;
 
 fn gib(b: u64) -> f64 {
     b as f64 / (1u64 << 30) as f64

@@ -51,15 +51,66 @@ pub const MAX_FLUX: f64 = 1e100;
 /// Index of refraction of a material that gives none.
 pub const DEFAULT_IOR: f64 = 1.5;
 
-/// MemAvailable from /proc/meminfo, in bytes (None where there is no /proc).
+/// The memory this process may still take, in bytes: the least of MemAvailable
+/// (/proc/meminfo), the address-space limit (RLIMIT_AS, `ulimit -v`) less the address
+/// space already mapped (VmSize), the data-segment limit (RLIMIT_DATA) less VmData, and
+/// a cgroup v2 limit (memory.max) less its usage (memory.current). None where none of them
+/// is known. Under `ulimit -v` a dense solve that MemAvailable alone would allow aborted
+/// in the allocator (SIGABRT) instead of being refused.
 pub fn available_memory() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    [
+        mem_available(),
+        rlimit_headroom(libc::RLIMIT_AS, "VmSize:"),
+        rlimit_headroom(libc::RLIMIT_DATA, "VmData:"),
+        cgroup_headroom(),
+    ]
+    .into_iter()
+    .flatten()
+    .min()
+}
+
+/// The value of a "Key:   N kB" line of a /proc file, in bytes.
+fn proc_kb(file: &str, key: &str) -> Option<u64> {
+    let s = std::fs::read_to_string(file).ok()?;
+    let line = s.lines().find(|l| l.starts_with(key))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb.saturating_mul(1024))
 }
 
-/// The memory a scene may use for its patches and detectors: 80 % of MemAvailable.
+fn mem_available() -> Option<u64> {
+    proc_kb("/proc/meminfo", "MemAvailable:")
+}
+
+/// A resource limit's soft value less what the process uses of it (None: unlimited).
+fn rlimit_headroom(resource: libc::__rlimit_resource_t, used_key: &str) -> Option<u64> {
+    let mut r = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes the struct it is given and nothing else.
+    if unsafe { libc::getrlimit(resource, &mut r) } != 0 || r.rlim_cur == libc::RLIM_INFINITY {
+        return None;
+    }
+    let used = proc_kb("/proc/self/status", used_key).unwrap_or(0);
+    Some((r.rlim_cur as u64).saturating_sub(used))
+}
+
+/// The cgroup v2 memory limit of this process less its usage (None: no limit).
+fn cgroup_headroom() -> Option<u64> {
+    let cg = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let path = cg.lines().find_map(|l| l.strip_prefix("0::"))?;
+    let dir = std::path::Path::new("/sys/fs/cgroup").join(path.trim_start_matches('/'));
+    let max = std::fs::read_to_string(dir.join("memory.max")).ok()?;
+    let max: u64 = max.trim().parse().ok()?; // "max": no limit
+    let current: u64 = std::fs::read_to_string(dir.join("memory.current"))
+        .ok()
+        .and_then(|c| c.trim().parse().ok())
+        .unwrap_or(0);
+    Some(max.saturating_sub(current))
+}
+
+/// The memory a scene may use for its patches and detectors: 80 % of what the process
+/// may still take ([`available_memory`]).
 pub fn memory_allowed() -> u64 {
     available_memory().map_or(u64::MAX, |a| a / 10 * 8)
 }

@@ -175,7 +175,7 @@ impl Builder<'_> {
             return self.err(
                 span,
                 format!(
-                    "detector set '{name}': the scene's {total} detector points need {:.2} GiB, more than the {:.2} GiB allowed (80 % of MemAvailable)",
+                    "detector set '{name}': the scene's {total} detector points need {:.2} GiB, more than the {:.2} GiB allowed (80 % of what this process may take: MemAvailable, ulimit -v, the cgroup limit)",
                     need as f64 / (1u64 << 30) as f64,
                     allowed as f64 / (1u64 << 30) as f64
                 ),

@@ -224,7 +224,7 @@ impl Builder<'_> {
             return self.err(
                 big.cut_span.clone(),
                 format!(
-                    "the scene's {total} patches need {:.2} GiB to build, more than the {:.2} GiB allowed (80 % of MemAvailable); cut surface '{}' ({} patches) more coarsely",
+                    "the scene's {total} patches need {:.2} GiB to build, more than the {:.2} GiB allowed (80 % of what this process may take: MemAvailable, ulimit -v, the cgroup limit); cut surface '{}' ({} patches) more coarsely",
                     gib(need),
                     gib(allowed),
                     big.surface.name,
