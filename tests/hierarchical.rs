@@ -553,7 +553,7 @@ fn cli_writes_the_three_files_and_refuses_bad_values() {
         vec!["--method", "sparse"],
         vec!["--method", "hierarchical", "--eps", "0"],
         vec!["--method", "hierarchical", "--eps", "nan"],
-        vec!["--eps", "1e-3"],
+        vec!["--method", "dense", "--eps", "1e-3"],
         vec!["--method", "hierarchical", "--solver", "lu"],
     ] {
         let o = std::process::Command::new(exe)
