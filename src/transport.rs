@@ -23,8 +23,8 @@
 //! the sources (eq. 38–39: Pᵀ_{n+1} = (ρ R)ᵀ Pᵀ_n). Nothing outside this file forms k, the
 //! cosines or ρ·R.
 
-use crate::optics::frames::meridian_rotation_with;
 pub use crate::optics::frames::DetectorFrame;
+use crate::optics::frames::{meridian_rotation_at_pole, meridian_rotation_off_pole};
 use crate::optics::material::Material;
 use crate::optics::stokes::{Mueller, Rotator, Stokes};
 pub use crate::optics::Polarization;
@@ -202,7 +202,7 @@ pub fn polygon_kernel_integral(
 /// The link from `src` to `recv`, or None when either lies behind the other (k = 0).
 #[inline]
 pub fn link(recv: &SurfacePoint, src: &SurfacePoint) -> Option<Link> {
-    link_into(recv, recv.normal, recv.tangent, src)
+    link_into(recv, &recv.normal, &recv.tangent, src)
 }
 
 /// The link from `src` into a detector at `det` that measures in `frame`: the kernel and
@@ -219,21 +219,46 @@ pub fn detector_link(
     frame: &DetectorFrame,
     src: &SurfacePoint,
 ) -> Option<Link> {
-    link_into(det, frame.pole, frame.tangent, src)
+    link_into(det, &frame.pole, &frame.tangent, src)
 }
 
 /// [`link`] with the receiving end's frame given by (`pole`, `tangent`) in place of its
 /// (normal, tangent).
 #[inline(always)]
-fn link_into(recv: &SurfacePoint, pole: DVec3, tangent: DVec3, src: &SurfacePoint) -> Option<Link> {
+fn link_into(
+    recv: &SurfacePoint,
+    pole: &DVec3,
+    tangent: &DVec3,
+    src: &SurfacePoint,
+) -> Option<Link> {
     let e = ends(recv, src)?;
     let (kernel, cos_incidence, len) = e.kernel_cos_len();
+    // Exit frame at r' → incidence frame at r (eq. 8), or a detector's frame (eq. 47).
+    let rotation = match meridian_rotation_off_pole(src.normal, *pole, e.d, e.r2, len) {
+        Some(r) => r,
+        None => rotation_at_pole(recv, pole, tangent, src),
+    };
     Some(Link {
         kernel,
         cos_incidence,
-        // Exit frame at r' → incidence frame at r (eq. 8), or a detector's frame (eq. 47).
-        rotation: meridian_rotation_with(src.normal, src.tangent, pole, tangent, e.d, e.r2, len),
+        rotation,
     })
+}
+
+/// The tangent fallback of [`link_into`] (d along a normal, eq. 4), from the ends
+/// themselves: d and |d| are formed again exactly as [`ends`] forms them, so that the
+/// hot path keeps its vectors in registers (nothing of it is spilled for this call).
+#[cold]
+#[inline(never)]
+fn rotation_at_pole(
+    recv: &SurfacePoint,
+    pole: &DVec3,
+    tangent: &DVec3,
+    src: &SurfacePoint,
+) -> Rotator {
+    let d = recv.position - src.position;
+    let len = d.length_squared().sqrt();
+    meridian_rotation_at_pole(src.normal, src.tangent, *pole, *tangent, d, len)
 }
 
 /// ρ_r(θi)·R(φ) (Forward) or its transpose (Adjoint): what a surface of `material` makes
@@ -315,6 +340,19 @@ pub fn detector_block(polarization: Polarization, direction: Direction, link: &L
         (Polarization::Scalar, _) => crate::optics::stokes::e11(),
         (Polarization::Polarized, Direction::Forward) => link.rotation.matrix(),
         (Polarization::Polarized, Direction::Adjoint) => link.rotation.matrix().transpose(),
+    }
+}
+
+/// [`detector_response`] of a Stokes radiosity S without linear polarization (Q = U = 0,
+/// as all light is in a walk that has met only depolarizing surfaces), which R(φ) leaves
+/// alone: only the kernel `k` (of [`kernel`]) is needed, no frames. The same bits as
+/// [`detector_response`] once added to a tally that starts at +0: R(φ) would give ±0 in
+/// Q and U, and adding ±0 to a sum that starts at +0 changes no bit.
+#[inline]
+pub fn detector_response_no_linear(polarization: Polarization, k: f64, s: &Stokes) -> Stokes {
+    match polarization {
+        Polarization::Scalar => Stokes::new(s[0] * k, 0.0, 0.0, 0.0),
+        Polarization::Polarized => Stokes::new(s[0] * k, 0.0, 0.0, s[3] * k),
     }
 }
 

@@ -46,8 +46,8 @@ use crate::optics::stokes::Stokes;
 use crate::progress::{check_cancelled, Progress, Silent};
 use crate::scene::Scene;
 use crate::transport::{
-    detector_block, detector_link, detector_response, link, reflection_block, DetectorFrame,
-    Direction, Polarization, SurfacePoint,
+    detector_block, detector_link, detector_response, detector_response_no_linear, kernel, link,
+    reflection_block, DetectorFrame, Direction, Polarization, SurfacePoint,
 };
 use glam::DVec3;
 use rand::Rng;
@@ -665,6 +665,9 @@ impl<'a> Ctx<'a> {
             Some(l) => &self.near_of_lum[l],
             None => &[],
         };
+        // Light without linear polarization (every walk at a = 0, every start point of
+        // an unpolarized source) needs no frame rotation.
+        let no_linear = self.polarization.is_scalar() || (q[1] == 0.0 && q[2] == 0.0);
         for &(d, clear) in seen {
             if !near.is_empty() && near.binary_search(&d).is_ok() {
                 continue;
@@ -673,7 +676,18 @@ impl<'a> Ctx<'a> {
             if self.near2 > 0.0 && det.position.distance_squared(src.position) < self.near2 {
                 continue; // the adjoint walks' share (combined estimator)
             }
-            if let Some(l) = detector_link(det, &self.frames[d as usize], src) {
+            if no_linear {
+                // R(φ) leaves Q = U = 0 alone: the kernel alone, no frames (same bits).
+                if let Some((k, _)) = kernel(det, src) {
+                    if clear
+                        || self
+                            .geom
+                            .visible(det.position, det.on, src.position, src.on)
+                    {
+                        acc[d as usize] += detector_response_no_linear(self.polarization, k, q);
+                    }
+                }
+            } else if let Some(l) = detector_link(det, &self.frames[d as usize], src) {
                 if !clear
                     && !self
                         .geom

@@ -74,16 +74,32 @@ pub fn meridian_rotation_with(
     dd: f64,
     len: f64,
 ) -> Rotator {
+    match meridian_rotation_off_pole(n1, n2, d, dd, len) {
+        Some(r) => r,
+        None => meridian_rotation_at_pole(n1, t1, n2, t2, d, len),
+    }
+}
+
+/// [`meridian_rotation_with`] where neither normal is along d, None where one is (then
+/// [`meridian_rotation_at_pole`] gives the rotation). Split from the tangent fallback so
+/// that a caller's hot path holds no more than the normals and d: with the fallback
+/// inlined beside it (as a closure capturing the six vectors by reference) every link
+/// stored the vectors to the stack and read them back at another width, a
+/// store-forwarding stall per link that doubled the cost of a forward local estimate on
+/// the paper room, although the fallback itself hardly ever runs.
+#[inline(always)]
+pub fn meridian_rotation_off_pole(
+    n1: DVec3,
+    n2: DVec3,
+    d: DVec3,
+    dd: f64,
+    len: f64,
+) -> Option<Rotator> {
     let lim = DEGENERATE_CROSS * DEGENERATE_CROSS * dd;
     let c1 = n1.cross(d);
     let c2 = n2.cross(d);
-    let fallback = || {
-        // A direction along a normal: the tangent fallback.
-        let dir = d / len;
-        rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir)
-    };
     if c1.length_squared() < lim || c2.length_squared() < lim {
-        return fallback();
+        return None;
     }
     // c ∝ s1·s2 and s ∝ (s1 × s2)·d̂, both from the cross products (eq. 8 without its
     // cancellation); c² + s² = |c1|²|c2|² > 0 here. Both are scaled by |d| (c·|d| and
@@ -92,13 +108,29 @@ pub fn meridian_rotation_with(
     let s = c1.cross(c2).dot(d);
     let n = c * c + s * s;
     if !(n > 0.0 && n.is_finite()) {
-        return fallback();
+        return None;
     }
     let inv = 1.0 / n;
-    Rotator {
+    Some(Rotator {
         cos2: (c * c - s * s) * inv,
         sin2: 2.0 * c * s * inv,
-    }
+    })
+}
+
+/// The tangent fallback of [`meridian_rotation_with`] (eq. 4): d along a normal, where
+/// the meridian plane is undefined. Out of line: it hardly ever runs.
+#[cold]
+#[inline(never)]
+pub fn meridian_rotation_at_pole(
+    n1: DVec3,
+    t1: DVec3,
+    n2: DVec3,
+    t2: DVec3,
+    d: DVec3,
+    len: f64,
+) -> Rotator {
+    let dir = d / len;
+    rotation_between(meridian_s(n1, dir, t1), meridian_s(n2, dir, t2), dir)
 }
 
 /// The Stokes reference convention of the detectors (docs/model.md §2, "Detector
