@@ -7,6 +7,13 @@
 //! stratified first segments of eq. 54 and one continued path) and surface vertices/s
 //! (printed first from one longer run, wall clock and per CPU second; criterion then
 //! times detector-walks).
+//! `kernel_ratio`: the forward local estimate's throughput as a ratio to a fixed plain
+//! loop compiled in this bench (`reference_estimates`: the kernel of eq. 20 and the
+//! rotation of eq. 8 of fixed point pairs added into a tally, no polarad code), both
+//! timed in this process at one thread, best of several interleaved runs: local
+//! estimates/s of `mc::run` on the paper room (a = 0 and 0.6) divided by pairs/s of the
+//! loop. The machine's speed cancels, so the ratio can be compared across machines
+//! and commits (higher is faster).
 //! `visible`: the cost of one visibility test `Geometry::visible` in
 //! scenes/furniture_room.toml (16 parts, BVH traversal), between fixed random points on
 //! the floor, walls, furniture and the ceiling panel.
@@ -170,5 +177,122 @@ fn visible(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench, adjoint_paths, visible);
+/// Fixed pseudo-random (node, detector) pairs of the reference loop: nodes on the four
+/// walls and the ceiling of a unit box, detectors on its floor facing up, as in the
+/// paper room (a splitmix-style generator: the same pairs on every machine).
+struct RefPairs {
+    nodes: Vec<[f64; 6]>,
+    dets: Vec<[f64; 3]>,
+}
+
+impl RefPairs {
+    fn new(nodes: usize, dets: usize) -> Self {
+        let mut z = 0x9E37_79B9_7F4A_7C15u64;
+        let mut u = move || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((x ^ (x >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let nodes = (0..nodes)
+            .map(|i| {
+                let (a, b) = (u(), u());
+                match i % 5 {
+                    0 => [0.0, a, b, 1.0, 0.0, 0.0],
+                    1 => [1.0, a, b, -1.0, 0.0, 0.0],
+                    2 => [a, 0.0, b, 0.0, 1.0, 0.0],
+                    3 => [a, 1.0, b, 0.0, -1.0, 0.0],
+                    _ => [a, b, 1.0, 0.0, 0.0, -1.0],
+                }
+            })
+            .collect();
+        let dets = (0..dets).map(|_| [u(), u(), 0.0]).collect();
+        RefPairs { nodes, dets }
+    }
+}
+
+/// The reference: for every (node, detector) pair, k = cos·cos / (π r⁴) and the
+/// cos 2φ, sin 2φ of the frame rotation from the two cross products (eq. 8), the
+/// rotated Stokes vector (1, 0.1, 0.05, 0) times k added into the detector's tally.
+/// Plain f64 arithmetic on arrays, nothing of polarad: its speed is the machine's.
+/// Returns the pairs evaluated.
+fn reference_estimates(p: &RefPairs, acc: &mut [[f64; 4]]) -> u64 {
+    let (q1, q2) = (0.1, 0.05);
+    for n in &p.nodes {
+        for (a, det) in acc.iter_mut().zip(&p.dets) {
+            let d = [det[0] - n[0], det[1] - n[1], det[2] - n[2]];
+            let cs = n[3] * d[0] + n[4] * d[1] + n[5] * d[2];
+            let cr = -d[2];
+            if cs <= 0.0 || cr <= 0.0 {
+                continue;
+            }
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let k = cs * cr / (std::f64::consts::PI * r2 * r2);
+            // c1 = n × d, c2 = z × d.
+            let c1 = [
+                n[4] * d[2] - n[5] * d[1],
+                n[5] * d[0] - n[3] * d[2],
+                n[3] * d[1] - n[4] * d[0],
+            ];
+            let c2 = [-d[1], d[0], 0.0];
+            let c = (c1[0] * c2[0] + c1[1] * c2[1] + c1[2] * c2[2]) * r2.sqrt();
+            let x = [
+                c1[1] * c2[2] - c1[2] * c2[1],
+                c1[2] * c2[0] - c1[0] * c2[2],
+                c1[0] * c2[1] - c1[1] * c2[0],
+            ];
+            let s = x[0] * d[0] + x[1] * d[1] + x[2] * d[2];
+            let inv = 1.0 / (c * c + s * s);
+            let (cos2, sin2) = ((c * c - s * s) * inv, 2.0 * c * s * inv);
+            a[0] += k;
+            a[1] += (cos2 * q1 + sin2 * q2) * k;
+            a[2] += (-sin2 * q1 + cos2 * q2) * k;
+        }
+    }
+    (p.nodes.len() * p.dets.len()) as u64
+}
+
+/// Forward local estimates/s over the reference loop's pairs/s, at one thread.
+fn kernel_ratio(c: &mut Criterion) {
+    use std::time::Instant;
+    let pairs = RefPairs::new(2000, 411);
+    let mut acc = vec![[0.0; 4]; pairs.dets.len()];
+    let mut reference = || {
+        let t = Instant::now();
+        let n = black_box(reference_estimates(black_box(&pairs), &mut acc));
+        n as f64 / t.elapsed().as_secs_f64()
+    };
+    for a in ["0", "0.6"] {
+        let scene = paper_room_with(false, &[format!("materials.wall.fresnel_fraction={a}")]);
+        let forward = || {
+            let r = mc::run(&scene, &opts(20_000, 1)).unwrap();
+            r.local_estimates as f64 / r.seconds
+        };
+        // Best of 5 interleaved runs of each: the least disturbed by other load.
+        let (mut best_f, mut best_r) = (0.0f64, 0.0f64);
+        for _ in 0..5 {
+            best_f = best_f.max(forward());
+            for _ in 0..20 {
+                best_r = best_r.max(reference());
+            }
+        }
+        eprintln!(
+            "kernel_ratio a = {a}: forward local estimates {best_f:.3e}/s, reference loop \
+             {best_r:.3e} pairs/s, ratio {:.3}",
+            best_f / best_r
+        );
+    }
+    let mut g = c.benchmark_group("reference loop");
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    g.throughput(Throughput::Elements(
+        (pairs.nodes.len() * pairs.dets.len()) as u64,
+    ));
+    g.bench_function("pairs", |b| {
+        b.iter(|| reference_estimates(black_box(&pairs), &mut acc))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, kernel_ratio, bench, adjoint_paths, visible);
 criterion_main!(benches);
