@@ -159,6 +159,15 @@ impl Occluders<'_> {
     }
 }
 
+/// The BVH's node test (obvhs 0.4, `CwBvhNode::intersect_ray`) takes the ray's entry
+/// distance as at least this (an absolute 1e-4, whatever the ray's own tmin): a box that
+/// the ray leaves nearer its origin is skipped, and with it every part inside. Rays
+/// from a point within ~1e-4 of a wall (a walk vertex beside an edge of a box) passed
+/// through it: adjoint paths leaked out of a closed box. The BVH's rays therefore start
+/// [`Geometry::bvh_back_off`] behind the true origin; hits are still taken in f64 from
+/// the true origin (t > 0 only), so the answer is the exact test's.
+const BVH_NODE_EPSILON: f64 = 1e-4;
+
 /// Tolerance, relative to the scene size, of the plane-side tests.
 const SIDE_EPS: f64 = 1e-9;
 
@@ -731,7 +740,8 @@ impl Geometry {
                 part: best_part,
             });
         }
-        let ray = Ray::new(f32v(origin), f32v(dir), 0.0, f32::INFINITY);
+        let back = self.bvh_back_off();
+        let ray = Ray::new(f32v(origin - dir * back), f32v(dir), 0.0, f32::INFINITY);
         let mut best = f64::INFINITY;
         let mut best_part = usize::MAX;
         let mut hit = obvhs::ray::RayHit::none();
@@ -744,7 +754,7 @@ impl Geometry {
                 Some(t) if t > 0.0 && t < best => {
                     best = t;
                     best_part = *part;
-                    t as f32
+                    (t + back) as f32
                 }
                 _ => f32::INFINITY,
             }
@@ -772,6 +782,13 @@ impl Geometry {
         matches!(self.prims[id].0.intersect(p, dir), Some(t) if t > t0 && t < t1)
     }
 
+    /// How far behind its true origin a BVH ray starts: twice [`BVH_NODE_EPSILON`] plus
+    /// the boxes' padding (which is far above the f32 rounding of the origin).
+    #[inline]
+    fn bvh_back_off(&self) -> f64 {
+        2.0 * BVH_NODE_EPSILON + self.pad
+    }
+
     /// Θ: whether nothing lies between `p` and `q` (parts in `p_on`/`q_on` are skipped).
     pub fn visible(&self, p: DVec3, p_on: &[usize], q: DVec3, q_on: &[usize]) -> bool {
         self.visible_unless(p, q, |part| p_on.contains(&part) || q_on.contains(&part))
@@ -793,7 +810,13 @@ impl Geometry {
         if self.prims.len() <= BRUTE_FORCE_PARTS {
             return !(0..self.prims.len()).any(blocks);
         }
-        let ray = Ray::new(f32v(p), f32v(dir), 0.0, (len * (1.0 + 1e-5)) as f32);
+        let back = self.bvh_back_off();
+        let ray = Ray::new(
+            f32v(p - dir * back),
+            f32v(dir),
+            0.0,
+            (len * (1.0 + 1e-5) + back) as f32,
+        );
         self.bvh
             .ray_traverse_miss(ray, |_, id| if blocks(id) { 0.0 } else { f32::INFINITY })
     }
