@@ -255,6 +255,7 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
         worst_rel_se: o.worst_rel_se,
         worst_detector: o.worst_detector,
         checkpoints: o.checkpoints,
+        unlit_detectors: o.unlit.clone(),
     });
     #[cfg(feature = "mpi")]
     if let Ranks::Mpi(w) = &ranks {
@@ -298,6 +299,9 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
     set.commit()?;
     if let Some(o) = &outcome {
         let why = match o.stopped_by {
+            StoppedBy::Target if !o.unlit.is_empty() => {
+                "every detector that saw light reached the target"
+            }
             StoppedBy::Target => "every detector reached the target",
             StoppedBy::MaxSeconds => "--max-seconds ran out",
             StoppedBy::Walks => "--walks reached",
@@ -335,6 +339,18 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
             a.target_se
                 .map(|t| format!(" (target {t:e})"))
                 .unwrap_or_default(),
+        );
+    }
+    if let Some(o) = outcome.as_ref().filter(|o| !o.unlit.is_empty()) {
+        let list: Vec<String> = o.unlit.iter().take(20).map(|d| d.to_string()).collect();
+        eprintln!(
+            "warning: {} detector(s) saw no light in their walks (I = 0 ± 0): {}{}; a relative \
+             standard error cannot be measured there, so they have NOT reached the target \
+             (summary.json target.unlit_detectors); light that reaches them rarely needs more \
+             --walks, or another --estimator (forward scores every detector a source can see)",
+            o.unlit.len(),
+            list.join(", "),
+            if o.unlit.len() > 20 { ", …" } else { "" }
         );
     }
     if a.blocks.is_some() {

@@ -1140,7 +1140,9 @@ fn run_range(
 /// most `rel_se`, or `max_seconds` have passed, or `opts.walks` walks are done.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Target {
-    /// se(I)/|I| to reach at every detector (a detector with I = se = 0 counts as reached).
+    /// se(I)/|I| to reach at every detector that has seen light (a detector with
+    /// I = se = 0 has no relative error: the run stops without it, and names it in
+    /// [`TargetOutcome::unlit`]).
     pub rel_se: Option<f64>,
     /// Wall-clock limit: checked between windows of blocks.
     pub max_seconds: Option<f64>,
@@ -1171,7 +1173,8 @@ impl Target {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StoppedBy {
-    /// Every detector reached the target.
+    /// Every lit detector reached the target (those that saw no light at all are in
+    /// [`TargetOutcome::unlit`]).
     Target,
     /// The time limit.
     MaxSeconds,
@@ -1188,6 +1191,12 @@ pub struct TargetOutcome {
     pub worst_detector: usize,
     /// Checkpoints evaluated (target runs only).
     pub checkpoints: usize,
+    /// Detectors that saw no light in all their walks (I = se = 0), ascending. Their 0
+    /// has no relative standard error: they are not counted as having reached a target
+    /// (nor as missing it, since nothing says they are lit) and are listed here so that
+    /// the run can say so. A run whose every detector is either at the target or unlit
+    /// stops with [`StoppedBy::Target`].
+    pub unlit: Vec<usize>,
 }
 
 /// The largest se(I)/|I| over the detectors of `t` (0 for I = se = 0; infinite for
@@ -1217,6 +1226,18 @@ pub fn rel_se(t: &Tally) -> Vec<f64> {
                 s[0] / e[0].abs()
             }
         })
+        .collect()
+}
+
+/// The detectors of `t` that saw no light (I = se = 0 over at least two walks),
+/// ascending.
+pub fn unlit_detectors(t: &Tally) -> Vec<usize> {
+    t.mean()
+        .iter()
+        .zip(&t.std_error())
+        .enumerate()
+        .filter(|(_, (e, s))| e[0] == 0.0 && s[0] == 0.0)
+        .map(|(k, _)| k)
         .collect()
 }
 
@@ -1379,6 +1400,7 @@ pub fn run_to_target(
         progress.end();
         check_tally_finite(scene, &acc.sum.tally)?;
         let (worst_rel_se, worst_detector) = worst_rel_se(&acc.sum.tally);
+        let unlit = unlit_detectors(&acc.sum.tally);
         Ok((
             acc.result(t0),
             TargetOutcome {
@@ -1386,6 +1408,7 @@ pub fn run_to_target(
                 worst_rel_se,
                 worst_detector,
                 checkpoints,
+                unlit,
             },
         ))
     })

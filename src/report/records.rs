@@ -458,6 +458,10 @@ pub struct TargetRecord {
     pub worst_rel_se: f64,
     pub worst_detector: usize,
     pub checkpoints: usize,
+    /// Detectors that saw no light (I = se = 0): not at the target, which a relative
+    /// error cannot measure there (omitted when none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unlit_detectors: Vec<usize>,
 }
 
 /// Blocks `start..end` of a run of `total` blocks (of [`crate::mc::BLOCK_WALKS`] walks).
