@@ -462,6 +462,12 @@ fn solve_hierarchical_depth_flags() {
             2,
             "--max-depth must be at most 12",
         ),
+        // Not blamed on --max-depth, which was not given.
+        (
+            vec!["--method", "hierarchical", "--min-depth", "13"],
+            2,
+            "--min-depth must be at most 12, got 13",
+        ),
         (
             vec![
                 "--method",

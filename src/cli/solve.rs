@@ -301,6 +301,12 @@ pub(crate) fn cluster_mode(s: Option<&str>) -> Result<hierarchy::ClusterMode> {
 /// `--min-depth 8` raises the max depth to 8).
 pub(crate) fn depths(min: Option<u32>, max: Option<u32>) -> Result<HierOptions> {
     let d = HierOptions::default();
+    if let Some(lo) = min.filter(|&lo| lo > hierarchy::MAX_DEPTH) {
+        return Err(Error::input(format!(
+            "--min-depth must be at most {}, got {lo}",
+            hierarchy::MAX_DEPTH
+        )));
+    }
     let (min_depth, max_depth) = match (min, max) {
         (Some(lo), Some(hi)) => (lo, hi),
         (Some(lo), None) => (lo, d.max_depth.max(lo)),

@@ -387,9 +387,21 @@ pub(crate) fn rhs_norm(b: &[f64]) -> f64 {
     norm(b).max(f64::MIN_POSITIVE)
 }
 
-/// The [`Error::NoConvergence`] of `solver` stopped after `iterations` at `residual`.
+/// Below this relative residual an iterative solve's progress is set by rounding: ‖b − Ax‖
+/// is formed in f64, to about ε·‖A‖‖x‖ ≈ 1e-16 × the condition number.
+pub const ROUND_OFF_TOL: f64 = 1e-14;
+
+/// The [`Error::NoConvergence`] of `solver` stopped after `iterations` at `residual`: a
+/// residual stalled by rounding (a tolerance below [`ROUND_OFF_TOL`]) is told apart from one
+/// that falls too slowly (ρ → 1).
 pub fn no_convergence(solver: &'static str, iterations: usize, residual: f64, tol: f64) -> Error {
-    let message = if residual.is_finite() {
+    let message = if residual.is_finite() && tol < ROUND_OFF_TOL && residual < 1e3 * ROUND_OFF_TOL {
+        format!(
+            "solver {solver} did not reach the tolerance {tol:.1e} in {iterations} iterations: \
+             its relative residual stalled at {residual:.3e}, where rounding in double precision \
+             leaves it; choose a tolerance of {ROUND_OFF_TOL:.0e} or more"
+        )
+    } else if residual.is_finite() {
         format!(
             "solver {solver} did not reach the tolerance {tol:.1e} in {iterations} iterations \
              (relative residual {residual:.3e}); the scene may reflect almost all light (ρ → 1): \
@@ -512,5 +524,20 @@ pub fn checked_residual(
     } else {
         *r = true_r;
         (t, true)
+    }
+}
+
+#[cfg(test)]
+mod no_convergence_tests {
+    use super::*;
+
+    /// A tolerance below rounding is named as such, not blamed on ρ → 1 (which a scene of
+    /// ρ = 0.38 at --tol 1e-300 was).
+    #[test]
+    fn a_tolerance_below_rounding_is_named_as_such() {
+        let e = no_convergence("jacobi", 10000, 3e-17, 1e-300).to_string();
+        assert!(e.contains("rounding") && !e.contains("ρ → 1"), "{e}");
+        let e = no_convergence("jacobi", 10000, 1e-6, 1e-10).to_string();
+        assert!(e.contains("ρ → 1"), "{e}");
     }
 }
