@@ -5,15 +5,22 @@
 #
 #   bash python/ci.sh            # from the repository root (or anywhere)
 #
-# Environment: PYTHON (default python3), CARGO_TARGET_DIR for the binding (default
-# the root target/, which shares the library and its dependencies with the cargo tests),
-# PYTEST_ARGS (extra pytest arguments).
+# Environment: PYTHON (default python3), CARGO_TARGET_DIR (default the root target/),
+# PYTEST_ARGS (extra pytest arguments). The binding is a member of the root workspace: after
+# `cargo test --release` the release build of the command line is already done and the
+# wheel compiles only pyo3, numpy and the binding itself (the dependencies have the same
+# features in every build, see Cargo.toml).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 venv="$here/.venv"
 py="${PYTHON:-python3}"
+# One target directory (absolute: the steps below run from other folders) for the command
+# line and the wheel, so that the wheel reuses the compiled library and dependencies.
+target_dir="${CARGO_TARGET_DIR:-$root/target}"
+case "$target_dir" in /*) ;; *) target_dir="$PWD/$target_dir" ;; esac
+export CARGO_TARGET_DIR="$target_dir"
 
 t0=$(date +%s)
 if [ ! -x "$venv/bin/python" ]; then
@@ -29,8 +36,7 @@ echo "== maturin build --release"
 t1=$(date +%s)
 wheels="$here/target/wheels"
 rm -f "$wheels"/polarad-*.whl
-CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}" \
-    "$venv/bin/maturin" build --release --locked -m "$here/Cargo.toml" -i "$venv/bin/python" -o "$wheels"
+"$venv/bin/maturin" build --release --locked -m "$here/Cargo.toml" -i "$venv/bin/python" -o "$wheels"
 "$venv/bin/python" -m pip install --quiet --force-reinstall --no-deps "$wheels"/polarad-*.whl
 t2=$(date +%s)
 echo "== wheel built and installed in $((t2 - t1)) s"
@@ -38,7 +44,7 @@ echo "== wheel built and installed in $((t2 - t1)) s"
 echo "== pytest"
 cd "$here/tests"
 # From tests/, so that `import polarad` is the installed wheel, not the source folder.
-POLARAD_BIN="$root/target/release/polarad" "$venv/bin/python" -m pytest -p no:cacheprovider \
+POLARAD_BIN="$target_dir/release/polarad" "$venv/bin/python" -m pytest -p no:cacheprovider \
     -q ${PYTEST_ARGS:-} .
 t3=$(date +%s)
 echo "== python: pytest $((t3 - t2)) s, total $((t3 - t0)) s"
