@@ -92,7 +92,7 @@ fn rlimit_headroom(resource: libc::__rlimit_resource_t, used_key: &str) -> Optio
         return None;
     }
     let used = proc_kb("/proc/self/status", used_key).unwrap_or(0);
-    Some((r.rlim_cur as u64).saturating_sub(used))
+    Some(r.rlim_cur.saturating_sub(used))
 }
 
 /// The cgroup v2 memory limit of this process less its usage (None: no limit).
