@@ -761,6 +761,14 @@ impl Scene {
         scalar: bool,
         progress: Option<Py<PyAny>>,
     ) -> PyResult<SolveResult> {
+        if walks == 1 {
+            // As `polarad mc --walks 1` refuses it: one walk has no standard error (se
+            // would be inf).
+            return Err(input(
+                py,
+                "walks=1: standard errors need at least 2 walks".into(),
+            ));
+        }
         let opts = mc_options(py, walks, seed, threads, mode, estimator, scalar)?;
         let scene = &self.inner;
         let r = run_long(py, progress.as_ref(), |p| mc::run_with(scene, &opts, p))?;

@@ -302,6 +302,8 @@ def test_bad_arguments(scene):
         scene.mc(walks=10, estimator="backward")
     with pytest.raises(polarad.SceneError, match="walks"):
         scene.mc(walks=0)
+    with pytest.raises(polarad.SceneError, match="standard errors need at least 2 walks"):
+        scene.mc(walks=1)
     with pytest.raises(polarad.SceneError, match="threads"):
         scene.mc(walks=10, threads=0)
     with pytest.raises(polarad.SceneError, match=r"cos"):
