@@ -623,13 +623,12 @@ impl Scene {
         progress: Option<Py<PyAny>>,
     ) -> PyResult<SolveResult> {
         let given = parse_method(py, method)?;
-        let method = given.unwrap_or(if eps.is_some() || target_err.is_some() {
-            Method::Hierarchical
-        } else if solver == Some("lu") {
-            Method::Dense
-        } else {
-            Method::auto(&self.inner).0
-        });
+        let (method, _) = Method::choose(
+            given,
+            eps.is_some() || target_err.is_some(),
+            solver == Some("lu"),
+            &self.inner,
+        );
         let kind = match solver {
             Some(s) => SolverKind::parse(s).map_err(|e| to_py(py, e))?,
             None => method.default_solver(),

@@ -107,13 +107,7 @@ pub fn run(a: &SolveArgs, quiet: bool) -> Result<()> {
         || a.clusters.is_some()
         || a.importance.is_some();
     let dense_flags = a.cell_budget.is_some() || a.solver.as_deref() == Some("lu");
-    let method = given.or(if hierarchical_flags {
-        Some(Method::Hierarchical)
-    } else if dense_flags {
-        Some(Method::Dense)
-    } else {
-        None
-    });
+    let method = Method::implied(given, hierarchical_flags, dense_flags);
     let target = match a.target_err {
         Some(r) => {
             if method != Some(Method::Hierarchical) {

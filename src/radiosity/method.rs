@@ -53,6 +53,41 @@ impl Method {
         }
     }
 
+    /// The method a solve uses: the one given; else the one a given option implies
+    /// (`hierarchical_only`: an option only the hierarchical method takes, as eps or
+    /// target_err; `dense_only`: one only the dense method takes, as the LU solver or a
+    /// cell budget); else [`Method::auto`]'s, with its reason (None when not chosen
+    /// automatically).
+    pub fn choose(
+        given: Option<Method>,
+        hierarchical_only: bool,
+        dense_only: bool,
+        scene: &Scene,
+    ) -> (Method, Option<&'static str>) {
+        match Method::implied(given, hierarchical_only, dense_only) {
+            Some(m) => (m, None),
+            None => {
+                let (m, why) = Method::auto(scene);
+                (m, Some(why))
+            }
+        }
+    }
+
+    /// [`Method::choose`] before the scene is known: None where [`Method::auto`] decides.
+    pub fn implied(
+        given: Option<Method>,
+        hierarchical_only: bool,
+        dense_only: bool,
+    ) -> Option<Method> {
+        given.or(if hierarchical_only {
+            Some(Method::Hierarchical)
+        } else if dense_only {
+            Some(Method::Dense)
+        } else {
+            None
+        })
+    }
+
     /// The linear solver a solve by this method uses unless one is given.
     pub fn default_solver(self) -> SolverKind {
         match self {

@@ -1175,14 +1175,23 @@ pub fn solve_with_error(
     let mut levels = solve_levels(scene, opts, h, &error_levels(h.eps), progress)?;
     let fine = levels.pop().expect("two levels");
     let coarse = levels.pop().expect("two levels");
-    let err = fine
-        .detectors
+    let err = level_errors(&fine, &coarse, opts.polarization);
+    Ok((fine, err, coarse))
+}
+
+/// The error columns of every detector of `fine` against the level before it, `coarse`
+/// ([`error_columns`] with `fine`'s gather bounds).
+pub(super) fn level_errors(
+    fine: &HierSolution,
+    coarse: &HierSolution,
+    polarization: Polarization,
+) -> Vec<Stokes> {
+    fine.detectors
         .iter()
         .zip(&coarse.detectors)
         .zip(&fine.gather_bound)
-        .map(|((a, b), g)| error_columns(a, b, *g, opts.polarization))
-        .collect();
-    Ok((fine, err, coarse))
+        .map(|((a, b), g)| error_columns(a, b, *g, polarization))
+        .collect()
 }
 
 /// The error columns of one detector (docs/model.md eq. 68) from its values at ε (`fine`)

@@ -5,7 +5,7 @@
 //! memory, the smallest tolerance [`MIN_EPS`], or the largest depth.
 
 use super::solve::{
-    error_columns, gather_depth, solve_scheduled, HierOptions, HierSolution, Level, MAX_DEPTH,
+    gather_depth, level_errors, solve_scheduled, HierOptions, HierSolution, Level, MAX_DEPTH,
     MAX_GATHER_DEPTH,
 };
 use crate::error::{Error, Result};
@@ -180,21 +180,6 @@ pub fn worst_relative(detectors: &[Stokes], err: &[Stokes]) -> Worst {
     worst
 }
 
-fn level_errors(
-    scene: &Scene,
-    opts: &Options,
-    fine: &HierSolution,
-    coarse: &HierSolution,
-) -> Vec<Stokes> {
-    debug_assert_eq!(fine.detectors.len(), scene.detectors.len());
-    fine.detectors
-        .iter()
-        .zip(&coarse.detectors)
-        .zip(&fine.gather_bound)
-        .map(|((a, b), g)| error_columns(a, b, *g, opts.polarization))
-        .collect()
-}
-
 /// The hierarchical solve refined until `target` is reached or a limit ends it (module
 /// documentation). `h.eps` is ε₀, the first level pair's finer tolerance (the default
 /// solve's), and `h.max_depth` the first levels' depth; a level whose links are capped by
@@ -229,7 +214,7 @@ pub fn solve_to_target(
         let worst = (solved.len() == 2).then(|| {
             worst_relative(
                 &last.detectors,
-                &level_errors(scene, opts, last, &solved[0]),
+                &level_errors(last, &solved[0], opts.polarization),
             )
             .relative
         });
@@ -291,7 +276,7 @@ pub fn solve_to_target(
     let mut solutions = scheduled.solutions;
     let fine = solutions.pop().expect("at least two levels");
     let coarse = solutions.pop().expect("at least two levels");
-    let err = level_errors(scene, opts, &fine, &coarse);
+    let err = level_errors(&fine, &coarse, opts.polarization);
     let worst = worst_relative(&fine.detectors, &err);
     Ok(TargetSolution {
         fine,
