@@ -103,3 +103,18 @@ pub fn assert_exit(o: &std::process::Output, code: i32, what: &str) {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// The stdout of a run that must exit 0 (its stdout and stderr are shown if it did not).
+pub fn ok(o: &std::process::Output, what: &str) -> String {
+    assert_exit(o, 0, what);
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// A path under the system's temporary directory for one test's outputs, named after
+/// `tag` and this process, with nothing left there from an earlier run (not created:
+/// polarad creates its `--out` directories itself).
+pub fn scratch_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("polarad-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
