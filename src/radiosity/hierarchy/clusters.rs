@@ -500,6 +500,13 @@ fn decide(
     if dist <= SEPARATION * (ra + rb) {
         return split;
     }
+    // A receiver that reflects nothing (every member black) passes no light on: the pair
+    // needs no link at any depth. Without this test its transfer below is 0 and the pair
+    // was split down to every pair of elements (a black room around a 5000-triangle
+    // boulder grew past 23 GB).
+    if !reflects(ctx, tree, h, a) {
+        return Decision::Drop;
+    }
     let Some((k, reflected, dir)) = transfer(ctx, tree, h, a, b) else {
         return Decision::Drop;
     };
@@ -521,6 +528,15 @@ fn decide(
         k: k * visibility,
         dir: dir.to_array(),
         visibility,
+    }
+}
+
+/// Whether receiver `a` reflects any light: its material, or for a cluster the material of
+/// one of its parts (largest hemispherical albedo > 0).
+fn reflects(ctx: &Context, tree: &ClusterTree, h: &Hierarchy, a: Node) -> bool {
+    match a {
+        Node::Cluster(c) => tree.clusters[c].albedo_max > 0.0,
+        Node::Element(e) => ctx.material_of(h, e).reflects(),
     }
 }
 

@@ -615,6 +615,9 @@ pub fn refine_pairs(
 ) -> Vec<Pair> {
     let mut linked = Vec::new();
     let mut factors = Vec::new();
+    // A black receiver reflects none of what it receives (T = ρRk = 0): its pairs would
+    // be linked with zero blocks and dropped by [`make_links`] after their integrals.
+    candidates.retain(|&(r, _)| ctx.material_of(h, r).reflects());
     while !candidates.is_empty() {
         factors = detector_factors(ctx, h, factors);
         let decisions: Vec<Decision> = {

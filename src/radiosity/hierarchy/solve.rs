@@ -663,6 +663,11 @@ pub(super) fn solve_scheduled(
                             if known[e].is_some() {
                                 return known[e];
                             }
+                            // A black element's source term is its exitance, the same
+                            // at every point: nothing to misplace.
+                            if !ctx.material_of(hh, e).reflects() {
+                                return Some(0.0);
+                            }
                             let parent = src[e].expect("filled")[0];
                             let occ = lum_occluders(e, hh);
                             Some(
