@@ -7,11 +7,12 @@
 //! reader python/examples/read_benchmark.py against polarad on the black-walled paper
 //! room.
 
+use crate::common::{self, ok, polarad};
 use polarad::optics::Polarization;
 use polarad::report::scene_json::SceneJson;
 use polarad::scene::Scene;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 const HEADER: &str = "name,index,x,y,z,nx,ny,nz,I,Q,U,V,I_err,Q_err,U_err,V_err,I_mc,Q_mc,U_mc,V_mc,I_se,Q_se,U_se,V_se";
 
@@ -75,31 +76,6 @@ fn reference(case: &str) -> Vec<Row> {
             }
         })
         .collect()
-}
-
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("cannot run the polarad binary")
-}
-
-fn ok(o: &Output, what: &str) -> String {
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{what}\nstdout:\n{}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-bench-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
 }
 
 /// Column `col` of a polarad detectors.csv, in row order.
@@ -313,7 +289,7 @@ fn scene_json_is_the_export_and_round_trips_counts() {
 /// misses).
 #[test]
 fn a_coarse_solve_lands_near_the_reference() {
-    let out = tmp("coarse");
+    let out = common::scratch_dir("bench-coarse");
     let o = polarad(&[
         "solve",
         "scenes/benchmark/paper_room_a0/scene.toml",
@@ -361,7 +337,7 @@ fn a_coarse_solve_lands_near_the_reference() {
 /// to 1e-5.
 #[test]
 fn the_json_reader_matches_polarad_on_the_black_room() {
-    let dir = tmp("black");
+    let dir = common::scratch_dir("bench-black");
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("black.json");
     let scene = "scenes/benchmark/paper_room_a0/scene.toml";
@@ -447,7 +423,7 @@ fn the_json_reader_matches_polarad_on_the_black_room() {
 #[test]
 fn export_json_refuses_bad_flags() {
     let scene = "scenes/benchmark/paper_room_a0/scene.toml";
-    let dir = tmp("refuse");
+    let dir = common::scratch_dir("bench-refuse");
     std::fs::create_dir_all(&dir).unwrap();
     let d = dir.to_str().unwrap();
     for (args, says) in [
@@ -486,7 +462,7 @@ fn export_json_refuses_bad_flags() {
 /// named a U sign, and with Q and U negated a frame turned by 90°, each failing (exit 3).
 #[test]
 fn suite_passes_polarads_own_monte_carlo_and_names_wrong_conventions() {
-    let d = tmp("suite-own");
+    let d = common::scratch_dir("bench-suite-own");
     let cand = d.join("candidate");
     std::fs::create_dir_all(&cand).unwrap();
     for case in cases() {

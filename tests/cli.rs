@@ -1,16 +1,9 @@
 //! The `polarad` command line: exit codes (0 ok, 2 bad input, 1 other failure), where
 //! messages go, and the formats of `check` and `mueller`.
 
+use crate::common::{self, assert_exit, polarad};
 use std::path::Path;
 use std::process::{Command, Output};
-
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary")
-}
 
 fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
@@ -18,16 +11,6 @@ fn stdout(o: &Output) -> String {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn assert_exit(o: &Output, code: i32, what: &str) {
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
-        stdout(o),
-        stderr(o)
-    );
 }
 
 /// 1-based (line, column) where `needle` + `offset` bytes lies in `text`.
@@ -255,7 +238,7 @@ fn help_lists_subcommands() {
 /// before any work; a huge `--threads` is clamped with a notice, not obeyed.
 #[test]
 fn out_naming_a_file_is_a_bad_argument_and_threads_are_clamped() {
-    let file = std::env::temp_dir().join(format!("polarad-out-file-{}", std::process::id()));
+    let file = common::scratch_dir("out-file");
     std::fs::write(&file, "x").unwrap();
     for cmd in ["solve", "mc"] {
         let o = polarad(&[
@@ -269,7 +252,7 @@ fn out_naming_a_file_is_a_bad_argument_and_threads_are_clamped() {
         assert_exit(&o, 2, cmd);
         assert!(stderr(&o).contains("is not a directory"), "{}", stderr(&o));
     }
-    let out = std::env::temp_dir().join(format!("polarad-threads-{}", std::process::id()));
+    let out = common::scratch_dir("threads");
     let o = polarad(&[
         "mc",
         "scenes/paper_room.toml",
@@ -291,7 +274,7 @@ fn out_naming_a_file_is_a_bad_argument_and_threads_are_clamped() {
 /// the N it reports; bad budgets and shards with a budget are refused (exit 2).
 #[test]
 fn mc_target_se_reports_and_reproduces() {
-    let dir = std::env::temp_dir().join(format!("polarad-cli-target-{}", std::process::id()));
+    let dir = common::scratch_dir("cli-target");
     let (a, b) = (dir.join("a"), dir.join("b"));
     let base = [
         "mc",
@@ -351,7 +334,7 @@ fn mc_target_se_reports_and_reproduces() {
 /// bit-identical to a single run.
 #[test]
 fn mc_adjoint_target_gives_each_detector_its_walks() {
-    let dir = std::env::temp_dir().join(format!("polarad-cli-alloc-{}", std::process::id()));
+    let dir = common::scratch_dir("cli-alloc");
     let (a, b, m) = (dir.join("a"), dir.join("b"), dir.join("m"));
     // The floor line and one grid point: 12 detectors.
     let base = [
@@ -423,7 +406,7 @@ fn mc_adjoint_target_gives_each_detector_its_walks() {
 /// refused with a message and nothing written.
 #[test]
 fn solve_hierarchical_depth_flags() {
-    let dir = std::env::temp_dir().join(format!("polarad-cli-depth-{}", std::process::id()));
+    let dir = common::scratch_dir("cli-depth");
     let ok = dir.join("ok");
     let mut args = vec!["solve", "scenes/paper_room.toml", "-q"];
     args.extend([
@@ -556,7 +539,7 @@ fn solve_hierarchical_depth_flags() {
 /// the paper room, a convex enclosure, solves without it.
 #[test]
 fn dense_solve_of_an_occluded_scene_points_to_the_hierarchy() {
-    let dir = std::env::temp_dir().join(format!("polarad-occluded-{}", std::process::id()));
+    let dir = common::scratch_dir("occluded");
     let run = |scene: &str, tag: &str| {
         let out = dir.join(tag);
         let o = polarad(&[
@@ -588,7 +571,7 @@ fn dense_solve_of_an_occluded_scene_points_to_the_hierarchy() {
 /// one method alone takes chooses it.
 #[test]
 fn the_default_method_is_chosen_for_the_scene() {
-    let dir = std::env::temp_dir().join(format!("polarad-auto-{}", std::process::id()));
+    let dir = common::scratch_dir("auto");
     let run = |scene: &str, extra: &[&str], tag: &str| {
         let out = dir.join(tag);
         let mut args = vec!["solve", scene, "--set", "mesh.divisions=1", "--out"];
@@ -634,7 +617,7 @@ fn the_default_method_is_chosen_for_the_scene() {
 /// exit 134) on a machine with enough MemAvailable.
 #[test]
 fn a_dense_solve_over_the_address_space_limit_is_refused_not_aborted() {
-    let out = std::env::temp_dir().join(format!("polarad-ulimit-{}", std::process::id()));
+    let out = common::scratch_dir("ulimit");
     let o = Command::new("sh")
         .arg("-c")
         .arg(format!(

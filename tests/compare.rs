@@ -2,42 +2,14 @@
 //! candidate on a conductor room) and shards + `polarad merge` (bit-identical to one run;
 //! refusals). Run in release: `cargo test --release --test integration compare::`.
 
+use crate::common::{self, assert_exit, polarad, text};
 use polarad::report::compare::{self, chi2_sf, CompareOptions, Frame};
 use polarad::report::records::{from_json, to_json, BlockRange, BlocksRecord, McSummary};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 const ROOM: &str = "scenes/metal_room.toml";
 const SMALL: &str = "mesh.divisions=3";
-
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn assert_exit(o: &Output, code: i32, what: &str) {
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
-        text(&o.stdout),
-        text(&o.stderr)
-    );
-}
-
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-cmp-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
@@ -162,7 +134,7 @@ fn compare_statistics_on_hand_made_tables() {
 
 #[test]
 fn compare_command_on_csvs_exit_codes_and_outputs() {
-    let d = tmp("csv");
+    let d = common::empty_dir("cmp-csv");
     std::fs::write(d.join("ref.csv"), REF_CSV).unwrap();
     std::fs::write(d.join("cand.csv"), CAND_CSV).unwrap();
     let out = d.join("out");
@@ -200,7 +172,7 @@ fn compare_command_on_csvs_exit_codes_and_outputs() {
 /// `--frame flip-u` undoes it.
 #[test]
 fn wrong_u_sign_on_a_conductor_room_is_caught() {
-    let d = tmp("sign");
+    let d = common::empty_dir("cmp-sign");
     let (a, b) = (d.join("a"), d.join("b"));
     mc(&a, &["--seed", "1"]);
     mc(&b, &["--seed", "2"]);
@@ -265,7 +237,7 @@ fn json_round_trips_f64_exactly() {
 
 #[test]
 fn shards_merged_are_bit_identical_to_one_run() {
-    let d = tmp("shards");
+    let d = common::empty_dir("cmp-shards");
     let (full, s0, s1, m) = (d.join("full"), d.join("s0"), d.join("s1"), d.join("m"));
     // A whole run into a directory that held a shard: the stale blocks.json goes.
     mc(&full, &["--seed", "7", "--blocks", "0..1"]);
@@ -589,7 +561,7 @@ fn rows_are_matched_as_by_every_pair_in_about_linear_work() {
 /// exit 3 instead of "AGREE" (it agreed with values of 123 against 0.4).
 #[test]
 fn a_candidate_with_huge_standard_errors_is_not_shown_to_agree() {
-    let d = tmp("huge-se");
+    let d = common::empty_dir("cmp-huge-se");
     let (rf, cf) = (d.join("ref.csv"), d.join("cand.csv"));
     std::fs::write(
         &rf,

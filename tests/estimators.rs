@@ -206,9 +206,7 @@ fn combined_choice_is_the_same_for_any_threads_and_shards() {
 /// was changed is refused by the merge (exit 2).
 #[test]
 fn combined_shards_merge_to_the_full_run_and_a_changed_choice_is_refused() {
-    let dir = std::env::temp_dir().join(format!("polarad-combined-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let dir = common::empty_dir("combined");
     let path = |n: &str| dir.join(n).display().to_string();
     let scene = "tests/fixtures/paper_room_probes.toml";
     let walks = (3 * mc::BLOCK_WALKS - 100).to_string();

@@ -3,22 +3,13 @@
 //! an error estimate) for the occluded furniture and mesh rooms.
 //! Run in release: `cargo test --release --test integration example_scenes::`.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
+use crate::common;
+
+/// The stdout of `polarad args`, which must succeed.
 fn polarad(args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary");
-    let out = String::from_utf8_lossy(&o.stdout).into_owned();
-    assert!(
-        o.status.success(),
-        "polarad {args:?} failed:\n{out}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    out
+    common::ok(&common::polarad(args), &format!("polarad {args:?}"))
 }
 
 /// detectors.csv as rows of (name, [I, Q, U, V], [se of each] or zeros).
@@ -44,12 +35,6 @@ fn read_detectors(dir: &Path) -> Vec<(String, [f64; 4], [f64; 4])> {
         .collect()
 }
 
-fn out_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-example-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
 /// check, solve and patches-mode mc on `scene` with the `--set` overrides `sets`; returns
 /// (deterministic rows, mc rows, largest |diff|/se).
 ///
@@ -73,8 +58,8 @@ fn run(tag: &str, scene: &str, sets: &[&str], walks: u64) -> (Vec<[f64; 4]>, Vec
     assert!(check.lines().any(|l| l.trim() == "ok"), "{check}");
 
     let (d1, d2) = (
-        out_dir(&format!("{tag}-solve")),
-        out_dir(&format!("{tag}-mc")),
+        common::scratch_dir(&format!("example-{tag}-solve")),
+        common::scratch_dir(&format!("example-{tag}-mc")),
     );
     let (o1, o2) = (d1.to_str().unwrap(), d2.to_str().unwrap());
     let mut args = vec!["solve", scene, "--out", o1];
@@ -172,22 +157,19 @@ fn office_and_boulder_rooms() {
     assert!(out.lines().any(|l| l.trim() == "ok"), "{out}");
     let out = polarad(&["check", "scenes/boulder_room.toml"]);
     assert!(out.contains("20486 planar parts"), "{out}");
-    let dir = out_dir("boulder");
-    let o = Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args([
-            "solve",
-            "scenes/boulder_room.toml",
-            "--method",
-            "hierarchical",
-            "--clusters",
-            "off",
-            "--out",
-        ])
-        .arg(dir.join("h"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(1));
+    let dir = common::scratch_dir("example-boulder");
+    let h = dir.join("h");
+    let o = common::polarad(&[
+        "solve",
+        "scenes/boulder_room.toml",
+        "--method",
+        "hierarchical",
+        "--clusters",
+        "off",
+        "--out",
+        h.to_str().unwrap(),
+    ]);
+    common::assert_exit(&o, 1, "hierarchical --clusters off on the boulder room");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("without clustering") && err.contains("--clusters auto or on"),
@@ -367,8 +349,8 @@ fn hierarchical_agrees_with_continuous_mc_on_the_metal_and_furniture_rooms() {
         ("furniture", "scenes/furniture_room.toml", "300000"),
     ] {
         let (d1, d2) = (
-            out_dir(&format!("{tag}-hier")),
-            out_dir(&format!("{tag}-hier-mc")),
+            common::scratch_dir(&format!("example-{tag}-hier")),
+            common::scratch_dir(&format!("example-{tag}-hier-mc")),
         );
         let (o1, o2) = (d1.to_str().unwrap(), d2.to_str().unwrap());
         polarad(&[

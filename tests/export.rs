@@ -2,35 +2,10 @@
 //! back and is solved by the exported x, x matches `polarad solve`'s patches.csv, the
 //! hierarchical export (leaf-level A and its factors) reads back too, and the benchmark's files parse with a row per solver.
 
+use crate::common::{self, ok, polarad};
 use polarad::radiosity::export::{coo_to_vector, load_mtx, SystemInfo};
 use polarad::radiosity::solvers::SolverKind;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary")
-}
-
-fn ok(o: &Output, what: &str) -> String {
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{what}\nstdout:\n{}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-export-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 const SCENE: &str = "scenes/paper_room.toml";
 const MESH: &str = "mesh.divisions=3";
@@ -42,7 +17,7 @@ fn norm(v: &[f64]) -> f64 {
 
 #[test]
 fn the_exported_system_reads_back_and_matches_polarad_solve() {
-    let out = tmp("readback");
+    let out = common::scratch_dir("export-readback");
     let o = out.to_str().unwrap();
     let text = ok(
         &polarad(&[
@@ -97,7 +72,7 @@ fn the_exported_system_reads_back_and_matches_polarad_solve() {
         }
     }
     // x against patches.csv of `polarad solve` on the same mesh.
-    let sol = tmp("solve");
+    let sol = common::scratch_dir("export-solve");
     ok(
         &polarad(&[
             "solve",
@@ -152,7 +127,7 @@ fn mul(a: &nalgebra_sparse::CooMatrix<f64>, v: &[f64]) -> Vec<f64> {
 #[test]
 fn the_hierarchical_export_reads_back_and_factors() {
     const EPS: &str = "4e-4";
-    let out = tmp("hier");
+    let out = common::scratch_dir("export-hier");
     let o = out.to_str().unwrap();
     let text = ok(
         &polarad(&[
@@ -228,7 +203,7 @@ fn the_hierarchical_export_reads_back_and_factors() {
 
     // x against patches.csv of `solve --method hierarchical` with the same options
     // (`--importance 0`, which export always uses).
-    let sol = tmp("hier-solve");
+    let sol = common::scratch_dir("export-hier-solve");
     ok(
         &polarad(&[
             "solve",
@@ -307,7 +282,7 @@ fn the_hierarchical_export_reads_back_and_factors() {
 #[test]
 fn the_hierarchical_export_takes_the_depth_flags() {
     let rows = |d: &str| {
-        let out = tmp(&format!("depth{d}"));
+        let out = common::scratch_dir(&format!("export-depth{d}"));
         ok(
             &polarad(&[
                 "export",
@@ -362,7 +337,7 @@ fn export_refuses_bad_options() {
             "deeper than --max-depth",
         ),
     ] {
-        let out = tmp("refuse");
+        let out = common::scratch_dir("export-refuse");
         let mut full = vec!["export", SCENE, "--out", out.to_str().unwrap()];
         full.extend(args);
         let o = polarad(&full);
@@ -387,7 +362,7 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn bench_solvers_writes_parseable_files_with_every_solver() {
-    let out = tmp("bench");
+    let out = common::scratch_dir("export-bench");
     let text = ok(
         &polarad(&[
             "bench-solvers",
@@ -443,7 +418,7 @@ fn bench_solvers_writes_parseable_files_with_every_solver() {
     let svg = std::fs::read_to_string(out.join("convergence.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("gmres"));
     // A subset and a bad name.
-    let sub = tmp("bench-sub");
+    let sub = common::scratch_dir("export-bench-sub");
     ok(
         &polarad(&[
             "bench-solvers",
@@ -502,7 +477,7 @@ fn the_bench_family_loads_at_every_size() {
 /// written; it ended in "nothing to plot".
 #[test]
 fn bench_solvers_says_why_when_every_solver_failed() {
-    let out = tmp("bench-all-failed");
+    let out = common::scratch_dir("export-bench-all-failed");
     let o = polarad(&[
         "bench-solvers",
         SCENE,

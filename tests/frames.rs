@@ -11,10 +11,9 @@ use polarad::radiosity;
 use polarad::report::compare;
 use polarad::report::records::{from_json, McSummary, SolveSummary};
 use polarad::scene::Scene;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-use crate::common;
+use crate::common::{self, assert_exit, polarad, text};
 
 /// A generic axis: not along any detector normal or wall, so every Q and U changes.
 const AXIS: &str = "axis:0.3,-0.5,0.8";
@@ -172,35 +171,6 @@ const DIRECT: &str = "tests/fixtures/direct_only.toml";
 const LAMP: [f64; 3] = [0.5, 0.5, 1.0];
 const DIRECT_AXIS: &str = "axis:1,0.5,0.2";
 
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn assert_exit(o: &Output, code: i32, what: &str) {
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
-        text(&o.stdout),
-        text(&o.stderr)
-    );
-}
-
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-frames-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -244,7 +214,7 @@ fn with_directions(t: &compare::Table, scene: &Scene, frame: Option<&str>) -> St
 /// does not depend on it, and a candidate directory's declared frame is enforced.
 #[test]
 fn compare_converts_a_fixed_axis_candidate_where_the_light_has_one_direction() {
-    let d = tmp("direct");
+    let d = common::empty_dir("frames-direct");
     let (rf, ax, cand, merid) = (d.join("ref"), d.join("ax"), d.join("cand"), d.join("merid"));
     let o = polarad(&["-q", "solve", DIRECT, "--out", s(&rf)]);
     assert_exit(&o, 0, "solve");
@@ -378,7 +348,7 @@ fn compare_converts_a_fixed_axis_candidate_where_the_light_has_one_direction() {
 /// frame merge bit-identically to one run, and never with meridian shards.
 #[test]
 fn axis_frame_results_compare_directly_and_shards_merge_only_within_one_frame() {
-    let d = tmp("honest");
+    let d = common::empty_dir("frames-honest");
     let (rf, a0, a1, whole, m1, merged) = (
         d.join("ref"),
         d.join("a0"),

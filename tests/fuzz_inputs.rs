@@ -14,7 +14,7 @@
 //! `cargo test --release --test integration fuzz_inputs::` runs 2 000 table cases and 48
 //! merges; `PROPTEST_CASES=N` sets the number of table cases.
 
-use crate::common::polarad;
+use crate::common::{self, polarad};
 use crate::fuzz_scene::{apply, mutation};
 use polarad::report::compare::{compare, read_table_str, CompareOptions, Table};
 use proptest::prelude::*;
@@ -159,9 +159,7 @@ proptest! {
 fn shards() -> &'static (PathBuf, PathBuf) {
     static SHARDS: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     SHARDS.get_or_init(|| {
-        let root = std::env::temp_dir().join(format!("polarad-fuzz-merge-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&root);
-        std::fs::create_dir_all(&root).unwrap();
+        let root = common::empty_dir("fuzz-merge");
         let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
         let text = ["unit_room.toml", "detectors_mc.toml"]
             .map(|f| std::fs::read_to_string(fixtures.join(f)).unwrap())

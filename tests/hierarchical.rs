@@ -227,8 +227,7 @@ fn an_occluder_keeps_the_convergence_to_the_all_leaf_solve() {
         "[[surfaces]]\nname = \"cube\"\ntype = \"box\"\nmin = [0.55, 0.55, 0.35]\n\
          max = [0.75, 0.75, 0.55]\nfacing = \"outside\"\nmaterial = \"wall\"\n\n[[luminaires]]",
     );
-    let dir = std::env::temp_dir().join(format!("polarad-hier-cube-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::empty_dir("hier-cube");
     let path = dir.join("cube.toml");
     std::fs::write(&path, text).unwrap();
     let o = ["mesh.divisions=8".to_string()];
@@ -523,20 +522,21 @@ const EPS_COVER: f64 = 1e-4;
 /// summary.json with the method and the hierarchy's counts; bad values are refused.
 #[test]
 fn cli_writes_the_three_files_and_refuses_bad_values() {
-    let exe = env!("CARGO_BIN_EXE_polarad");
-    let out = std::env::temp_dir().join(format!("polarad-hier-cli-{}", std::process::id()));
-    let o = std::process::Command::new(exe)
-        .args([
-            "solve",
-            "scenes/paper_room.toml",
-            "--method",
-            "hierarchical",
-        ])
-        .args(["--eps", "4e-4", "--set", "mesh.divisions=4", "-q", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = common::scratch_dir("hier-cli");
+    let o = common::polarad(&[
+        "solve",
+        "scenes/paper_room.toml",
+        "--method",
+        "hierarchical",
+        "--eps",
+        "4e-4",
+        "--set",
+        "mesh.divisions=4",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    common::assert_exit(&o, 0, "solve --method hierarchical");
     let det = std::fs::read_to_string(out.join("detectors.csv")).unwrap();
     assert!(det
         .lines()
@@ -556,18 +556,10 @@ fn cli_writes_the_three_files_and_refuses_bad_values() {
         vec!["--method", "dense", "--eps", "1e-3"],
         vec!["--method", "hierarchical", "--solver", "lu"],
     ] {
-        let o = std::process::Command::new(exe)
-            .args(["solve", "scenes/paper_room.toml", "-q", "--out"])
-            .arg(&out)
-            .args(&bad)
-            .output()
-            .unwrap();
-        assert_eq!(
-            o.status.code(),
-            Some(2),
-            "{bad:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        let mut args = vec!["solve", "scenes/paper_room.toml", "-q", "--out"];
+        args.push(out.to_str().unwrap());
+        args.extend(&bad);
+        common::assert_exit(&common::polarad(&args), 2, &format!("{bad:?}"));
     }
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -666,6 +658,7 @@ fn room_with_box_at(boxed: bool, overrides: &[&str]) -> Scene {
              max = [0.7, 0.7, 0.3]\nfacing = \"outside\"\nmaterial = \"wall\"\n\n[[luminaires]]",
         );
     }
+    // Created, not emptied: the tests that build these rooms run in parallel.
     let dir = std::env::temp_dir().join(format!("polarad-hier-box-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(if boxed { "box.toml" } else { "room.toml" });

@@ -2,9 +2,10 @@
 //! panic, an abort, a hang or a NaN; and the output files of a run form a set. One test
 //! per class of finding; each failed before its fix.
 
+use crate::common::{self, polarad};
 use polarad::error::Error;
 use polarad::scene::Scene;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -78,23 +79,8 @@ fn refused_at(text: &str, at: &str, parts: &[&str]) -> String {
     msg
 }
 
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-hostile-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 // ---------------------------------------------------------------------------------------
@@ -161,7 +147,7 @@ fn patch_and_detector_counts_are_checked_before_anything_is_allocated() {
 
 #[test]
 fn obj_files_must_be_regular_files_of_bounded_size() {
-    let dir = scratch("obj");
+    let dir = common::empty_dir("hostile-obj");
     let fifo = dir.join("fifo.obj");
     let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
     assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
@@ -534,7 +520,7 @@ fn snapshot(out: &Path) -> Vec<(String, Vec<u8>)> {
 #[test]
 fn killed_runs_leave_the_old_set_whole_and_no_litter() {
     use std::os::unix::process::ExitStatusExt;
-    let dir = scratch("kill");
+    let dir = common::empty_dir("hostile-kill");
     let out = dir.join("out");
     let o = out.to_str().unwrap();
     let first = polarad(&mc_args(o, "2000"));
@@ -599,7 +585,7 @@ fn killed_runs_leave_the_old_set_whole_and_no_litter() {
 
 #[test]
 fn a_second_run_into_the_same_out_fails_clearly() {
-    let dir = scratch("lock");
+    let dir = common::empty_dir("hostile-lock");
     let out = dir.join("out");
     let o = out.to_str().unwrap();
     let mut child = spawn(&mc_args(o, "2000000000"));

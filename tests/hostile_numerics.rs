@@ -1,14 +1,14 @@
 //! Numerical corner cases: NaN from a frame at the pole, detectors very near a
 //! luminaire and the refinement budget of the assembly. Each test failed before its fix. Run: `cargo test --release --test integration hostile_numerics::`.
 
+use crate::common::{self, polarad};
 use polarad::error::Error;
 use polarad::mc::{self, Estimator, McOptions, Mode};
 use polarad::optics::stokes::Stokes;
 use polarad::radiosity;
 use polarad::scene::Scene;
 use std::f64::consts::PI;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 /// A black floor (0..1)² at z = 0, a disk lamp of `radius` at height `z` above
 /// (0.5, 0.5) facing down with flux 1 and Stokes state `stokes`, and floor detectors at
@@ -94,20 +94,6 @@ fn run_mc(scene: &Scene, walks: u64, mode: Mode, estimator: Estimator) -> mc::Mc
     mc::run(scene, &opts).expect("mc")
 }
 
-fn polarad(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-numerics-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 // ---------------------------------------------------------------------------------------
 // Finding 9: Q and U were NaN on the axis of a tiny disk.
 // ---------------------------------------------------------------------------------------
@@ -150,7 +136,7 @@ fn a_detector_on_the_axis_of_a_tiny_disk_gives_finite_stokes() {
         }
     }
     // The command line: exit 0, no NaN, no infinity, no null tallies.
-    let dir = scratch("axis");
+    let dir = common::empty_dir("numerics-axis");
     let file = dir.join("axis.toml");
     std::fs::write(&file, lamp_scene(r, z, [1.0, 0.0, 0.0, 0.0], &points)).unwrap();
     for cmd in ["solve", "mc"] {
@@ -218,7 +204,7 @@ fn non_finite_results_are_refused_not_written() {
         .to_string();
     assert!(msg.contains("patch 0 (part 'floor'"), "{msg}");
 
-    let dir = scratch("one-walk");
+    let dir = common::empty_dir("numerics-one-walk");
     let file = dir.join("s.toml");
     std::fs::write(
         &file,

@@ -7,27 +7,16 @@
 //! `cargo test --release --test integration output_sets::`.
 
 use polarad::report::records::{from_json, BlocksRecord};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::common;
-use common::{assert_exit, polarad};
+use common::{assert_exit, polarad, text};
 
 const ROOM: &str = "scenes/paper_room.toml";
 const SMALL: &str = "mesh.divisions=2";
 const MARKER: &str = ".polarad-output";
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-outsets-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
@@ -77,7 +66,7 @@ fn read(p: &Path) -> String {
 /// without polarad's mark is refused (exit 2), its files untouched, whatever their names.
 #[test]
 fn user_files_with_polarad_names_are_never_replaced() {
-    let d = scratch("names");
+    let d = common::empty_dir("outsets-names");
     let mine = d.join("mine");
     for name in [
         "detectors.csv",
@@ -163,7 +152,7 @@ fn user_files_with_polarad_names_are_never_replaced() {
 /// --out) and the link kept. A link to a user's directory or to nothing is refused.
 #[test]
 fn a_symlinked_out_is_followed_and_kept() {
-    let d = scratch("link");
+    let d = common::empty_dir("outsets-link");
     let (target, link) = (d.join("target"), d.join("link"));
     assert_exit(&mc(&target, "1000", &[]), 0, "mc into the target");
     let old = read(&target.join("summary.json"));
@@ -216,7 +205,7 @@ fn a_symlinked_out_is_followed_and_kept() {
 /// its files are an output set like every command's; `--out` an input is refused.
 #[test]
 fn compare_writes_a_set_and_never_over_user_files_or_its_inputs() {
-    let d = scratch("compare");
+    let d = common::empty_dir("outsets-compare");
     let (a, b) = (d.join("a"), d.join("b"));
     assert_exit(&mc(&a, "4000", &[]), 0, "mc a");
     assert_exit(&mc(&b, "4000", &["--seed", "2"]), 0, "mc b");
@@ -269,7 +258,7 @@ fn compare_writes_a_set_and_never_over_user_files_or_its_inputs() {
 /// could not be merged again. Now refused (exit 2), also through another spelling.
 #[test]
 fn merge_never_writes_over_an_input() {
-    let d = scratch("merge");
+    let d = common::empty_dir("outsets-merge");
     let (a, s2) = (d.join("A"), d.join("S2"));
     assert_exit(&mc(&a, "8192", &["--blocks", "0..1"]), 0, "shard A");
     assert_exit(&mc(&s2, "4096", &["--seed", "2"]), 0, "run S2");
@@ -296,7 +285,7 @@ fn merge_never_writes_over_an_input() {
 /// walks could not be completed from shards.
 #[test]
 fn merge_names_what_is_wrong_and_takes_one_walk_shards() {
-    let d = scratch("merge-msg");
+    let d = common::empty_dir("outsets-merge-msg");
     let (s0, s1, full) = (d.join("s0"), d.join("s1"), d.join("full"));
     assert_exit(&mc(&s0, "4097", &["--blocks", "0..1"]), 0, "shard 0..1");
     let o = mc(&s1, "4097", &["--blocks", "1..2"]);
@@ -401,7 +390,7 @@ fn dead_pid() -> i64 {
 #[test]
 fn a_lock_is_taken_over_only_from_a_run_known_to_be_dead() {
     use std::os::unix::io::AsRawFd;
-    let d = scratch("lock");
+    let d = common::empty_dir("outsets-lock");
     let out = d.join("out");
     let lock = d.join(".out.lock");
     let running = d.join(".out.tmp4000000");
@@ -462,7 +451,7 @@ fn a_run_in_another_pid_namespace_does_not_take_a_live_lock() {
         eprintln!("unshare -p is not available here: the namespace case is covered by a_lock_is_taken_over_only_from_a_run_known_to_be_dead");
         return;
     }
-    let d = scratch("ns");
+    let d = common::empty_dir("outsets-ns");
     let out = d.join("out");
     let mut first = spawn(&mc_args(s(&out), "2000000000", &[]));
     wait_for(&d.join(".out.lock"), &mut first);
@@ -514,7 +503,7 @@ fn wait_for(lock: &Path, child: &mut Child) {
 #[test]
 fn sighup_cleans_up_and_nohup_is_respected() {
     use std::os::unix::process::{CommandExt, ExitStatusExt};
-    let d = scratch("hup");
+    let d = common::empty_dir("outsets-hup");
     let out = d.join("out");
     assert_exit(&mc(&out, "1000", &[]), 0, "first run");
     let old = read(&out.join("summary.json"));

@@ -201,13 +201,6 @@ fn ies_and_ldt_scenes_solve_identically() {
     assert_eq!(da, db);
 }
 
-/// A temporary directory of this test binary.
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-photometry-{}-{tag}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 /// An IES file of I = I0 cos γ (γ in 1° steps, rotationally symmetric).
 fn lambertian_ies(i0: f64) -> String {
     let g: Vec<String> = (0..=90).map(|k| k.to_string()).collect();
@@ -230,7 +223,7 @@ fn lambertian_ies(i0: f64) -> String {
 /// error (~1e-5).
 #[test]
 fn a_lambertian_table_matches_the_disk_luminaire_in_the_far_field() {
-    let dir = temp_dir("lambert");
+    let dir = common::empty_dir("photometry-lambert");
     let flux = 1000.0;
     let file = dir.join("cosine.ies");
     std::fs::write(&file, lambertian_ies(flux / std::f64::consts::PI)).unwrap();
@@ -469,7 +462,8 @@ counts = [3, 3]
 /// with its file and line.
 #[test]
 fn the_luminaire_command_prints_and_draws() {
-    let out = temp_dir("cli").join("fig");
+    let dir = common::empty_dir("photometry-cli");
+    let out = dir.join("fig");
     let o = common::polarad(&[
         "luminaire",
         "scenes/luminaires/panel.ldt",
@@ -491,7 +485,7 @@ fn the_luminaire_command_prints_and_draws() {
     for f in ["intensity.svg", "intensity.png"] {
         assert!(std::fs::metadata(out.join(f)).unwrap().len() > 1000, "{f}");
     }
-    let bad = temp_dir("cli").join("bad.ies");
+    let bad = dir.join("bad.ies");
     std::fs::write(
         &bad,
         "IESNA:LM-63-2002\nTILT=NONE\n1 1000 1 2 1 1 2 0 0 0\n1 1 0\n0 90\n0\n-3 1\n",
@@ -504,7 +498,7 @@ fn the_luminaire_command_prints_and_draws() {
         e.contains("bad.ies:7:") && e.contains("not negative"),
         "{e}"
     );
-    let _ = std::fs::remove_dir_all(temp_dir("cli"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `polarad check` on the bundled lit office lists every photometric luminaire with its
@@ -542,9 +536,7 @@ fn json_export_refuses_a_photometric_luminaire() {
 /// output.md); 4.5: two-sided 7e-6 per component, for 2 × 4 × 50 comparisons.
 #[test]
 fn the_example_office_agrees_across_solvers_on_iquv() {
-    let d = std::env::temp_dir().join(format!("polarad-lit-office-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
+    let d = common::empty_dir("photometry-lit-office");
     let path = |t: &str| d.join(t).to_str().unwrap().to_string();
     let solve = common::polarad(&[
         "solve",

@@ -12,6 +12,8 @@ use polarad::transport::SurfacePoint;
 use std::f64::consts::PI;
 use std::path::Path;
 
+use crate::common;
+
 fn scene(text: &str, overrides: &[&str]) -> Scene {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     Scene::from_str(text, Path::new("test.toml"), &o).unwrap_or_else(|e| panic!("{e}"))
@@ -487,8 +489,7 @@ fn icosphere_obj(level: usize, dir: &Path) -> std::path::PathBuf {
 #[test]
 fn meshed_sphere_approaches_the_integrating_sphere() {
     // R = 1, ρ = 0.8, Φ = 1000: indirect illuminance ρΦ/(4πR²(1 − ρ)) = 318.31 everywhere.
-    let dir = std::env::temp_dir().join(format!("polarad-sphere-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::empty_dir("sphere");
     let want = 0.8 * 1000.0 / (4.0 * PI * 0.2);
     let mut errors = Vec::new();
     for level in [1, 2] {

@@ -4,45 +4,17 @@
 //! forward Monte Carlo run as the passing candidate). Every variant of the candidate is
 //! made here from the committed one. Run in release: `cargo test --release --test integration suite::`.
 
+use crate::common::{self, assert_exit, polarad, text};
 use polarad::report::compare::{self, Frame};
 use polarad::report::suite::{self, Layout, SuiteRecord, Verdict};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 const BENCH: &str = "tests/fixtures/suite/benchmark";
 const CAND: &str = "tests/fixtures/suite/candidate";
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn polarad(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cannot run the polarad binary")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn assert_exit(o: &Output, code: i32, what: &str) {
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "{what}: expected exit code {code}\nstdout:\n{}\nstderr:\n{}",
-        text(&o.stdout),
-        text(&o.stderr)
-    );
-}
-
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-suite-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn s(p: &Path) -> &str {
@@ -94,7 +66,7 @@ fn case<'a>(rec: &'a SuiteRecord, name: &str) -> &'a suite::CaseScore {
 
 #[test]
 fn polarads_own_monte_carlo_passes_every_case() {
-    let d = tmp("pass");
+    let d = common::empty_dir("suite-pass");
     for f in ["metal_room.csv", "paper_polarized.dat"] {
         std::fs::copy(root().join(CAND).join(f), d.join(f)).unwrap();
     }
@@ -172,7 +144,7 @@ fn delta_m_is_the_iprt_norm_ratio() {
 
 #[test]
 fn u_negated_is_reported_as_u_sign_and_fails_with_exit_3() {
-    let d = tmp("u");
+    let d = common::empty_dir("suite-u");
     metal_candidate(&d, &|v| negate(v, &[U]));
     let (o, rec) = run_suite(&d, &["--cases", "metal_room"], 3);
     let out = text(&o.stdout);
@@ -194,7 +166,7 @@ fn u_negated_is_reported_as_u_sign_and_fails_with_exit_3() {
 
 #[test]
 fn q_and_u_negated_is_reported_as_the_frame_turned_by_90_degrees() {
-    let d = tmp("turn");
+    let d = common::empty_dir("suite-turn");
     metal_candidate(&d, &|v| negate(v, &[Q, U]));
     let (o, rec) = run_suite(&d, &["--cases", "metal_room"], 3);
     let conv = case(&rec, "metal_room").convention.clone().unwrap();
@@ -206,7 +178,7 @@ fn q_and_u_negated_is_reported_as_the_frame_turned_by_90_degrees() {
 
 #[test]
 fn q_negated_is_reported_as_q_sign() {
-    let d = tmp("q");
+    let d = common::empty_dir("suite-q");
     metal_candidate(&d, &|v| negate(v, &[Q]));
     let (_, rec) = run_suite(&d, &["--cases", "metal_room"], 3);
     let conv = case(&rec, "metal_room").convention.clone().unwrap();
@@ -219,7 +191,7 @@ fn v_negated_is_reported_as_v_sign_against_the_monte_carlo_reference() {
     // V is about 1e-3 here: the coarse deterministic solve's error columns (2‖ΔQUV‖,
     // a few 1e-3) barely resolve its sign (max |z| 5.4 with V negated), the adjoint run's
     // standard errors (about 1e-4) clearly do (max |z| over 40). The detection says which sign is not tested instead of guessing.
-    let d = tmp("v");
+    let d = common::empty_dir("suite-v");
     metal_candidate(&d, &|v| negate(v, &[V]));
     let (_, rec) = run_suite(
         &d,
@@ -234,7 +206,7 @@ fn v_negated_is_reported_as_v_sign_against_the_monte_carlo_reference() {
 
 #[test]
 fn u_and_v_negated_together_are_found_together() {
-    let d = tmp("uv");
+    let d = common::empty_dir("suite-uv");
     metal_candidate(&d, &|v| negate(v, &[U, V]));
     let (_, rec) = run_suite(
         &d,
@@ -248,7 +220,7 @@ fn u_and_v_negated_together_are_found_together() {
 
 #[test]
 fn permuted_rows_are_matched_by_position_and_reported() {
-    let d = tmp("perm");
+    let d = common::empty_dir("suite-perm");
     let src = std::fs::read_to_string(root().join(CAND).join("metal_room.csv")).unwrap();
     let mut lines: Vec<&str> = src.lines().collect();
     let header = lines.remove(0);
@@ -266,7 +238,7 @@ fn permuted_rows_are_matched_by_position_and_reported() {
     // The scores are those of the candidate in order.
     let (_, inorder) = run_suite(
         &{
-            let e = tmp("perm-ref");
+            let e = common::empty_dir("suite-perm-ref");
             std::fs::copy(
                 root().join(CAND).join("metal_room.csv"),
                 e.join("metal_room.csv"),
@@ -286,7 +258,7 @@ fn permuted_rows_are_matched_by_position_and_reported() {
 
 #[test]
 fn iprt_layout_round_trips_and_scores_as_the_csv_does() {
-    let d = tmp("iprt");
+    let d = common::empty_dir("suite-iprt");
     let refs = d.join("refs");
     let o = polarad(&["suite", "--benchmark", BENCH, "--write-iprt", s(&refs)]);
     assert_exit(&o, 0, "suite --write-iprt");
@@ -345,7 +317,7 @@ fn iprt_layout_round_trips_and_scores_as_the_csv_does() {
 
 #[test]
 fn a_missing_case_file_is_reported_and_nothing_to_score_is_refused() {
-    let d = tmp("missing");
+    let d = common::empty_dir("suite-missing");
     std::fs::copy(
         root().join(CAND).join("metal_room.csv"),
         d.join("metal_room.csv"),
@@ -367,7 +339,7 @@ fn a_missing_case_file_is_reported_and_nothing_to_score_is_refused() {
         text(&o.stdout)
     );
     // No file for any case: nothing to score (exit 2); an unknown case is refused.
-    let e = tmp("empty");
+    let e = common::empty_dir("suite-empty");
     let o = polarad(&["suite", s(&e), "--benchmark", BENCH]);
     assert_exit(&o, 2, "suite on an empty folder");
     let o = polarad(&["suite", s(&e), "--benchmark", BENCH, "--cases", "nope"]);
@@ -377,7 +349,7 @@ fn a_missing_case_file_is_reported_and_nothing_to_score_is_refused() {
 
 #[test]
 fn compare_reports_the_convention_too() {
-    let d = tmp("cmp");
+    let d = common::empty_dir("suite-cmp");
     metal_candidate(&d, &|v| negate(v, &[U]));
     let o = polarad(&[
         "compare",
@@ -443,7 +415,7 @@ fn iprt_detection_by_content() {
 #[test]
 fn no_sign_change_explains_a_wrong_q_and_none_a_wrong_i() {
     // Q halved: no sign pattern helps; the fixed-axis test is pointed at, with the scene.
-    let d = tmp("qhalf");
+    let d = common::empty_dir("suite-qhalf");
     metal_candidate(&d, &|v| {
         let x: f64 = v[Q].parse().unwrap();
         v[Q] = format!("{}", 0.5 * x);
@@ -458,7 +430,7 @@ fn no_sign_change_explains_a_wrong_q_and_none_a_wrong_i() {
         "{out}"
     );
     // I 10% high: no convention changes I, and the line says so.
-    let d = tmp("ihigh");
+    let d = common::empty_dir("suite-ihigh");
     metal_candidate(&d, &|v| {
         let x: f64 = v[5].parse().unwrap();
         v[5] = format!("{}", 1.1 * x);
@@ -472,7 +444,7 @@ fn no_sign_change_explains_a_wrong_q_and_none_a_wrong_i() {
 fn a_fixed_axis_frame_is_found_with_the_cases_scene() {
     // polarad's own Monte Carlo in the frame of the y axis (docs/model.md eq. 10), written
     // without its `frame` column, as a code with one reference axis would write it.
-    let d = tmp("axis");
+    let d = common::empty_dir("suite-axis");
     let run = d.join("run");
     let o = polarad(&[
         "-q",

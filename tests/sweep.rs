@@ -9,6 +9,8 @@ use polarad::report::sweep::{sweep_solve, SweepSpec};
 use polarad::scene::Scene;
 use std::path::{Path, PathBuf};
 
+use crate::common;
+
 fn paper_scene() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_room.toml")
 }
@@ -125,7 +127,7 @@ fn sweep_over_geometry_reassembles() {
 
 #[test]
 fn paper_experiment_files_and_claims() {
-    let out = std::env::temp_dir().join(format!("polarad-paper-{}", std::process::id()));
+    let out = common::scratch_dir("paper");
     let report = paper::run(
         &PaperOptions {
             scene: paper_scene(),
@@ -216,7 +218,7 @@ fn paper_experiment_files_and_claims() {
 /// 1e-4·|E.I| term is the deterministic quadrature allowance, as in tests/montecarlo.rs.
 #[test]
 fn sweep_mc_agrees_with_sweep_solve_within_standard_errors() {
-    let dir = std::env::temp_dir().join(format!("polarad-sweep-mc-{}", std::process::id()));
+    let dir = common::scratch_dir("sweep-mc");
     let run = |method: &str, extra: &[&str]| {
         let out = dir.join(method);
         let mut args = vec![
@@ -232,16 +234,7 @@ fn sweep_mc_agrees_with_sweep_solve_within_standard_errors() {
             out.to_str().unwrap(),
         ];
         args.extend_from_slice(extra);
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_polarad"))
-            .args(&args)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
-        assert!(
-            o.status.success(),
-            "sweep --method {method}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        common::ok(&common::polarad(&args), &format!("sweep --method {method}"));
         assert!(out.join("sweep.svg").exists());
         let text = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
         let mut rd = csv::Reader::from_reader(text.as_bytes());

@@ -109,7 +109,7 @@ fn a_time_limit_ends_the_walk_with_the_levels_it_has() {
 /// (exit 2) with the flags spelled as typed.
 #[test]
 fn the_command_line_reports_the_target_and_refuses_what_cannot_be_done() {
-    let out = std::env::temp_dir().join(format!("polarad-target-err-{}", std::process::id()));
+    let out = common::scratch_dir("target-err");
     let o = polarad(&[
         "solve",
         "tests/fixtures/glowing_wall.toml",

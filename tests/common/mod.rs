@@ -1,5 +1,7 @@
-//! Shared test fixtures: the TOML pieces in tests/fixtures/, composed by concatenation,
-//! and the bundled scenes. Each test file that needs them says `mod common;`.
+//! Shared test fixtures and helpers: the TOML pieces in tests/fixtures/, composed by
+//! concatenation, the bundled scenes, running the `polarad` binary and checking its exit,
+//! and fresh output directories. tests/integration.rs declares this module once; the test
+//! files say `use crate::common;`.
 
 #![allow(dead_code)] // each test file uses a different subset
 
@@ -117,4 +119,16 @@ pub fn scratch_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("polarad-test-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
+}
+
+/// `scratch_dir(tag)`, created (empty), for tests that write their own files into it.
+pub fn empty_dir(tag: &str) -> PathBuf {
+    let d = scratch_dir(tag);
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+    d
+}
+
+/// Bytes of a run's stdout or stderr as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
 }
