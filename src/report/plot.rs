@@ -3,6 +3,7 @@
 //! is whole or absent. Fonts come from the `dejavu` crate, registered once.
 
 use crate::error::{Error, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -47,7 +48,9 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
-/// Writes `stem.EXT` for each extension ("svg", "png") via a temporary file + rename.
+/// Writes `stem.EXT` for each extension ("svg", "png") via a temporary file + rename:
+/// a white area of `size` pixels on which `draw` (or `draw_png`, the same drawing for
+/// the other backend) draws.
 fn write_both(
     stem: &Path,
     exts: &[&str],
@@ -73,11 +76,17 @@ fn write_both(
         let res = match *ext {
             "svg" => {
                 let root = SVGBackend::new(&tmp, size).into_drawing_area();
-                draw(&root).and_then(|_| root.present().map_err(perr(&path)))
+                root.fill(&WHITE)
+                    .map_err(perr(stem))
+                    .and_then(|_| draw(&root))
+                    .and_then(|_| root.present().map_err(perr(&path)))
             }
             _ => {
                 let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-                draw_png(&root).and_then(|_| root.present().map_err(perr(&path)))
+                root.fill(&WHITE)
+                    .map_err(perr(stem))
+                    .and_then(|_| draw_png(&root))
+                    .and_then(|_| root.present().map_err(perr(&path)))
             }
         };
         if let Err(e) = res {
@@ -89,6 +98,122 @@ fn write_both(
         written.push(path);
     }
     Ok(written)
+}
+
+/// `write_both(stem, exts, size, ..)` with the drawing `$draw` (`$root` names the area).
+/// The SVG and bitmap areas are different types and a closure cannot be generic over
+/// them, so the drawing is written once here and compiled for each.
+macro_rules! figure {
+    ($stem:expr, $exts:expr, $size:expr, |$root:ident| $draw:block) => {
+        write_both($stem, $exts, $size, &|$root| $draw, &|$root| $draw)
+    };
+}
+
+/// The legend box of a chart's labelled series, in its upper right corner.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    p: &Path,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(perr(p))
+}
+
+/// A line series' key in the legend: a short thick stroke of its colour.
+fn line_key(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| {
+        PathElement::new(
+            vec![(x, y), (x + 18, y)],
+            ShapeStyle::from(&c).stroke_width(3),
+        )
+    }
+}
+
+/// A map's plane coordinates.
+type Plane<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The smallest and largest of `values`.
+fn value_range(values: &[Vec<f64>]) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.iter().flatten() {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    (lo, hi)
+}
+
+/// A false-colour map's grid, one filled cell per value: `values[j][i]` is cell (i, j)
+/// of the grid spanning `x` × `y`, its colour scaled over [lo, hi].
+fn draw_cells<DB: DrawingBackend>(
+    chart: &mut Plane<'_, DB>,
+    values: &[Vec<f64>],
+    x: (f64, f64),
+    y: (f64, f64),
+    (lo, hi): (f64, f64),
+    p: &Path,
+) -> Result<()> {
+    let n2 = values.len();
+    let n1 = values[0].len();
+    let (dx, dy) = ((x.1 - x.0) / n1 as f64, (y.1 - y.0) / n2 as f64);
+    chart
+        .draw_series((0..n2).flat_map(|j| {
+            (0..n1).map(move |i| {
+                let c = colour((values[j][i] - lo) / (hi - lo));
+                let (xa, ya) = (x.0 + dx * i as f64, y.0 + dy * j as f64);
+                Rectangle::new([(xa, ya), (xa + dx, ya + dy)], c.filled())
+            })
+        }))
+        .map_err(perr(p))?;
+    Ok(())
+}
+
+/// A colour bar over [lo, hi] on `area`, captioned `label` in `font` px; returned so
+/// that marks can be added on it.
+fn draw_colour_bar<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    label: &str,
+    font: u32,
+    (lo, hi): (f64, f64),
+    p: &Path,
+) -> Result<Plane<'a, DB>> {
+    let mut bar = ChartBuilder::on(area)
+        .margin_top(50)
+        .margin_bottom(56)
+        .margin_right(12)
+        .y_label_area_size(90)
+        .caption(label, ("sans-serif", font))
+        .build_cartesian_2d(0.0..1.0, lo..hi)
+        .map_err(perr(p))?;
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_labels(8)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(perr(p))?;
+    let steps = 200;
+    bar.draw_series((0..steps).map(|k| {
+        let (a, b) = (
+            lo + (hi - lo) * k as f64 / steps as f64,
+            lo + (hi - lo) * (k + 1) as f64 / steps as f64,
+        );
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            colour((k as f64 + 0.5) / steps as f64).filled(),
+        )
+    }))
+    .map_err(perr(p))?;
+    Ok(bar)
+}
+
+/// The error of a chart with no point it can show.
+fn nothing_to_plot(stem: &Path) -> Error {
+    Error::failure(format!("{}: nothing to plot", stem.display()))
 }
 
 /// A line chart of several series against a common x axis.
@@ -116,10 +241,7 @@ pub fn line_chart(
         }
     }
     if !(x0.is_finite() && y0.is_finite()) {
-        return Err(Error::failure(format!(
-            "{}: nothing to plot",
-            stem.display()
-        )));
+        return Err(nothing_to_plot(stem));
     }
     if x1 <= x0 {
         x1 = x0 + 1.0;
@@ -128,70 +250,51 @@ pub fn line_chart(
     // Room at the top for the legend (about one line per series).
     let legend = pad * (1.0 + 0.9 * series.len() as f64);
     let (y0, y1) = (y0 - pad, y1 + legend);
-    macro_rules! body {
-        ($root:expr) => {{
-            let root = $root;
-            let p = stem;
-            root.fill(&WHITE).map_err(perr(p))?;
-            let mut chart = ChartBuilder::on(root)
-                .caption(title, ("sans-serif", 22))
-                .margin(12)
-                .x_label_area_size(44)
-                .y_label_area_size(70)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(perr(p))?;
-            chart
-                .configure_mesh()
-                .x_desc(xlabel)
-                .y_desc(ylabel)
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(perr(p))?;
-            for (k, s) in series.iter().enumerate() {
-                let c = PALETTE[k % PALETTE.len()];
-                let style = ShapeStyle::from(&c).stroke_width(2);
-                let anno = if s.markers_only {
-                    chart
-                        .draw_series(
-                            s.points
-                                .iter()
-                                .map(|&(x, y)| Circle::new((x, y), 4, style.filled())),
-                        )
-                        .map_err(perr(p))?
-                } else {
-                    chart
-                        .draw_series(LineSeries::new(s.points.iter().copied(), style))
-                        .map_err(perr(p))?
-                };
-                anno.label(s.label.clone()).legend(move |(x, y)| {
-                    PathElement::new(
-                        vec![(x, y), (x + 18, y)],
-                        ShapeStyle::from(&c).stroke_width(3),
+    figure!(stem, exts, (900, 600), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(perr(stem))?;
+        chart
+            .configure_mesh()
+            .x_desc(xlabel)
+            .y_desc(ylabel)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(perr(stem))?;
+        for (k, s) in series.iter().enumerate() {
+            let c = PALETTE[k % PALETTE.len()];
+            let style = ShapeStyle::from(&c).stroke_width(2);
+            let anno = if s.markers_only {
+                chart
+                    .draw_series(
+                        s.points
+                            .iter()
+                            .map(|&(x, y)| Circle::new((x, y), 4, style.filled())),
                     )
-                });
-                if let Some(err) = &s.err {
-                    chart
-                        .draw_series(s.points.iter().zip(err).map(|(&(x, y), &e)| {
+                    .map_err(perr(stem))?
+            } else {
+                chart
+                    .draw_series(LineSeries::new(s.points.iter().copied(), style))
+                    .map_err(perr(stem))?
+            };
+            anno.label(s.label.clone()).legend(line_key(c));
+            if let Some(err) = &s.err {
+                chart
+                    .draw_series(
+                        s.points.iter().zip(err).map(|(&(x, y), &e)| {
                             ErrorBar::new_vertical(x, y - e, y, y + e, style, 6)
-                        }))
-                        .map_err(perr(p))?;
-                }
+                        }),
+                    )
+                    .map_err(perr(stem))?;
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(perr(p))?;
-            Ok(())
-        }};
-    }
-    write_both(stem, exts, (900, 600), &|root| body!(root), &|root| {
-        body!(root)
+        }
+        draw_legend(&mut chart, stem)
     })
 }
 
@@ -235,78 +338,32 @@ pub fn heat_map(
     if n1 == 0 || n2 == 0 {
         return Err(Error::failure(format!("{}: empty map", stem.display())));
     }
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.iter().flatten() {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
+    let (lo, mut hi) = value_range(values);
     if hi <= lo {
         hi = lo + 1e-12_f64.max(lo.abs() * 1e-9);
     }
-    let (dx, dy) = ((x.1 - x.0) / n1 as f64, (y.1 - y.0) / n2 as f64);
-    macro_rules! body {
-        ($root:expr) => {{
-            let root = $root;
-            let p = stem;
-            root.fill(&WHITE).map_err(perr(p))?;
-            let (map_area, bar_area) = root.split_horizontally(640);
-            let mut chart = ChartBuilder::on(&map_area)
-                .caption(title, ("sans-serif", 20))
-                .margin(12)
-                .x_label_area_size(44)
-                .y_label_area_size(56)
-                .build_cartesian_2d(x.0..x.1, y.0..y.1)
-                .map_err(perr(p))?;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc(xlabel)
-                .y_desc(ylabel)
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
-                .draw()
-                .map_err(perr(p))?;
-            chart
-                .draw_series((0..n2).flat_map(|j| {
-                    (0..n1).map(move |i| {
-                        let c = colour((values[j][i] - lo) / (hi - lo));
-                        let (xa, ya) = (x.0 + dx * i as f64, y.0 + dy * j as f64);
-                        Rectangle::new([(xa, ya), (xa + dx, ya + dy)], c.filled())
-                    })
-                }))
-                .map_err(perr(p))?;
-            let mut bar = ChartBuilder::on(&bar_area)
-                .margin_top(50)
-                .margin_bottom(56)
-                .margin_right(12)
-                .y_label_area_size(90)
-                .caption(bar_label, ("sans-serif", 15))
-                .build_cartesian_2d(0.0..1.0, lo..hi)
-                .map_err(perr(p))?;
-            bar.configure_mesh()
-                .disable_mesh()
-                .disable_x_axis()
-                .y_labels(8)
-                .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(perr(p))?;
-            let steps = 200;
-            bar.draw_series((0..steps).map(|k| {
-                let (a, b) = (
-                    lo + (hi - lo) * k as f64 / steps as f64,
-                    lo + (hi - lo) * (k + 1) as f64 / steps as f64,
-                );
-                Rectangle::new(
-                    [(0.0, a), (1.0, b)],
-                    colour((k as f64 + 0.5) / steps as f64).filled(),
-                )
-            }))
-            .map_err(perr(p))?;
-            Ok(())
-        }};
-    }
-    write_both(stem, exts, (820, 640), &|root| body!(root), &|root| {
-        body!(root)
+    let range = (lo, hi);
+    figure!(stem, exts, (820, 640), |root| {
+        let (map_area, bar_area) = root.split_horizontally(640);
+        let mut chart = ChartBuilder::on(&map_area)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x.0..x.1, y.0..y.1)
+            .map_err(perr(stem))?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(xlabel)
+            .y_desc(ylabel)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(perr(stem))?;
+        draw_cells(&mut chart, values, x, y, range, stem)?;
+        draw_colour_bar(&bar_area, bar_label, 15, range, stem)?;
+        Ok(())
     })
 }
 
@@ -347,79 +404,56 @@ pub fn log_y_pair(
     };
     let (lb, rb) = (bounds(left), bounds(right));
     if !(lb.0.is_finite() && rb.0.is_finite() && lb.2.is_finite() && rb.2.is_finite()) {
-        return Err(Error::failure(format!(
-            "{}: nothing to plot",
-            stem.display()
-        )));
+        return Err(nothing_to_plot(stem));
     }
-    macro_rules! body {
-        ($root:expr) => {{
-            let root = $root;
-            let p = stem;
-            root.fill(&WHITE).map_err(perr(p))?;
-            let root = root.titled(title, ("sans-serif", 22)).map_err(perr(p))?;
-            let panels = root.split_evenly((1, 2));
-            for ((area, series), (b, xl)) in panels
-                .iter()
-                .zip([left, right])
-                .zip([(lb, xlabels.0), (rb, xlabels.1)])
-            {
-                let mut chart = ChartBuilder::on(area)
-                    .margin(12)
-                    .x_label_area_size(44)
-                    .y_label_area_size(70)
-                    .build_cartesian_2d(b.0..b.1, (b.2..b.3).log_scale())
-                    .map_err(perr(p))?;
+    figure!(stem, exts, (1400, 560), |root| {
+        let root = root.titled(title, ("sans-serif", 22)).map_err(perr(stem))?;
+        let panels = root.split_evenly((1, 2));
+        for ((area, series), (b, xl)) in panels
+            .iter()
+            .zip([left, right])
+            .zip([(lb, xlabels.0), (rb, xlabels.1)])
+        {
+            let mut chart = ChartBuilder::on(area)
+                .margin(12)
+                .x_label_area_size(44)
+                .y_label_area_size(70)
+                .build_cartesian_2d(b.0..b.1, (b.2..b.3).log_scale())
+                .map_err(perr(stem))?;
+            chart
+                .configure_mesh()
+                .x_desc(xl)
+                .y_desc(ylabel)
+                .y_label_formatter(&|y| format!("{y:.0e}"))
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 16))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(perr(stem))?;
+            for (k, s) in series.iter().enumerate() {
+                let c = PALETTE[k % PALETTE.len()];
+                let style = ShapeStyle::from(&c).stroke_width(2);
+                let pts: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|&(x, y)| y > 0.0 && y.is_finite() && x.is_finite())
+                    .collect();
                 chart
-                    .configure_mesh()
-                    .x_desc(xl)
-                    .y_desc(ylabel)
-                    .y_label_formatter(&|y| format!("{y:.0e}"))
-                    .label_style(("sans-serif", 14))
-                    .axis_desc_style(("sans-serif", 16))
-                    .light_line_style(RGBColor(235, 235, 235))
-                    .draw()
-                    .map_err(perr(p))?;
-                for (k, s) in series.iter().enumerate() {
-                    let c = PALETTE[k % PALETTE.len()];
-                    let style = ShapeStyle::from(&c).stroke_width(2);
-                    let pts: Vec<(f64, f64)> = s
-                        .points
-                        .iter()
-                        .copied()
-                        .filter(|&(x, y)| y > 0.0 && y.is_finite() && x.is_finite())
-                        .collect();
-                    chart
-                        .draw_series(LineSeries::new(pts.iter().copied(), style))
-                        .map_err(perr(p))?
-                        .label(s.label.clone())
-                        .legend(move |(x, y)| {
-                            PathElement::new(
-                                vec![(x, y), (x + 18, y)],
-                                ShapeStyle::from(&c).stroke_width(3),
-                            )
-                        });
-                    chart
-                        .draw_series(
-                            pts.iter()
-                                .map(|&(x, y)| Circle::new((x, y), 2, style.filled())),
-                        )
-                        .map_err(perr(p))?;
-                }
+                    .draw_series(LineSeries::new(pts.iter().copied(), style))
+                    .map_err(perr(stem))?
+                    .label(s.label.clone())
+                    .legend(line_key(c));
                 chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 13))
-                    .position(SeriesLabelPosition::UpperRight)
-                    .draw()
-                    .map_err(perr(p))?;
+                    .draw_series(
+                        pts.iter()
+                            .map(|&(x, y)| Circle::new((x, y), 2, style.filled())),
+                    )
+                    .map_err(perr(stem))?;
             }
-            Ok(())
-        }};
-    }
-    write_both(stem, exts, (1400, 560), &|root| body!(root), &|root| {
-        body!(root)
+            draw_legend(&mut chart, stem)?;
+        }
+        Ok(())
     })
 }
 
@@ -437,10 +471,7 @@ pub fn polar_chart(
         .flat_map(|s| s.points.iter().map(|p| p.1))
         .fold(0.0f64, f64::max);
     if !(rmax > 0.0 && rmax.is_finite()) {
-        return Err(Error::failure(format!(
-            "{}: nothing to plot",
-            stem.display()
-        )));
+        return Err(nothing_to_plot(stem));
     }
     // Rings at 1, 2 or 5 × 10^k, four to eight of them.
     let mag = 10f64.powf((rmax / 4.0).log10().floor());
@@ -455,82 +486,61 @@ pub fn polar_chart(
         let a = t.to_radians();
         (rad * a.sin(), -rad * a.cos())
     };
-    macro_rules! body {
-        ($root:expr) => {{
-            let root = $root;
-            let p = stem;
-            root.fill(&WHITE).map_err(perr(p))?;
-            let mut chart = ChartBuilder::on(root)
-                .caption(title, ("sans-serif", 20))
-                .margin(16)
-                .build_cartesian_2d(-1.08 * r..1.08 * r, -1.08 * r..1.08 * r)
-                .map_err(perr(p))?;
-            let grid = ShapeStyle::from(&RGBColor(200, 200, 200)).stroke_width(1);
-            for k in 1..=rings {
-                let rad = k as f64 * step;
-                chart
-                    .draw_series(LineSeries::new((0..=360).map(|d| xy(d as f64, rad)), grid))
-                    .map_err(perr(p))?;
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        format!("{}", rad),
-                        (0.01 * r, -rad + 0.01 * r),
-                        ("sans-serif", 12),
-                    )))
-                    .map_err(perr(p))?;
-            }
-            for d in (0..360).step_by(30) {
-                let t = d as f64;
-                chart
-                    .draw_series(LineSeries::new([(0.0, 0.0), xy(t, r)], grid))
-                    .map_err(perr(p))?;
-                let (x, y) = xy(t, 1.03 * r);
-                let label = if d <= 180 { d } else { 360 - d };
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        format!("{label}°"),
-                        (x - 0.02 * r, y + 0.01 * r),
-                        ("sans-serif", 12),
-                    )))
-                    .map_err(perr(p))?;
-            }
-            for (k, s) in series.iter().enumerate() {
-                let c = PALETTE[k % PALETTE.len()];
-                let style = ShapeStyle::from(&c).stroke_width(2);
-                chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().map(|&(t, rad)| xy(t, rad)),
-                        style,
-                    ))
-                    .map_err(perr(p))?
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| {
-                        PathElement::new(
-                            vec![(x, y), (x + 18, y)],
-                            ShapeStyle::from(&c).stroke_width(3),
-                        )
-                    });
-            }
+    figure!(stem, exts, (700, 700), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 20))
+            .margin(16)
+            .build_cartesian_2d(-1.08 * r..1.08 * r, -1.08 * r..1.08 * r)
+            .map_err(perr(stem))?;
+        let grid = ShapeStyle::from(&RGBColor(200, 200, 200)).stroke_width(1);
+        for k in 1..=rings {
+            let rad = k as f64 * step;
+            chart
+                .draw_series(LineSeries::new((0..=360).map(|d| xy(d as f64, rad)), grid))
+                .map_err(perr(stem))?;
             chart
                 .draw_series(std::iter::once(Text::new(
-                    unit.to_string(),
-                    (-1.05 * r, 1.0 * r),
-                    ("sans-serif", 14),
+                    format!("{}", rad),
+                    (0.01 * r, -rad + 0.01 * r),
+                    ("sans-serif", 12),
                 )))
-                .map_err(perr(p))?;
+                .map_err(perr(stem))?;
+        }
+        for d in (0..360).step_by(30) {
+            let t = d as f64;
             chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(perr(p))?;
-            Ok(())
-        }};
-    }
-    write_both(stem, exts, (700, 700), &|root| body!(root), &|root| {
-        body!(root)
+                .draw_series(LineSeries::new([(0.0, 0.0), xy(t, r)], grid))
+                .map_err(perr(stem))?;
+            let (x, y) = xy(t, 1.03 * r);
+            let label = if d <= 180 { d } else { 360 - d };
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!("{label}°"),
+                    (x - 0.02 * r, y + 0.01 * r),
+                    ("sans-serif", 12),
+                )))
+                .map_err(perr(stem))?;
+        }
+        for (k, s) in series.iter().enumerate() {
+            let c = PALETTE[k % PALETTE.len()];
+            let style = ShapeStyle::from(&c).stroke_width(2);
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().map(|&(t, rad)| xy(t, rad)),
+                    style,
+                ))
+                .map_err(perr(stem))?
+                .label(s.label.clone())
+                .legend(line_key(c));
+        }
+        chart
+            .draw_series(std::iter::once(Text::new(
+                unit.to_string(),
+                (-1.05 * r, 1.0 * r),
+                ("sans-serif", 14),
+            )))
+            .map_err(perr(stem))?;
+        draw_legend(&mut chart, stem)
     })
 }
 
@@ -561,11 +571,7 @@ pub fn grid_map(
     if n1 == 0 || n2 == 0 {
         return Err(Error::failure(format!("{}: empty map", stem.display())));
     }
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.iter().flatten() {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
+    let (lo, mut hi) = value_range(values);
     if !(lo.is_finite() && hi.is_finite()) {
         return Err(Error::failure(format!(
             "{}: the map has values that are not finite",
@@ -575,7 +581,6 @@ pub fn grid_map(
     if hi <= lo {
         hi = lo + 1e-12_f64.max(lo.abs() * 1e-9);
     }
-    let (dx, dy) = ((x.1 - x.0) / n1 as f64, (y.1 - y.0) / n2 as f64);
     // The map keeps the grid's aspect ratio within its 640 × 600 area.
     let aspect = (y.1 - y.0) / (x.1 - x.0);
     let (w, h) = if aspect > 1.0 {
@@ -584,92 +589,53 @@ pub fn grid_map(
         (740, (640.0 * aspect) as u32 + 100)
     };
     let size = (w.max(300) + 170, h.max(300));
-    macro_rules! body {
-        ($root:expr) => {{
-            let root = $root;
-            let p = stem;
-            root.fill(&WHITE).map_err(perr(p))?;
-            let (map_area, bar_area) = root.split_horizontally(size.0 - 170);
-            let mut chart = ChartBuilder::on(&map_area)
-                .caption(title, ("sans-serif", 18))
-                .margin(12)
-                .x_label_area_size(44)
-                .y_label_area_size(56)
-                .build_cartesian_2d(x.0..x.1, y.0..y.1)
-                .map_err(perr(p))?;
+    let range = (lo, hi);
+    figure!(stem, exts, size, |root| {
+        let (map_area, bar_area) = root.split_horizontally(size.0 - 170);
+        let mut chart = ChartBuilder::on(&map_area)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x.0..x.1, y.0..y.1)
+            .map_err(perr(stem))?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(labels.0)
+            .y_desc(labels.1)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
+            .draw()
+            .map_err(perr(stem))?;
+        draw_cells(&mut chart, values, x, y, range, stem)?;
+        for (level, segs) in lines {
             chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc(labels.0)
-                .y_desc(labels.1)
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 15))
-                .draw()
-                .map_err(perr(p))?;
-            chart
-                .draw_series((0..n2).flat_map(|j| {
-                    (0..n1).map(move |i| {
-                        let c = colour((values[j][i] - lo) / (hi - lo));
-                        let (xa, ya) = (x.0 + dx * i as f64, y.0 + dy * j as f64);
-                        Rectangle::new([(xa, ya), (xa + dx, ya + dy)], c.filled())
-                    })
+                .draw_series(segs.iter().map(|s| {
+                    PathElement::new(vec![s[0], s[1]], ShapeStyle::from(&BLACK).stroke_width(1))
                 }))
-                .map_err(perr(p))?;
-            for (level, segs) in lines {
+                .map_err(perr(stem))?;
+            if let Some(s) = segs.get(segs.len() / 2) {
+                let at = ((s[0].0 + s[1].0) / 2.0, (s[0].1 + s[1].1) / 2.0);
                 chart
-                    .draw_series(segs.iter().map(|s| {
-                        PathElement::new(vec![s[0], s[1]], ShapeStyle::from(&BLACK).stroke_width(1))
-                    }))
-                    .map_err(perr(p))?;
-                if let Some(s) = segs.get(segs.len() / 2) {
-                    let at = ((s[0].0 + s[1].0) / 2.0, (s[0].1 + s[1].1) / 2.0);
-                    chart
-                        .draw_series(std::iter::once(Text::new(
-                            format!("{level}"),
-                            at,
-                            ("sans-serif", 12).into_font().color(&BLACK),
-                        )))
-                        .map_err(perr(p))?;
-                }
+                    .draw_series(std::iter::once(Text::new(
+                        format!("{level}"),
+                        at,
+                        ("sans-serif", 12).into_font().color(&BLACK),
+                    )))
+                    .map_err(perr(stem))?;
             }
-            let mut bar = ChartBuilder::on(&bar_area)
-                .margin_top(50)
-                .margin_bottom(56)
-                .margin_right(12)
-                .y_label_area_size(90)
-                .caption(bar_label, ("sans-serif", 13))
-                .build_cartesian_2d(0.0..1.0, lo..hi)
-                .map_err(perr(p))?;
-            bar.configure_mesh()
-                .disable_mesh()
-                .disable_x_axis()
-                .y_labels(8)
-                .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(perr(p))?;
-            let steps = 200;
-            bar.draw_series((0..steps).map(|k| {
-                let (a, b) = (
-                    lo + (hi - lo) * k as f64 / steps as f64,
-                    lo + (hi - lo) * (k + 1) as f64 / steps as f64,
-                );
-                Rectangle::new(
-                    [(0.0, a), (1.0, b)],
-                    colour((k as f64 + 0.5) / steps as f64).filled(),
-                )
-            }))
-            .map_err(perr(p))?;
-            bar.draw_series(lines.iter().map(|(level, _)| {
-                PathElement::new(
-                    vec![(0.0, *level), (1.0, *level)],
-                    ShapeStyle::from(&BLACK).stroke_width(1),
-                )
-            }))
-            .map_err(perr(p))?;
-            Ok(())
-        }};
-    }
-    write_both(stem, exts, size, &|root| body!(root), &|root| body!(root))
+        }
+        let mut bar = draw_colour_bar(&bar_area, bar_label, 13, range, stem)?;
+        bar.draw_series(lines.iter().map(|(level, _)| {
+            PathElement::new(
+                vec![(0.0, *level), (1.0, *level)],
+                ShapeStyle::from(&BLACK).stroke_width(1),
+            )
+        }))
+        .map_err(perr(stem))?;
+        Ok(())
+    })
 }
 
 /// Grouped bars: for each category (x, labelled by `categories`) one bar per series
@@ -694,10 +660,7 @@ pub fn grouped_bars(
         }
     }
     if n == 0 {
-        return Err(Error::failure(format!(
-            "{}: nothing to plot",
-            stem.display()
-        )));
+        return Err(nothing_to_plot(stem));
     }
     if y1 <= y0 {
         y1 = y0 + 1.0;
@@ -717,64 +680,46 @@ pub fn grouped_bars(
             String::new()
         }
     };
-    macro_rules! body {
-        ($root:expr) => {{
-            let root = $root;
-            let p = stem;
-            root.fill(&WHITE).map_err(perr(p))?;
-            let mut chart = ChartBuilder::on(root)
-                .caption(title, ("sans-serif", 22))
-                .margin(12)
-                .x_label_area_size(44)
-                .y_label_area_size(70)
-                .build_cartesian_2d(-0.5..(n as f64 - 0.5), y0..y1)
-                .map_err(perr(p))?;
+    figure!(stem, exts, (900, 600), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5..(n as f64 - 0.5), y0..y1)
+            .map_err(perr(stem))?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n.max(2) * 2 + 1)
+            .x_label_formatter(&label_of)
+            .y_desc(ylabel)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(perr(stem))?;
+        for (k, label) in series_labels.iter().enumerate() {
+            let c = PALETTE[k % PALETTE.len()];
+            let bars: Vec<(f64, f64)> = values
+                .get(k)
+                .map(|row| {
+                    row.iter()
+                        .enumerate()
+                        .filter_map(|(i, v)| v.filter(|v| v.is_finite()).map(|v| (i as f64, v)))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let left = -0.4 + width * k as f64;
             chart
-                .configure_mesh()
-                .disable_x_mesh()
-                .x_labels(n.max(2) * 2 + 1)
-                .x_label_formatter(&label_of)
-                .y_desc(ylabel)
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(perr(p))?;
-            for (k, label) in series_labels.iter().enumerate() {
-                let c = PALETTE[k % PALETTE.len()];
-                let bars: Vec<(f64, f64)> = values
-                    .get(k)
-                    .map(|row| {
-                        row.iter()
-                            .enumerate()
-                            .filter_map(|(i, v)| v.filter(|v| v.is_finite()).map(|v| (i as f64, v)))
-                            .collect()
-                    })
-                    .unwrap_or_default();
-                let left = -0.4 + width * k as f64;
-                chart
-                    .draw_series(bars.iter().map(|&(i, v)| {
-                        let (a, b) = if v >= 0.0 { (0.0, v) } else { (v, 0.0) };
-                        Rectangle::new([(i + left, a), (i + left + width * 0.9, b)], c.filled())
-                    }))
-                    .map_err(perr(p))?
-                    .label(label.to_string())
-                    .legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 5), (x + 14, y + 5)], c.filled())
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(perr(p))?;
-            Ok(())
-        }};
-    }
-    write_both(stem, exts, (900, 600), &|root| body!(root), &|root| {
-        body!(root)
+                .draw_series(bars.iter().map(|&(i, v)| {
+                    let (a, b) = if v >= 0.0 { (0.0, v) } else { (v, 0.0) };
+                    Rectangle::new([(i + left, a), (i + left + width * 0.9, b)], c.filled())
+                }))
+                .map_err(perr(stem))?
+                .label(label.to_string())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], c.filled()));
+        }
+        draw_legend(&mut chart, stem)
     })
 }
