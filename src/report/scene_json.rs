@@ -264,45 +264,68 @@ perpendicular to a (or its normal, when the tangent is within 45 degrees of a) g
         .to_string()
 }
 
-/// The shape keys of a region: (shape name, filled part without index, names).
-fn part_shape(r: &Region, p: &mut PartJson) {
-    match *r {
-        Region::Parallelogram { origin, e1, e2 } => {
-            p.shape = "quad".into();
-            p.origin = Some(arr(origin));
-            p.edge1 = Some(arr(e1));
-            p.edge2 = Some(arr(e2));
-            p.vertices = Some(vec![
-                arr(origin),
-                arr(origin + e1),
-                arr(origin + e1 + e2),
-                arr(origin + e2),
-            ]);
-        }
-        Region::Triangle { v0, e1, e2 } => {
-            p.shape = "triangle".into();
-            p.vertices = Some(vec![arr(v0), arr(v0 + e1), arr(v0 + e2)]);
-        }
-        Region::Sector {
-            center,
-            u,
-            v,
-            r0,
-            r1,
-            th0,
-            th1,
-        } => {
-            let full = r0 == 0.0 && (th1 - th0 - 2.0 * PI).abs() <= 1e-12;
-            p.shape = if full { "disk" } else { "sector" }.into();
-            p.center = Some(arr(center));
-            p.radius = Some(r1);
-            p.axis_u = Some(arr(u));
-            p.axis_v = Some(arr(v));
-            if !full {
-                p.inner_radius = Some(r0);
-                p.angles = Some([th0, th1]);
+/// The keys of a part's or a luminaire's shape that its region fills (the others stay
+/// absent), written once for [`PartJson`] and [`LuminaireJson`].
+#[derive(Default)]
+struct ShapeKeys {
+    shape: String,
+    origin: Option<[f64; 3]>,
+    edge1: Option<[f64; 3]>,
+    edge2: Option<[f64; 3]>,
+    vertices: Option<Vec<[f64; 3]>>,
+    center: Option<[f64; 3]>,
+    radius: Option<f64>,
+    axis_u: Option<[f64; 3]>,
+    axis_v: Option<[f64; 3]>,
+    inner_radius: Option<f64>,
+    angles: Option<[f64; 2]>,
+}
+
+impl ShapeKeys {
+    /// The keys of `r`; `parallelogram` names its shape when it is one ("quad" for a
+    /// part, "rectangle" for a luminaire). A full disk is "disk", any other sector
+    /// "sector" with its inner radius and angles (a luminaire's is always a full disk).
+    fn of(r: &Region, parallelogram: &str) -> Self {
+        let mut k = ShapeKeys::default();
+        match *r {
+            Region::Parallelogram { origin, e1, e2 } => {
+                k.shape = parallelogram.into();
+                k.origin = Some(arr(origin));
+                k.edge1 = Some(arr(e1));
+                k.edge2 = Some(arr(e2));
+                k.vertices = Some(vec![
+                    arr(origin),
+                    arr(origin + e1),
+                    arr(origin + e1 + e2),
+                    arr(origin + e2),
+                ]);
+            }
+            Region::Triangle { v0, e1, e2 } => {
+                k.shape = "triangle".into();
+                k.vertices = Some(vec![arr(v0), arr(v0 + e1), arr(v0 + e2)]);
+            }
+            Region::Sector {
+                center,
+                u,
+                v,
+                r0,
+                r1,
+                th0,
+                th1,
+            } => {
+                let full = r0 == 0.0 && (th1 - th0 - 2.0 * PI).abs() <= 1e-12;
+                k.shape = if full { "disk" } else { "sector" }.into();
+                k.center = Some(arr(center));
+                k.radius = Some(r1);
+                k.axis_u = Some(arr(u));
+                k.axis_v = Some(arr(v));
+                if !full {
+                    k.inner_radius = Some(r0);
+                    k.angles = Some([th0, th1]);
+                }
             }
         }
+        k
     }
 }
 
@@ -352,29 +375,28 @@ impl SceneJson {
             .enumerate()
             .map(|(index, part)| {
                 let surf = &scene.surfaces[part.surface];
-                let mut p = PartJson {
+                let k = ShapeKeys::of(&part.region, "quad");
+                PartJson {
                     index,
                     name: part.name.clone(),
                     surface: part.surface,
                     material: surf.material,
-                    shape: String::new(),
+                    shape: k.shape,
                     normal: arr(part.normal),
                     tangent: arr(part.tangent),
                     area: part.region.area(),
-                    origin: None,
-                    edge1: None,
-                    edge2: None,
-                    vertices: None,
-                    center: None,
-                    radius: None,
-                    axis_u: None,
-                    axis_v: None,
-                    inner_radius: None,
-                    angles: None,
+                    origin: k.origin,
+                    edge1: k.edge1,
+                    edge2: k.edge2,
+                    vertices: k.vertices,
+                    center: k.center,
+                    radius: k.radius,
+                    axis_u: k.axis_u,
+                    axis_v: k.axis_v,
+                    inner_radius: k.inner_radius,
+                    angles: k.angles,
                     solid_face: matches!(surf.box_bounds, Some((_, _, false))),
-                };
-                part_shape(&part.region, &mut p);
-                p
+                }
             })
             .collect();
         let luminaires = scene
@@ -388,10 +410,11 @@ impl SceneJson {
                     l.stokes
                 };
                 let m = l.flux / l.area;
-                let mut j = LuminaireJson {
+                let k = ShapeKeys::of(&l.region, "rectangle");
+                LuminaireJson {
                     index,
                     name: l.name.clone(),
-                    shape: String::new(),
+                    shape: k.shape,
                     normal: arr(l.normal),
                     tangent: arr(l.tangent),
                     area: l.area,
@@ -403,43 +426,15 @@ impl SceneJson {
 normal, d the direction of emission): s = normalize(N x d), p = d x s; for d along N the \
 tangent gives s (eq. 4). The same state leaves in every direction, radiance (Phi / A) s_e / pi."
                         .to_string(),
-                    origin: None,
-                    edge1: None,
-                    edge2: None,
-                    vertices: None,
-                    center: None,
-                    radius: None,
-                    axis_u: None,
-                    axis_v: None,
-                };
-                match l.region {
-                    Region::Parallelogram { origin, e1, e2 } => {
-                        j.shape = "rectangle".into();
-                        j.origin = Some(arr(origin));
-                        j.edge1 = Some(arr(e1));
-                        j.edge2 = Some(arr(e2));
-                        j.vertices = Some(vec![
-                            arr(origin),
-                            arr(origin + e1),
-                            arr(origin + e1 + e2),
-                            arr(origin + e2),
-                        ]);
-                    }
-                    Region::Triangle { v0, e1, e2 } => {
-                        j.shape = "triangle".into();
-                        j.vertices = Some(vec![arr(v0), arr(v0 + e1), arr(v0 + e2)]);
-                    }
-                    Region::Sector {
-                        center, u, v, r1, ..
-                    } => {
-                        j.shape = "disk".into();
-                        j.center = Some(arr(center));
-                        j.radius = Some(r1);
-                        j.axis_u = Some(arr(u));
-                        j.axis_v = Some(arr(v));
-                    }
+                    origin: k.origin,
+                    edge1: k.edge1,
+                    edge2: k.edge2,
+                    vertices: k.vertices,
+                    center: k.center,
+                    radius: k.radius,
+                    axis_u: k.axis_u,
+                    axis_v: k.axis_v,
                 }
-                j
             })
             .collect();
         let frame = scene.detector_frame();
