@@ -1,17 +1,9 @@
 //! The `polarad` command line: exit codes (0 ok, 2 bad input, 1 other failure), where
 //! messages go, and the formats of `check` and `mueller`.
 
-use crate::common::{self, assert_exit, polarad};
+use crate::common::{self, assert_exit, polarad, stderr, stdout};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Command;
 
 /// 1-based (line, column) where `needle` + `offset` bytes lies in `text`.
 fn pos_of(text: &str, needle: &str, offset: usize) -> (usize, usize) {

@@ -2,11 +2,11 @@
 //! panic, an abort, a hang or a NaN; and the output files of a run form a set. One test
 //! per class of finding; each failed before its fix.
 
-use crate::common::{self, polarad};
+use crate::common::{self, polarad, spawn, stderr};
 use polarad::error::Error;
 use polarad::scene::Scene;
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 const NAME: &str = "virtual/hostile.toml";
@@ -77,10 +77,6 @@ fn refused_at(text: &str, at: &str, parts: &[&str]) -> String {
         assert!(msg.contains(p), "{msg:?} does not mention {p:?}");
     }
     msg
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -455,16 +451,6 @@ fn an_error_in_a_set_value_names_the_override() {
 // ---------------------------------------------------------------------------------------
 // Finding 16: the outputs of a run are a set.
 // ---------------------------------------------------------------------------------------
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
 
 fn mc_args<'a>(out: &'a str, walks: &'a str) -> Vec<&'a str> {
     vec![

@@ -12,7 +12,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::common;
-use common::{assert_exit, polarad, text};
+use common::{assert_exit, polarad, spawn, text};
 
 const ROOM: &str = "scenes/paper_room.toml";
 const SMALL: &str = "mesh.divisions=2";
@@ -473,16 +473,6 @@ fn a_run_in_another_pid_namespace_does_not_take_a_live_lock() {
 // ---------------------------------------------------------------------------------------
 // Signals
 // ---------------------------------------------------------------------------------------
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_polarad"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
 
 fn wait_for(lock: &Path, child: &mut Child) {
     let t = Instant::now();

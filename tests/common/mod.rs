@@ -95,6 +95,18 @@ pub fn polarad(args: &[&str]) -> std::process::Output {
         .expect("cannot run the polarad binary")
 }
 
+/// Starts the `polarad` binary of this build from the repository root, its stdout
+/// discarded and its stderr piped (for tests that signal or race a run).
+pub fn spawn(args: &[&str]) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_polarad"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("cannot start the polarad binary")
+}
+
 /// Asserts the exit code of a run, showing its stdout and stderr when it differs.
 pub fn assert_exit(o: &std::process::Output, code: i32, what: &str) {
     assert_eq!(
@@ -131,4 +143,14 @@ pub fn empty_dir(tag: &str) -> PathBuf {
 /// Bytes of a run's stdout or stderr as text.
 pub fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
+}
+
+/// A run's stdout as text.
+pub fn stdout(o: &std::process::Output) -> String {
+    text(&o.stdout)
+}
+
+/// A run's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    text(&o.stderr)
 }
