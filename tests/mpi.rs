@@ -6,8 +6,12 @@
 //! `cargo test --release --features mpi --test mpi`.
 #![cfg(feature = "mpi")]
 
+#[path = "common/mod.rs"]
+mod common;
+use common::text;
+
 use polarad::report::records::{from_json, McSummary};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -18,17 +22,6 @@ const WALKS: &str = "13288";
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_polarad")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("polarad-mpi-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 /// Runs `cmd`, failing the test (and killing it) after `limit`: a hang is a failure.
@@ -80,16 +73,6 @@ fn alone(args: &[&str]) -> Output {
     run_limited(cmd, Duration::from_secs(120))
 }
 
-fn ok(o: &Output, what: &str) {
-    assert!(
-        o.status.success(),
-        "{what}: {:?}\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        text(&o.stdout),
-        text(&o.stderr)
-    );
-}
-
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -123,7 +106,7 @@ fn assert_same(one: &Path, many: &Path, ranks: usize) {
 
 #[test]
 fn mpi_runs_are_bit_identical_to_one_process() {
-    let d = tmp("runs");
+    let d = common::empty_dir("mpi-runs");
     let base = ["-q", "mc", ROOM, "--set", SMALL, "--seed", "7"];
     // The adjoint estimator runs one path per detector (61 here) per walk: 2 blocks.
     let cases: [(&str, &str, &[&str]); 4] = [
@@ -147,13 +130,13 @@ fn mpi_runs_are_bit_identical_to_one_process() {
         args.extend_from_slice(extra);
         let mut a1 = args.clone();
         a1.extend_from_slice(&["--threads", "1", "--out", s(&one)]);
-        ok(&alone(&a1), &format!("{tag}: one process"));
+        common::assert_exit(&alone(&a1), 0, &format!("{tag}: one process"));
         for k in [2, 3] {
             let many = d.join(format!("{tag}-{k}"));
             let mut ak = args.clone();
             ak.extend_from_slice(&["--out", s(&many)]);
             let o = mpirun(k, &ak);
-            ok(&o, &format!("{tag}: mpirun -n {k}"));
+            common::assert_exit(&o, 0, &format!("{tag}: mpirun -n {k}"));
             assert!(
                 text(&o.stdout).contains(&format!("MPI: {k} ranks")),
                 "{tag}: {}",
@@ -168,16 +151,16 @@ fn mpi_runs_are_bit_identical_to_one_process() {
     let args = ["-q", "mc", ROOM, "--set", SMALL, "--walks", "5000"];
     let mut a1 = args.to_vec();
     a1.extend_from_slice(&["--threads", "1", "--out", s(&one)]);
-    ok(&alone(&a1), "few blocks: one process");
+    common::assert_exit(&alone(&a1), 0, "few blocks: one process");
     let mut ak = args.to_vec();
     ak.extend_from_slice(&["--out", s(&many)]);
-    ok(&mpirun(3, &ak), "few blocks: mpirun -n 3");
+    common::assert_exit(&mpirun(3, &ak), 0, "few blocks: mpirun -n 3");
     assert_same(&one, &many, 3);
 }
 
 #[test]
 fn an_error_on_every_rank_ends_the_job_with_its_exit_code() {
-    let d = tmp("bad");
+    let d = common::empty_dir("mpi-bad");
     let o = mpirun(
         2,
         &[

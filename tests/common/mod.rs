@@ -1,7 +1,8 @@
 //! Shared test fixtures and helpers: the TOML pieces in tests/fixtures/, composed by
 //! concatenation, the bundled scenes, running the `polarad` binary and checking its exit,
 //! and fresh output directories. tests/integration.rs declares this module once; the test
-//! files say `use crate::common;`.
+//! files say `use crate::common;` (tests/mpi.rs, a test binary of its own, includes it by
+//! `#[path]`).
 
 #![allow(dead_code)] // each test file uses a different subset
 
