@@ -1,5 +1,8 @@
-//! Shared test fixtures: the TOML pieces in tests/fixtures/, composed by concatenation,
-//! and the bundled scenes. Each test file that needs them says `mod common;`.
+//! Shared test fixtures and helpers: the TOML pieces in tests/fixtures/, composed by
+//! concatenation, the bundled scenes, running the `polarad` binary and checking its exit,
+//! and fresh output directories. tests/integration.rs declares this module once; the test
+//! files say `use crate::common;` (tests/mpi.rs, a test binary of its own, includes it by
+//! `#[path]`).
 
 #![allow(dead_code)] // each test file uses a different subset
 
@@ -93,6 +96,18 @@ pub fn polarad(args: &[&str]) -> std::process::Output {
         .expect("cannot run the polarad binary")
 }
 
+/// Starts the `polarad` binary of this build from the repository root, its stdout
+/// discarded and its stderr piped (for tests that signal or race a run).
+pub fn spawn(args: &[&str]) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_polarad"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("cannot start the polarad binary")
+}
+
 /// Asserts the exit code of a run, showing its stdout and stderr when it differs.
 pub fn assert_exit(o: &std::process::Output, code: i32, what: &str) {
     assert_eq!(
@@ -117,4 +132,26 @@ pub fn scratch_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("polarad-test-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
+}
+
+/// `scratch_dir(tag)`, created (empty), for tests that write their own files into it.
+pub fn empty_dir(tag: &str) -> PathBuf {
+    let d = scratch_dir(tag);
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+    d
+}
+
+/// Bytes of a run's stdout or stderr as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// A run's stdout as text.
+pub fn stdout(o: &std::process::Output) -> String {
+    text(&o.stdout)
+}
+
+/// A run's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    text(&o.stderr)
 }
