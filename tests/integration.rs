@@ -27,6 +27,7 @@ mod fuzz_agreement;
 mod fuzz_inputs;
 mod fuzz_scene;
 mod hierarchical;
+mod hierarchical_family;
 mod hostile;
 mod hostile_numerics;
 mod luminaire_geometry;
