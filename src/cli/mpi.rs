@@ -15,6 +15,7 @@
 //! `MPI_Abort` and the error's exit code, so no rank is left waiting.
 
 use polarad::error::{Error, Result};
+use polarad::mc::batches::rank_share;
 use polarad::mc::{self, BlockSum, BlockTally, McOptions, McResult, Tally};
 use polarad::optics::stokes::Stokes;
 use polarad::progress::Progress;
@@ -75,7 +76,7 @@ impl World {
         let t0 = Instant::now();
         let (rank, size) = (self.rank(), self.size());
         let nd = scene.detectors.len();
-        let mine = share(&range, rank, size);
+        let mine = rank_share(&range, rank, size);
         let (own, choice) = if mine.is_empty() {
             // The combined estimator's choice is the seed's, whoever runs the pilot.
             let choice = if rank == 0 {
@@ -112,7 +113,7 @@ impl World {
         }
         for r in 1..size {
             let from = self.world.process_at_rank(r as i32);
-            for expected in share(&range, r, size) {
+            for expected in rank_share(&range, r, size) {
                 let (head, _) = from.receive_vec::<u64>();
                 let (data, _) = from.receive_vec::<f64>();
                 let b = unpack(&head, &data, nd, expected)
@@ -143,14 +144,6 @@ impl World {
         r.choice = choice;
         Ok(Some((r, kept)))
     }
-}
-
-/// Rank `rank`'s contiguous share of `range` among `size` ranks: blocks
-/// start + rank·n/size to start + (rank+1)·n/size (some are empty when n < size).
-pub fn share(range: &Range<u64>, rank: usize, size: usize) -> Range<u64> {
-    let n = (range.end - range.start) as u128;
-    let at = |r: usize| range.start + (r as u128 * n / size as u128) as u64;
-    at(rank)..at(rank + 1)
 }
 
 /// A block as ([index, count, collisions, local estimates, capped], sums then sums of
@@ -204,26 +197,4 @@ fn unpack(
         local_estimates: head[3],
         capped: head[4] != 0,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn shares_partition_the_range_in_order() {
-        for (start, end) in [(0u64, 1u64), (0, 7), (3, 10), (5, 6), (0, 24415)] {
-            for size in 1..9 {
-                let r = start..end;
-                let mut next = start;
-                for rank in 0..size {
-                    let s = share(&r, rank, size);
-                    assert_eq!(s.start, next);
-                    assert!(s.end >= s.start);
-                    next = s.end;
-                }
-                assert_eq!(next, end);
-            }
-        }
-    }
 }

@@ -9,6 +9,7 @@
 
 use super::{BlockTally, BLOCK_WALKS};
 use crate::scene::Scene;
+use std::ops::Range;
 
 /// The most batches kept (even: two full batches become one).
 pub const MAX_BATCHES: usize = 64;
@@ -116,5 +117,35 @@ impl GridBatches {
                     && b.counts.iter().all(|&c| c == walks)
             })
             .collect()
+    }
+}
+
+/// Rank `rank`'s contiguous share (`mpirun -n K polarad mc`, cargo feature `mpi`) of `range` among `size` ranks: blocks
+/// start + rank·n/size to start + (rank+1)·n/size (some are empty when n < size).
+pub fn rank_share(range: &Range<u64>, rank: usize, size: usize) -> Range<u64> {
+    let n = (range.end - range.start) as u128;
+    let at = |r: usize| range.start + (r as u128 * n / size as u128) as u64;
+    at(rank)..at(rank + 1)
+}
+
+#[cfg(test)]
+mod rank_share_tests {
+    use super::rank_share;
+
+    #[test]
+    fn shares_partition_the_range_in_order() {
+        for (start, end) in [(0u64, 1u64), (0, 7), (3, 10), (5, 6), (0, 24415)] {
+            for size in 1..9 {
+                let r = start..end;
+                let mut next = start;
+                for rank in 0..size {
+                    let s = rank_share(&r, rank, size);
+                    assert_eq!(s.start, next);
+                    assert!(s.end >= s.start);
+                    next = s.end;
+                }
+                assert_eq!(next, end);
+            }
+        }
     }
 }
