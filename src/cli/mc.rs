@@ -272,7 +272,7 @@ fn run_on(a: &McArgs, quiet: bool, ranks: Ranks) -> Result<()> {
         summary.mpi_ranks = Some(w.size());
         let shares: Vec<String> = (0..w.size())
             .map(|k| {
-                let s = super::mpi::share(&range, k, w.size());
+                let s = polarad::mc::batches::rank_share(&range, k, w.size());
                 format!("rank {k}: {}..{}", s.start, s.end)
             })
             .collect();
