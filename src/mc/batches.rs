@@ -129,7 +129,7 @@ pub fn rank_share(range: &Range<u64>, rank: usize, size: usize) -> Range<u64> {
 }
 
 #[cfg(test)]
-mod rank_share_tests {
+mod tests {
     use super::rank_share;
 
     #[test]

@@ -78,44 +78,42 @@ fn frame_value(scene: &Scene) -> Option<String> {
 /// detectors measure against a fixed axis ([`FRAME_COLUMN`]). An error (exit 1) instead of
 /// a file holding NaN or infinity.
 pub fn detectors_csv(scene: &Scene, e: &[Stokes], se: Option<&[Stokes]>) -> Result<Vec<u8>> {
-    scene.check_finite(e, "detector", "detectors.csv: the irradiance")?;
-    if let Some(se) = se {
-        scene.check_finite(se, "detector", "detectors.csv: the standard error")?;
-    }
-    let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
-    if se.is_some() {
-        header.extend(["I_se", "Q_se", "U_se", "V_se"]);
-    }
-    let frame = frame_value(scene);
-    if frame.is_some() {
-        header.push(FRAME_COLUMN);
-    }
-    let rows = scene.detectors.iter().enumerate().map(|(i, d)| {
-        let mut r = vec![
-            i.to_string(),
-            scene.detector_sets[d.set].name.clone(),
-            num(d.position.x),
-            num(d.position.y),
-            num(d.position.z),
-        ];
-        r.extend(e[i].iter().map(|x| num(*x)));
-        if let Some(se) = se {
-            r.extend(se[i].iter().map(|x| num(*x)));
-        }
-        r.extend(frame.clone());
-        r
-    });
-    csv_bytes(&header, rows)
+    let columns = ["I_se", "Q_se", "U_se", "V_se"];
+    detector_rows(
+        scene,
+        e,
+        se.map(|se| (se, columns, "detectors.csv: the standard error")),
+    )
 }
 
 /// detectors.csv of a deterministic solve (dense, docs/model.md eq. 73; hierarchical,
 /// eq. 68): the columns of [`detectors_csv`] and the error estimates I_err, Q_err, U_err,
 /// V_err (then `frame` for a fixed-axis frame).
 pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Result<Vec<u8>> {
+    let columns = ["I_err", "Q_err", "U_err", "V_err"];
+    detector_rows(
+        scene,
+        e,
+        Some((err, columns, "detectors.csv: the error estimate")),
+    )
+}
+
+/// The rows of detectors.csv: index, set, position, I, Q, U, V, then the four columns of
+/// `extra` (standard errors or error estimates, with what to call them if one is not
+/// finite), then `frame` for a fixed-axis frame.
+fn detector_rows(
+    scene: &Scene,
+    e: &[Stokes],
+    extra: Option<(&[Stokes], [&'static str; 4], &str)>,
+) -> Result<Vec<u8>> {
     scene.check_finite(e, "detector", "detectors.csv: the irradiance")?;
-    scene.check_finite(err, "detector", "detectors.csv: the error estimate")?;
+    if let Some((x, _, what)) = extra {
+        scene.check_finite(x, "detector", what)?;
+    }
     let mut header: Vec<&str> = DETECTOR_COLUMNS.to_vec();
-    header.extend(["I_err", "Q_err", "U_err", "V_err"]);
+    if let Some((_, columns, _)) = extra {
+        header.extend(columns);
+    }
     let frame = frame_value(scene);
     if frame.is_some() {
         header.push(FRAME_COLUMN);
@@ -129,7 +127,9 @@ pub fn detectors_csv_with_err(scene: &Scene, e: &[Stokes], err: &[Stokes]) -> Re
             num(d.position.z),
         ];
         r.extend(e[i].iter().map(|x| num(*x)));
-        r.extend(err[i].iter().map(|x| num(*x)));
+        if let Some((x, _, _)) = extra {
+            r.extend(x[i].iter().map(|v| num(*v)));
+        }
         r.extend(frame.clone());
         r
     });
