@@ -497,26 +497,43 @@ fn sighup_cleans_up_and_nohup_is_respected() {
     let out = d.join("out");
     assert_exit(&mc(&out, "1000", &[]), 0, "first run");
     let old = read(&out.join("summary.json"));
-    let mut child = spawn(&mc_args(s(&out), "2000000000", &[]));
+    // A run with SIGHUP's disposition set to `hup` (the default, or ignored as under a
+    // test harness started with `nohup`, which the child would otherwise inherit).
+    let start = |hup: libc::sighandler_t| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_polarad"));
+        cmd.args(mc_args(s(&out), "2000000000", &[]))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        unsafe {
+            cmd.pre_exec(move || {
+                libc::signal(libc::SIGHUP, hup);
+                Ok(())
+            });
+        }
+        cmd.spawn().unwrap()
+    };
+    let mut child = start(libc::SIG_DFL);
     wait_for(&d.join(".out.lock"), &mut child);
     unsafe { libc::kill(child.id() as i32, libc::SIGHUP) };
-    let status = child.wait().unwrap();
+    // A run that outlives the signal by 60 s has ignored it: fail rather than hang.
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if t0.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the run was still going 60 s after SIGHUP");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
     assert_eq!(status.signal(), Some(libc::SIGHUP), "{status:?}");
     assert_eq!(names(&d), ["out"], "litter after SIGHUP");
     assert_eq!(read(&out.join("summary.json")), old);
 
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_polarad"));
-    cmd.args(mc_args(s(&out), "2000000000", &[]))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    unsafe {
-        cmd.pre_exec(|| {
-            libc::signal(libc::SIGHUP, libc::SIG_IGN);
-            Ok(())
-        });
-    }
-    let mut child = cmd.spawn().unwrap();
+    let mut child = start(libc::SIG_IGN);
     wait_for(&d.join(".out.lock"), &mut child);
     unsafe { libc::kill(child.id() as i32, libc::SIGHUP) };
     std::thread::sleep(Duration::from_millis(300));
