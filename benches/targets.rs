@@ -13,7 +13,7 @@
 //! stopped and reported as "> 2× target" (its accuracy is judged elsewhere: the bench
 //! measures time and memory only). FILTER words keep the rows whose case name contains
 //! one of them (`furniture`, `office`, ...). Not a criterion bench: one run of the boulder
-//! room takes half a minute, and criterion's ten samples per row would take half an hour.
+//! room takes minutes, and criterion's ten samples per row would take hours.
 //!
 //! The row of a 10⁵-triangle OBJ writes its mesh first, with `python3
 //! scenes/tools/make_boulder.py 6` (81 920 triangles), into the bench's scratch directory.
