@@ -138,6 +138,33 @@ impl Occluders<'_> {
         (self.len != EVERY_PART).then_some(self.len)
     }
 
+    /// The occluders of the shaft between the point `p` (normal `n`, on the parts `p_on`)
+    /// and `b`, where this list is of a region holding `p` and the same `b`: the point's
+    /// own list is a subset of the region's, so Θ is the same whichever is tested. The
+    /// shorter of the two is returned (the point's shaft may give up, as every part,
+    /// where the region's did not).
+    pub fn narrowed_to_point(
+        &self,
+        p: DVec3,
+        n: DVec3,
+        p_on: &[usize],
+        b: &Region,
+        nb: DVec3,
+        b_on: &[usize],
+    ) -> Self {
+        if self.len == 0 {
+            return *self;
+        }
+        let own = self
+            .geometry
+            .occluders(&point_region(p), n, p_on, b, nb, b_on);
+        match (own.listed(), self.listed()) {
+            (Some(k), Some(m)) if k > m => *self,
+            (None, Some(_)) => *self,
+            _ => own,
+        }
+    }
+
     /// Θ between `p` and `q` ([`Geometry::visible`]), testing only the listed parts:
     /// the same answer for every segment between points of the two regions that lie in
     /// front of each other (tests/shaft.rs).

@@ -496,6 +496,10 @@ fn point_among_counted(
 /// are within 1.2e-6 of the closed form (eq. 67 over the cut polygon).
 pub const CLIPPED_SPLIT: u32 = 2;
 
+/// Above this many pieces of a source cut by the receiving point's plane, their rays are
+/// tested against the point's own shaft ([`Occluders::narrowed_to_point`]).
+const CLIPPED_SHAFT_PIECES: usize = 8;
+
 /// What may stand between a receiving region (a point as a region of zero size) and the
 /// source when Θ is in doubt (`check_visibility`), and whether rays are still needed:
 /// nothing (Θ = 1 throughout, no rays), a few parts (every ray of the integral tests
@@ -576,6 +580,25 @@ fn point_within(
         }
     }
     let first_split = if clipped.is_some() { CLIPPED_SPLIT } else { 0 };
+    // A source cut by the point's plane is many pieces (a disk sector about 190, eq. 70),
+    // each with its own rays: test them against the point's own shaft, a subset of the
+    // receiving region's with the same Θ, which is often empty (a mesh's facet whose
+    // plane crosses a ceiling lamp sees it past its neighbours, which lie behind it).
+    let narrowed;
+    let (occ, check_visibility) = match &clipped {
+        Some(c) if check_visibility && c.len() > CLIPPED_SHAFT_PIECES => {
+            narrowed = occ.narrowed_to_point(
+                recv.position,
+                recv.normal,
+                recv.on,
+                &src.region,
+                src.normal,
+                src.on,
+            );
+            (&narrowed, !narrowed.none())
+        }
+        _ => (occ, check_visibility),
+    };
     for piece in clipped.as_deref().unwrap_or(exposed) {
         let split = first_split.max(if !check_visibility {
             0
